@@ -1,0 +1,141 @@
+"""The advection step (2.39) by the wave-like equation method (2.60)-(2.65).
+
+Each velocity component φ solves ∂φ/∂t + (U·∇)φ = 0 over (tⁿ, tⁿ⁺¹) with U = u^{n+1/3} frozen.
+Since div U = 0 and ∂U/∂t = 0 it is equivalent to the wave-like problem (2.61), discretised by
+the centred scheme (2.63)-(2.65) with Q sub-steps τ = Δt/Q. With the trapezoidal rule for the
+first and third integrals of (2.65) (lumped velocity mass m and lumped outflow mass m_Γ =
+∫_{Γ\\Γ⁻} (U·n) φ_i) the scheme is explicit:
+
+    φ¹      = φ⁰ - τ m⁻¹ (C φ⁰ + ½τ A φ⁰) + ½τ² m⁻¹ m_Γ m⁻¹ C φ⁰                     ((2.64) in (2.65), q = 0)
+    (m/τ² + m_Γ/2τ) φ^{q+1} = 2m/τ² φ^q - A φ^q - (m/τ² - m_Γ/2τ) φ^{q-1}               (2.65), q >= 1
+
+with C φ = ∫ (U·∇φ) v, A φ = ∫ (U·∇φ)(U·∇v), and φ^{q+1} = g on the inflow boundary Γ⁻.
+Remark 2.3.1: stability needs τ <= c h/‖U‖; Q is the smallest integer with
+τ ‖U‖_∞ / h_min <= ``courant`` (default 0.5, checked by the tests).
+
+A and C change with U every step; they are applied matrix-free by assembling their action
+(one vector assembly per sub-step), never as matrices.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import ufl
+
+from .._dolfinx import MPI, PETSc, dolfinx
+from .system import FluidSystem
+
+__all__ = ["AdvectionStep"]
+
+fem = dolfinx.fem
+
+
+class AdvectionStep:
+    """Explicit wave-like advection of the reduced velocity, Q chosen from the CFL bound."""
+
+    def __init__(self, system: FluidSystem, dt: float, courant: float = 0.5, max_substeps: int = 10000):
+        if not 0 < courant <= 1.0:
+            raise ValueError(f"advection courant = {courant!r}: accepted is 0 < courant <= 1")
+        self.sys, self.dt, self.courant, self.max_substeps = system, dt, courant, max_substeps
+        s = system
+        V = s.V
+        msh = s.domain.fine
+        tdim = msh.topology.dim
+        ncell = msh.topology.index_map(tdim).size_local
+        self.h_min = s.comm.allreduce(float(msh.h(tdim, np.arange(ncell, dtype=np.int32)).min()), op=MPI.MIN)
+        self.U = fem.Function(V, name="U")  # the frozen advecting field u^{n+1/3}
+        self.phi = fem.Function(V, name="phi")
+        self.tau = fem.Constant(msh, PETSc.ScalarType(dt))
+        v = ufl.TestFunction(V)
+        U, phi = self.U, self.phi
+        Ugrad = lambda w: ufl.grad(w) * U  # (U·∇)w for a vector field w
+        self.form_A = fem.form(ufl.inner(Ugrad(phi), Ugrad(v)) * ufl.dx)
+        self.form_first = fem.form(ufl.inner(Ugrad(phi), v + 0.5 * self.tau * Ugrad(v)) * ufl.dx)
+        self.has_outflow = bool(s.flow.outflows)
+        if self.has_outflow:
+            ids = [s.domain.boundary_ids[n] for o in s.flow.outflows for n in o.boundaries]
+            ds = ufl.Measure("ds", domain=msh, subdomain_data=s.domain.facet_tags)
+            n = ufl.FacetNormal(msh)
+            one = ufl.as_vector([1.0] * s.d)
+            self.form_C = fem.form(ufl.inner(Ugrad(phi), v) * ufl.dx)
+            self.form_mG = fem.form(sum(ufl.dot(U, n) * ufl.inner(one, v) * ds(i) for i in ids))
+        self._b = fem.petsc.create_vector(V)
+        self._red = [s.new_velocity() for _ in range(4)]
+        self._mG = s.new_velocity()
+        self.minv = s.m.copy()
+        self.minv.reciprocal()
+        self.substeps = 0
+
+    def substep_count(self, u: PETSc.Vec) -> int:
+        """Q = ceil(Δt ‖U‖_∞ / (courant · h_min)), ‖U‖ the largest nodal speed."""
+        a = u.getArray(readonly=True).reshape(-1, self.sys.d)
+        speed = self.sys.comm.allreduce(float(np.sqrt((a * a).sum(axis=1)).max(initial=0.0)), op=MPI.MAX)
+        Q = max(1, math.ceil(self.dt * speed / (self.courant * self.h_min) - 1e-12))
+        if Q > self.max_substeps:
+            raise RuntimeError(
+                f"advection needs Q = {Q} sub-steps (max speed {speed:.3e} m/s, dt = {self.dt:.3e} s, "
+                f"h = {self.h_min:.3e} m): the flow is too fast for this time step; reduce dt"
+            )
+        return Q
+
+    def _apply(self, form, phi_red: PETSc.Vec, out: PETSc.Vec) -> PETSc.Vec:
+        """out = Rᵀ ∫ ... for the reduced φ (matrix-free action of A, C or the first-step form)."""
+        self.sys.to_function(phi_red, self.phi)
+        b = self._b
+        with b.localForm() as bl:
+            bl.set(0.0)
+        fem.petsc.assemble_vector(b, form)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return self.sys.reduce(b, out)
+
+    def __call__(self, u: PETSc.Vec, t: float) -> PETSc.Vec:
+        """Advect ``u`` (reduced, in place) by itself over one time step; inflow data g(t)."""
+        s = self.sys
+        Q = self.substep_count(u)
+        self.substeps = Q
+        tau = self.dt / Q
+        self.tau.value = tau
+        s.to_function(u, self.U)
+        inflow = s.inflow_local
+        g = s.dirichlet_values(t).getArray(readonly=True)[inflow] if inflow.size else None
+        prev, cur, nxt, work = self._red
+        u.copy(cur)
+        m, minv = s.m, self.minv
+        # q = 0: (2.64) substituted into (2.65)
+        self._apply(self.form_first, cur, work)  # C φ⁰ + ½τ A φ⁰
+        work.pointwiseMult(work, minv)
+        cur.copy(nxt)
+        nxt.axpy(-tau, work)
+        if self.has_outflow:
+            mG = s.reduce(self._assemble(self.form_mG), self._mG)
+            z = self._apply(self.form_C, cur, work)
+            z.pointwiseMult(z, minv)
+            z.pointwiseMult(z, mG)
+            z.pointwiseMult(z, minv)
+            nxt.axpy(0.5 * tau * tau, z)
+        if g is not None:
+            nxt.array[inflow] = g
+        mArr = m.getArray(readonly=True)
+        for q in range(1, Q):
+            prev, cur, nxt = cur, nxt, prev
+            self._apply(self.form_A, cur, work)  # A φ^q
+            a = mArr / tau**2
+            if self.has_outflow:
+                bG = mG.getArray(readonly=True) / (2 * tau)
+            else:
+                bG = 0.0
+            nxt.array[:] = (2 * a * cur.array - work.array - (a - bG) * prev.array) / (a + bG)
+            if g is not None:
+                nxt.array[inflow] = g
+        nxt.copy(u)
+        return u
+
+    def _assemble(self, form) -> PETSc.Vec:
+        b = self._b
+        with b.localForm() as bl:
+            bl.set(0.0)
+        fem.petsc.assemble_vector(b, form)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return b

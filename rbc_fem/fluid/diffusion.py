@@ -1,0 +1,109 @@
+"""The diffusion step (2.40): backward Euler for ρ ∂u/∂t - μ Δu = f, u ∈ V_g.
+
+    (α M + K) u^{n+1} = α M u^{n+2/3} + F_body(t^{n+1}) + F_extra,     α = ρ/Δt,
+
+with M the lumped (default, as in the projection) or consistent velocity mass, F_body the body
+forces and F_extra a hook for any other load on the reduced space (the immersed-boundary forces
+(2.66) enter through it). Dirichlet data are imposed by symmetric elimination with the lifting
+precomputed per boundary term, so that only vector operations remain in the time loop.
+
+The vector operator is block diagonal with the same scalar block for every component (μ ∫ ∇u:∇v
+does not couple components and every Dirichlet condition fixes all components of a node), so
+the d components are solved one after the other with one scalar KSP: half (2D) or a third (3D)
+of the work of the blocked system. Default solver: CG + Jacobi, warm-started from u^{n+2/3}
+(options prefix ``rbc_diffusion_``); ν Δt/h² > 50 switches the default preconditioner to GAMG.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._dolfinx import PETSc
+from .linalg import make_ksp
+from .system import FluidSystem
+
+__all__ = ["DiffusionStep"]
+
+
+class DiffusionStep:
+    """Backward-Euler viscous step on the reduced space, one scalar solve per component."""
+
+    def __init__(self, system: FluidSystem, dt: float, prefix: str = "rbc_diffusion_", rtol: float = 1e-10):
+        s = system
+        self.sys, self.dt = s, dt
+        self.alpha = alpha = s.fluid.rho / dt
+        d = s.d
+        if s.M is not None:
+            A = s.M.copy()
+            A.scale(alpha)
+            A.axpy(1.0, s.K)
+        else:
+            A = s.K.copy()
+            diag = s.m.copy()
+            diag.scale(alpha)
+            A.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
+        self.A = A  # blocked, unconstrained (for the lifting and the residual)
+        lo, hi = s.m.getOwnershipRange()
+        comp0 = PETSc.IS().createStride((hi - lo) // d, first=lo, step=d, comm=s.comm)
+        As = A.createSubMatrix(comp0, comp0)  # the scalar block
+        dir0 = s.dirichlet_local[s.dirichlet_local % d == 0] // d
+        self.dirichlet_scalar = dir0.astype(PETSc.IntType)
+        slo = As.getOwnershipRange()[0]
+        As_bc = As.copy()
+        As_bc.zeroRowsColumns((dir0 + slo).astype(PETSc.IntType), diag=1.0)
+        self.As = As_bc
+        nu_dt_h2 = s.fluid.nu * dt / s.domain.h**2
+        self.nu_dt_h2 = nu_dt_h2
+        defaults = {"ksp_type": "cg", "pc_type": "gamg" if nu_dt_h2 > 50 else "jacobi",
+                    "ksp_rtol": rtol, "ksp_atol": 1e-300, "ksp_max_it": 5000}
+        self.ksp = make_ksp(s.comm, As_bc, prefix, defaults)
+        self.ksp.setInitialGuessNonzero(True)
+        # lifting of each Dirichlet term: L_k = A G_k on free rows
+        self.lifts = []
+        for schedule, G in s.dirichlet_terms:
+            L = s.new_velocity()
+            A.mult(G, L)
+            L.array[s.dirichlet_local] = 0.0
+            self.lifts.append((schedule, L))
+        self.mass_u = s.new_velocity()
+        self.b = s.new_velocity()
+        self._bs, self._xs = As_bc.createVecRight(), As_bc.createVecRight()
+        self.iterations = 0
+
+    def rhs(self, u: PETSc.Vec, t: float | None, extra: PETSc.Vec | None) -> PETSc.Vec:
+        """α M u + F_body(t) + F_extra, lifted, with the Dirichlet values g(t) in the Dirichlet rows."""
+        s, b = self.sys, self.b
+        if s.M is not None:
+            s.M.mult(u, b)
+        else:
+            b.pointwiseMult(u, s.m)
+        b.scale(self.alpha)
+        if extra is not None:
+            b.axpy(1.0, extra)
+        if t is None:  # homogeneous: no body force, no boundary data
+            b.array[s.dirichlet_local] = 0.0
+            return b
+        s.body_force(t, b)
+        for schedule, L in self.lifts:
+            c = schedule(t)
+            if c != 0.0:
+                b.axpy(-c, L)
+        b.array[s.dirichlet_local] = s.dirichlet_values(t).getArray(readonly=True)[s.dirichlet_local]
+        return b
+
+    def __call__(self, u: PETSc.Vec, t: float | None, extra: PETSc.Vec | None = None) -> PETSc.Vec:
+        """u ← u^{n+1} from u = u^{n+2/3} (in place). ``t=None``: homogeneous data (a linear map)."""
+        b = self.rhs(u, t, extra)
+        d = self.sys.d
+        barr, uarr = b.getArray(readonly=True), u.array
+        bs, xs = self._bs, self._xs
+        self.iterations = 0
+        for c in range(d):
+            bs.array[:] = barr[c::d]
+            xs.array[:] = uarr[c::d]
+            self.ksp.solve(bs, xs)
+            if self.ksp.getConvergedReason() < 0:
+                raise RuntimeError(f"diffusion KSP diverged (reason {self.ksp.getConvergedReason()})")
+            self.iterations += self.ksp.getIterationNumber()
+            uarr[c::d] = xs.getArray(readonly=True)
+        return u

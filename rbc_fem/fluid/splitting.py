@@ -1,0 +1,85 @@
+"""The Lie operator-splitting scheme (2.37)-(2.40) over whichever sub-steps are active.
+
+For n >= 0, with uⁿ known:
+
+1. projection (2.38): uⁿ → u^{n+1/3}, discretely divergence free, boundary data g(tⁿ⁺¹);
+2. advection (2.39): u^{n+1/3} → u^{n+2/3}, wave-like scheme, skipped when ``advection=False``
+   (Stokes flow: the dissertation's Reynolds numbers are 1e-4..0.4);
+3. diffusion (2.40): u^{n+2/3} → uⁿ⁺¹, backward Euler with body forces and extra loads.
+
+The immersed boundary enters between the steps, in the order (2.71)-(2.73): the membrane moves
+with the velocity interpolated from u^{n+1/3} and its forces are spread into the diffusion step's
+right-hand side (``extra_rhs``). :meth:`LieSplitting.force_response` applies one step to a force
+alone (zero old velocity, zero data) reusing every factorisation — the linear map that a
+semi-implicit membrane coupling applies many times per step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+
+from .._dolfinx import PETSc
+from .advection import AdvectionStep
+from .diffusion import DiffusionStep
+from .projection import ProjectionStep
+from .system import FluidSystem
+
+__all__ = ["LieSplitting"]
+
+
+class LieSplitting:
+    """Time stepper of the fluid: ``step()`` advances (u, p) by one Δt."""
+
+    def __init__(self, system: FluidSystem, dt: float, *, projection: str = "schur",
+                 advection: bool = True, courant: float = 0.5, uzawa_eps: float = 1e-16,
+                 diffusion_rtol: float = 1e-10, t0: float = 0.0):
+        if not dt > 0:
+            raise ValueError(f"dt = {dt!r}: the time step must be a positive number of seconds")
+        self.sys, self.dt, self.t, self.n = system, dt, t0, 0
+        self.projection = ProjectionStep(system, dt, route=projection, eps=uzawa_eps)
+        self.advection = AdvectionStep(system, dt, courant=courant) if advection else None
+        self.diffusion = DiffusionStep(system, dt, rtol=diffusion_rtol)
+        self.u = system.new_velocity()
+        self.timings: dict[str, float] = defaultdict(float)
+
+    @property
+    def p(self) -> PETSc.Vec:
+        """The pressure of the last projection (2.38), in L²_0 when defined up to a constant."""
+        return self.projection.p
+
+    def set_velocity(self, f) -> None:
+        """u⁰ from a callable ``f(x) -> (d, n)`` (m/s); projected at the first step (2.35)."""
+        self.sys.from_callable(f).copy(self.u)
+
+    def step(self, extra_rhs: PETSc.Vec | None = None, between=None) -> PETSc.Vec:
+        """One Lie step. ``between(u_third)`` runs after the projection (membrane update, (2.72))."""
+        t1 = self.t + self.dt
+        clock = time.perf_counter
+        t0 = clock()
+        self.projection(self.u, t1)
+        t_a = clock()
+        self.timings["projection"] += t_a - t0
+        if between is not None:
+            extra_rhs = between(self.u) if extra_rhs is None else extra_rhs
+        t_b = clock()
+        if self.advection is not None:
+            self.advection(self.u, t1)
+        t_c = clock()
+        self.timings["advection"] += t_c - t_b
+        self.diffusion(self.u, t1, extra_rhs)
+        self.timings["diffusion"] += clock() - t_c
+        self.t, self.n = t1, self.n + 1
+        return self.u
+
+    def force_response(self, force: PETSc.Vec, out: PETSc.Vec, project: bool = True) -> PETSc.Vec:
+        """The velocity one step produces from the load ``force`` alone (linear in ``force``).
+
+        Diffusion with zero old velocity and homogeneous data, followed (``project=True``) by the
+        projection of the next step, so that the response is discretely divergence free.
+        """
+        out.zeroEntries()
+        self.diffusion(out, None, force)
+        if project:
+            self.projection(out, None, homogeneous=True)
+        return out
