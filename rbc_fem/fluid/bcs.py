@@ -101,8 +101,13 @@ class Outflow:
 class BodyForce:
     """Body force density ``f = s(t) · density(x)`` in N/m³ (a pressure gradient: ``-∇p``)."""
 
-    density: Datum
+    density: Datum | None = None
     schedule: Schedule = Always()
+    expression: Callable | None = None  # x (ufl.SpatialCoordinate) -> UFL vector, instead of density
+
+    def __post_init__(self):
+        if (self.density is None) == (self.expression is None):
+            raise ValueError("BodyForce needs exactly one of `density` (vector or numpy callable) and `expression` (UFL)")
 
 
 def parabolic_profile(axis_flow: int, axis_across: int, lo: float, hi: float, u_max: float, d: int):

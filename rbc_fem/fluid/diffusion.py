@@ -28,7 +28,7 @@ __all__ = ["DiffusionStep"]
 class DiffusionStep:
     """Backward-Euler viscous step on the reduced space, one scalar solve per component."""
 
-    def __init__(self, system: FluidSystem, dt: float, prefix: str = "rbc_diffusion_", rtol: float = 1e-10):
+    def __init__(self, system: FluidSystem, dt: float, prefix: str = "rbc_diffusion_", rtol: float = 1e-8):
         s = system
         self.sys, self.dt = s, dt
         self.alpha = alpha = s.fluid.rho / dt
@@ -54,8 +54,11 @@ class DiffusionStep:
         self.As = As_bc
         nu_dt_h2 = s.fluid.nu * dt / s.domain.h**2
         self.nu_dt_h2 = nu_dt_h2
+        # rtol is relative to the initial residual of the warm start, i.e. to the size of the
+        # step's change, not to ‖b‖ ≈ α‖M u‖ (which would demand ~1e-10 of the whole field)
         defaults = {"ksp_type": "cg", "pc_type": "gamg" if nu_dt_h2 > 50 else "jacobi",
-                    "ksp_rtol": rtol, "ksp_atol": 1e-300, "ksp_max_it": 5000}
+                    "ksp_rtol": rtol, "ksp_atol": 1e-300, "ksp_max_it": 5000,
+                    "ksp_converged_use_initial_residual_norm": None}
         self.ksp = make_ksp(s.comm, As_bc, prefix, defaults)
         self.ksp.setInitialGuessNonzero(True)
         # lifting of each Dirichlet term: L_k = A G_k on free rows

@@ -47,7 +47,7 @@ def set_default_options(prefix: str, defaults: dict[str, object]) -> None:
     for key, value in defaults.items():
         full = f"{prefix}{key}"
         if not opts.hasName(full):
-            opts[full] = value
+            opts[full] = "" if value is None else value
 
 
 def make_ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str, defaults: dict[str, object],

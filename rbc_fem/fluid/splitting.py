@@ -33,7 +33,7 @@ class LieSplitting:
 
     def __init__(self, system: FluidSystem, dt: float, *, projection: str = "schur",
                  advection: bool = True, courant: float = 0.5, uzawa_eps: float = 1e-16,
-                 diffusion_rtol: float = 1e-10, t0: float = 0.0):
+                 diffusion_rtol: float = 1e-8, t0: float = 0.0):
         if not dt > 0:
             raise ValueError(f"dt = {dt!r}: the time step must be a positive number of seconds")
         self.sys, self.dt, self.t, self.n = system, dt, t0, 0

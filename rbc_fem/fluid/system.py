@@ -214,8 +214,11 @@ class FluidSystem:
         v = ufl.TestFunction(self.V)
         self.body_force_terms = []
         for bf in self.flow.body_forces:
-            f = fem.Function(self.V)
-            f.interpolate(lambda x, bf=bf: _evaluate(bf.density, x, self.d))
+            if bf.expression is not None:  # exact quadrature of a symbolic force (manufactured solutions)
+                f = bf.expression(ufl.SpatialCoordinate(self.domain.fine))
+            else:
+                f = fem.Function(self.V)
+                f.interpolate(lambda x, bf=bf: _evaluate(bf.density, x, self.d))
             self.body_force_terms.append((bf.schedule, self.reduce(_assemble_vec(ufl.inner(f, v) * ufl.dx))))
 
     def body_force(self, t: float, out: PETSc.Vec) -> PETSc.Vec:

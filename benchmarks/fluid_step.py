@@ -1,0 +1,94 @@
+"""Benchmark: cost of one Lie-splitting step (2.37)-(2.40) on the dissertation grids.
+
+Cases
+-----
+* ``2d``: the 2D dissertation grid, 80 × 20 µm, h = 1/8 µm on T_h (103 k velocity nodes), shear flow
+  (walls at ±u_max, γ̇ = 500 s⁻¹ as at Ca = 0.455), periodic in x, dt = 1e-8 s.
+* ``3d``: a 20 µm box, h = 5/16 µm (the 3D shear grid of §4.3), walls in y, periodic in x and z,
+  dt = 1e-7 s.
+
+For each solver choice it prints ms per step, each sub-step's share, set-up time and the peak
+resident memory of the process (max over ranks). Run serially and under MPI::
+
+    python benchmarks/fluid_step.py --case 2d
+    mpiexec -n 2 python benchmarks/fluid_step.py --case 2d
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+from rbc_fem._dolfinx import MPI
+from rbc_fem.domain import box, rectangle
+from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
+from rbc_fem.params import FluidParameters
+
+
+def shear_flow(case: str):
+    if case == "2d":
+        dom = rectangle(80, 20, 1 / 8)
+        gamma, dt, periodic = 500.0, 1e-8, (0,)
+    else:
+        dom = box((20, 20, 20), 5 / 16)
+        gamma, dt, periodic = 500.0, 1e-7, (0, 2)
+    d = dom.gdim
+    half = 0.5 * dom.lengths[1]
+    u_max = gamma * half
+    top = [u_max] + [0.0] * (d - 1)
+    bottom = [-u_max] + [0.0] * (d - 1)
+    flow = FlowConditions(periodic=periodic, walls=[Wall(("ymax",), top), Wall(("ymin",), bottom)])
+    return dom, flow, dt, gamma
+
+
+def peak_rss_mib(comm) -> float:
+    return comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", choices=("2d", "3d"), default="2d")
+    ap.add_argument("--steps", type=int, default=50)
+    args = ap.parse_args()
+    comm = MPI.COMM_WORLD
+    t0 = time.perf_counter()
+    dom, flow, dt, gamma = shear_flow(args.case)
+    system = FluidSystem(dom, FluidParameters(), flow)
+    t_setup = time.perf_counter() - t0
+    nu = system.fluid.nu
+    nvel = system.Ru.n_reduced_global
+    npres = system.Rp.n_reduced_global
+    if comm.rank == 0:
+        print(f"# {dom.description}; ranks = {comm.size}; velocity unknowns {nvel}, pressure {npres}; "
+              f"dt = {dt:g} s, ν dt/h² = {nu * dt / dom.h**2:.3g}; system set-up {t_setup:.2f} s")
+        print(f"| projection | advection | set-up s | ms/step | projection % | advection % | diffusion % | "
+              f"diffusion its/step | peak RSS MiB |")
+        print("|---|---|---|---|---|---|---|---|---|")
+    for route in ("schur", "uzawa"):
+        for adv in (True, False):
+            t1 = time.perf_counter()
+            ls = LieSplitting(system, dt, projection=route, advection=adv)
+            t_ls = time.perf_counter() - t1
+            ls.set_velocity(lambda x: [gamma * (x[1] - dom.lower[1] - 0.5 * dom.lengths[1])] + [0 * x[0]] * (dom.gdim - 1))
+            ls.step()  # warm-up (first KSP solves, JIT already done)
+            ls.timings.clear()
+            its = 0
+            comm.Barrier()
+            t2 = time.perf_counter()
+            for _ in range(args.steps):
+                ls.step()
+                its += ls.diffusion.iterations
+            comm.Barrier()
+            wall = (time.perf_counter() - t2) / args.steps
+            tot = sum(ls.timings.values()) or 1.0
+            share = {k: 100 * v / tot for k, v in ls.timings.items()}
+            rss = peak_rss_mib(comm)
+            if comm.rank == 0:
+                print(f"| {route} | {'on' if adv else 'off'} | {t_ls:.2f} | {1e3 * wall:.1f} | "
+                      f"{share.get('projection', 0):.0f} | {share.get('advection', 0):.0f} | "
+                      f"{share.get('diffusion', 0):.0f} | {its / args.steps:.1f} | {rss:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
