@@ -42,9 +42,10 @@ class AdvectionStep:
         s = system
         V = s.V
         msh = s.domain.fine
-        tdim = msh.topology.dim
-        ncell = msh.topology.index_map(tdim).size_local
-        self.h_min = s.comm.allreduce(float(msh.h(tdim, np.arange(ncell, dtype=np.int32)).min()), op=MPI.MIN)
+        msh.topology.create_entities(1)
+        nedge = msh.topology.index_map(1).size_local
+        # the shortest edge (the lattice spacing h on uniform meshes, not the cell diameter)
+        self.h_min = s.comm.allreduce(float(msh.h(1, np.arange(nedge, dtype=np.int32)).min()), op=MPI.MIN)
         self.U = fem.Function(V, name="U")  # the frozen advecting field u^{n+1/3}
         self.phi = fem.Function(V, name="phi")
         self.tau = fem.Constant(msh, PETSc.ScalarType(dt))

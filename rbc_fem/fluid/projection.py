@@ -67,8 +67,17 @@ class ProjectionStep:
             Lp = s.Lp.copy()
             if s.pressure_has_nullspace:
                 _pin(Lp, self._pin_rows)
-            else:  # an outflow fixes p = 0 there in the preconditioner
-                Lp.zeroRowsColumns(self._outflow_pressure_rows(), diag=1.0)
+            else:
+                # an outflow removes the null space of S but not of the Neumann Laplacian: make the
+                # preconditioner definite by decoupling the outflow nodes, each keeping its diagonal
+                # (a Dirichlet-like SPD preconditioner; p itself stays free there)
+                rows = self._outflow_pressure_rows()
+                dg = Lp.getDiagonal()
+                Lp.zeroRowsColumns(rows, diag=1.0)
+                lo = dg.getOwnershipRange()[0]
+                dg2 = Lp.getDiagonal()
+                dg2.array[rows - lo] = dg.array[rows - lo]
+                Lp.setDiagonal(dg2)
             self.Lp = Lp
             self.ksp = make_ksp(s.comm, Lp, prefix + "pc_", DIRECT)
             self._vec = {k: s.new_pressure() for k in ("r", "g", "w", "rb", "phib", "tmp")}
@@ -126,17 +135,9 @@ class ProjectionStep:
         r.copy(tmp)
         if s.pressure_has_nullspace:
             tmp.array[self._pin_rows - tmp.getOwnershipRange()[0]] = 0.0
-        else:
-            tmp.array[self._outflow_local()] = 0.0
         self.ksp.solve(tmp, out)
         s.remove_pressure_mean(out)
         out.scale(self.alpha)
-
-    def _outflow_local(self) -> np.ndarray:
-        if not hasattr(self, "_outflow_rows_local"):
-            rows = self._outflow_pressure_rows()
-            self._outflow_rows_local = rows - self.p.getOwnershipRange()[0]
-        return self._outflow_rows_local
 
     def _velocity_from_pressure(self, p: PETSc.Vec, out: PETSc.Vec) -> None:
         """out = α⁻¹ D Bᵀ p: the solution of α ∫ ū·v = ∫ p div v, ū ∈ V_0h ((2.45), (2.50))."""

@@ -1,0 +1,38 @@
+"""Shared helpers for the tests."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def mpiexec() -> str:
+    exe = Path(sys.executable).with_name("mpiexec")
+    return str(exe) if exe.exists() else "mpiexec"
+
+
+def run_script(code: str, tmp_path: Path, ranks: int = 1, timeout: int = 300, args=()) -> subprocess.CompletedProcess:
+    """Run ``code`` as a script (serially or under mpiexec -n ranks); fail with its output on error."""
+    script = tmp_path / "script.py"
+    script.write_text(code)
+    cmd = [sys.executable, str(script), *args]
+    if ranks > 1:
+        cmd = [mpiexec(), "-n", str(ranks), *cmd]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=tmp_path, env=env)
+    if res.returncode != 0:
+        pytest.fail(f"{' '.join(cmd)} failed ({res.returncode}):\n{res.stdout}\n{res.stderr}")
+    return res
+
+
+def rates(h, e) -> np.ndarray:
+    """Observed convergence rates log(e_i/e_{i+1}) / log(h_i/h_{i+1})."""
+    h, e = np.asarray(h, float), np.asarray(e, float)
+    return np.log(e[:-1] / e[1:]) / np.log(h[:-1] / h[1:])

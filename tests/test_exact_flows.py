@@ -1,0 +1,86 @@
+"""The Lie scheme against exact flows: Couette, Poiseuille (2D, 3D duct), start-up Poiseuille."""
+
+import numpy as np
+import ufl
+
+from rbc_fem.domain import box, rectangle
+from rbc_fem.fluid import BodyForce, FlowConditions, FluidSystem, LieSplitting, Wall
+from rbc_fem.fluid.exact import couette, duct_poiseuille, poiseuille, poiseuille_startup
+from rbc_fem.fluid.norms import errornorm
+from rbc_fem.fluid.spaces import owned_dof_coordinates
+from rbc_fem.params import FluidParameters
+
+from conftest import rates
+
+FLUID = FluidParameters()
+
+
+def _steady(dom, flow, steps=60, advection=True):
+    """March to the steady state with a large time step (backward Euler is unconditionally stable)."""
+    s = FluidSystem(dom, FLUID, flow)
+    W = dom.lengths[1]
+    ls = LieSplitting(s, 0.2 * W**2 / FLUID.nu, advection=advection)
+    for _ in range(steps):
+        ls.step()
+    return s, ls
+
+
+def test_couette_and_poiseuille_2d_steady():
+    W, G, U = 10e-6, 1e5, 5e-3
+    hs, ec, ep = [1 / 2, 1 / 4, 1 / 8], [], []
+    for h in hs:
+        dom = rectangle(4, 10, h)
+        s, ls = _steady(dom, FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-U, 0)), Wall(("ymax",), (U, 0))]))
+        ec.append(errornorm(s.to_function(ls.u), lambda x: ufl.as_vector([couette(x[1], 0, W, -U, U), 0 * x[0]])))
+        s, ls = _steady(dom, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))], body_forces=[BodyForce((G, 0))]))
+        uf = s.to_function(ls.u)
+        ep.append(errornorm(uf, lambda x: ufl.as_vector([poiseuille(x[1], 0, W, G, FLUID.mu), 0 * x[0]])))
+        # P1 is nodally exact for this 1D problem
+        x = owned_dof_coordinates(s.V)
+        ux = uf.x.array[: 2 * x.shape[0]].reshape(-1, 2)[:, 0]
+        assert np.abs(ux - poiseuille(x[:, 1], 0, W, G, FLUID.mu)).max() < 1e-9 * G * W**2 / FLUID.mu
+    scale = U * np.sqrt(4e-6 * W)
+    print("Couette L2 errors / scale", np.array(ec) / scale, "Poiseuille rates", rates(hs, ep))
+    assert max(ec) < 1e-10 * scale  # linear: reproduced exactly
+    assert rates(hs, ep)[-1] >= 1.9
+
+
+def test_duct_poiseuille_3d_against_series():
+    """Rectangular duct (-5, 5) × (-2.5, 2.5) µm, periodic in z, flow driven by a body force along z."""
+    a, b, G = 5e-6, 2.5e-6, 1e5
+    hs, errs = [5 / 4, 5 / 8, 5 / 16], []
+    for h in hs:
+        dom = box((10, 5, 2 * h * 2), h, origin_um=(-5, -2.5, 0))
+        flow = FlowConditions(periodic=(2,), walls=[Wall(("xmin", "xmax", "ymin", "ymax"))],
+                              body_forces=[BodyForce((0, 0, G))])
+        s, ls = _steady(dom, flow, steps=40, advection=False)
+        x = owned_dof_coordinates(s.V)
+        uz = s.to_function(ls.u).x.array[: 3 * x.shape[0]].reshape(-1, 3)[:, 2]
+        exact = duct_poiseuille(x[:, 0], x[:, 1], a, b, G, FLUID.mu)
+        errs.append(np.abs(uz - exact).max() / np.abs(exact).max())
+    print("duct max nodal errors", errs, "rates", rates(hs, errs))
+    assert errs[-1] < 0.01 and rates(hs, errs)[-1] >= 1.8
+
+
+def test_startup_poiseuille_against_series():
+    """Flow from rest: error against the series solution at several times falls with (h, dt) together."""
+    W, G = 10e-6, 1e5
+    tw = W**2 / FLUID.nu
+    errs, hs = [], [1 / 2, 1 / 4, 1 / 8]
+    for h in hs:
+        dom = rectangle(2, 10, h)
+        flow = FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))], body_forces=[BodyForce((G, 0))])
+        s = FluidSystem(dom, FLUID, flow)
+        dt = 2e-3 * tw * h  # dt ∝ h: first order in time, second in space => observed rate ~1
+        ls = LieSplitting(s, dt)
+        x = owned_dof_coordinates(s.V)
+        worst = 0.0
+        for t_check in (0.01 * tw, 0.05 * tw):
+            while ls.t < t_check - 1e-9 * dt:
+                ls.step()
+            ux = s.to_function(ls.u).x.array[: 2 * x.shape[0]].reshape(-1, 2)[:, 0]
+            ref = poiseuille_startup(x[:, 1], ls.t, 0, W, G, FLUID.mu, FLUID.rho)
+            worst = max(worst, np.abs(ux - ref).max() / (G * W**2 / (8 * FLUID.mu)))
+        errs.append(worst)
+    print("start-up errors", errs, "rates", rates(hs, errs))
+    assert errs[-1] < 5e-3 and rates(hs, errs)[-1] >= 0.9

@@ -1,0 +1,168 @@
+"""The full Lie splitting: Taylor–Green decay, first order in time, advection alone, projection."""
+
+import numpy as np
+import pytest
+
+from rbc_fem.domain import rectangle
+from rbc_fem.fluid import FlowConditions, FluidSystem, Inflow, LieSplitting, Outflow, Wall, parabolic_profile
+from rbc_fem.fluid.advection import AdvectionStep
+from rbc_fem.fluid.exact import taylor_green
+from rbc_fem.fluid.projection import ProjectionStep
+from rbc_fem.params import FluidParameters
+
+from conftest import rates
+
+FLUID = FluidParameters()
+L_UM = 10.0
+L = L_UM * 1e-6
+K = 2 * np.pi / L
+T_NU = 1 / (FLUID.nu * K**2)  # viscous time of the vortex
+
+
+def _tg_system(h):
+    return FluidSystem(rectangle(L_UM, L_UM, h), FLUID, FlowConditions(periodic=(0, 1)))
+
+
+def test_taylor_green_energy_decay_rate():
+    """KE ∝ exp(-4νk²t); advection on at Re = UL/ν ≈ 8 (balanced by the pressure)."""
+    U = 1e-3
+    errs = []
+    for h in (0.5, 0.25, 0.125):
+        s = _tg_system(h)
+        dt = T_NU / 400
+        ls = LieSplitting(s, dt)
+        ls.set_velocity(lambda x: taylor_green(x, 0.0, L, U, FLUID.nu))
+        ts, ke = [], []
+        for n in range(200):
+            ls.step()
+            if n >= 20:
+                ts.append(ls.t)
+                ke.append(s.kinetic_energy(ls.u))
+        rate = -np.polyfit(ts, np.log(ke), 1)[0]
+        errs.append(abs(rate / (4 * FLUID.nu * K**2) - 1))
+    print("TG decay-rate relative errors", errs)
+    assert errs[-1] < 0.01 and errs[-1] < errs[0]
+
+
+def test_first_order_in_time():
+    """Taylor–Green at Re ≈ 80 (advection matters): errors against a fine-Δt run on the same mesh."""
+    U = 1e-2
+    s = _tg_system(0.25)
+    T = 0.2 * T_NU
+
+    def run(n):
+        ls = LieSplitting(s, T / n)
+        ls.set_velocity(lambda x: taylor_green(x, 0.0, L, U, FLUID.nu))
+        for _ in range(n):
+            ls.step()
+        return ls.u.getArray().copy()
+
+    ref = run(640)
+    ns = [10, 20, 40, 80]
+    errs = [np.abs(run(n) - ref).max() for n in ns]
+    r = rates(1 / np.array(ns), errs)
+    print("time errors", errs, "rates", r)
+    assert r[-1] >= 0.9
+
+
+def _advect_translation(h, courant, T_frac=0.5):
+    """Transport φ = (sin kx cos ky, cos kx) by U = (c, c/2) over T; exact φ(x - U T)."""
+    s = _tg_system(h)
+    c = 1e-2
+    Tper = L / c
+    n_steps = 8
+    dt = T_frac * Tper / n_steps
+    adv = AdvectionStep(s, dt, courant=courant)
+    Uvec = s.from_callable(lambda x: np.vstack([c + 0 * x[0], 0.5 * c + 0 * x[0]]))
+    f = lambda x, t: np.vstack([np.sin(K * (x[0] - c * t)) * np.cos(K * (x[1] - 0.5 * c * t)),  # noqa: E731
+                                np.cos(K * (x[0] - c * t))])
+    phi = s.from_callable(lambda x: f(x, 0.0))
+    for _ in range(n_steps):
+        adv.advect(phi, Uvec, 0.0)
+    exact = s.from_callable(lambda x: f(x, n_steps * dt))
+    return np.abs(phi.getArray() - exact.getArray()).max(), adv.substeps
+
+
+def test_advection_translates_at_second_order():
+    hs = [0.5, 0.25, 0.125]
+    out = [_advect_translation(h, 0.5) for h in hs]
+    errs = [e for e, _ in out]
+    print("advection errors", errs, "Q", [q for _, q in out], "rates", rates(hs, errs))
+    assert rates(hs, errs)[-1] >= 1.8
+    assert all(q > 1 for _, q in out)  # Q really comes from the CFL bound
+
+
+def test_advection_stable_over_long_times_at_chosen_Q():
+    """Default courant 0.5: smooth data stay accurate over 4 periods, and lattice-scale noise stays
+    bounded for 400 sub-steps in every direction (measured thresholds: 0.8-0.9 along the axes,
+    0.7-0.8 across the triangle diagonals)."""
+    e1, _ = _advect_translation(0.25, 0.5, T_frac=1.0)
+    e4, _ = _advect_translation(0.25, 0.5, T_frac=4.0)
+    assert e4 < 5 * e1 < 0.1  # phase error grows linearly in time, nothing grows exponentially
+    s = _tg_system(0.25)
+    rng = np.random.default_rng(0)
+    c = 1e-2
+    for direction in [(1, 0), (0, 1), (1, 1), (1, -1), (1, 0.5)]:
+        dvec = np.array(direction) / np.linalg.norm(direction)
+        adv = AdvectionStep(s, 0.5 * 0.25e-6 / c)  # Q = 1 at the default courant
+        U = s.from_callable(lambda x: np.vstack([c * dvec[0] + 0 * x[0], c * dvec[1] + 0 * x[0]]))
+        phi = s.new_velocity()
+        phi.array[:] = rng.standard_normal(phi.getLocalSize())
+        n0 = phi.norm()
+        for _ in range(400):
+            adv.advect(phi, U, 0.0)
+        assert adv.substeps == 1 and phi.norm() <= n0, direction
+
+
+def _channel_with_outflow(h=0.5):
+    dom = rectangle(8, 4, h)
+    prof = parabolic_profile(0, 1, 0.0, 4e-6, 1e-3, 2)
+    flow = FlowConditions(walls=[Wall(("ymin", "ymax"))], inflows=[Inflow(("xmin",), prof)],
+                          outflows=[Outflow(("xmax",))])
+    return FluidSystem(dom, FLUID, flow), prof
+
+
+@pytest.mark.parametrize("outflow", [False, True])
+def test_projection_divergence_free_and_routes_agree(outflow):
+    if outflow:
+        s, _ = _channel_with_outflow()
+    else:
+        s = FluidSystem(rectangle(8, 4, 0.25), FLUID,
+                        FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-1e-3, 0)), Wall(("ymax",), (1e-3, 0))]))
+    rng = np.random.default_rng(3)
+    ustar = s.new_velocity()
+    ustar.array[:] = 1e-3 * rng.standard_normal(ustar.getLocalSize())
+    out = {}
+    for route in ("schur", "uzawa"):
+        pr = ProjectionStep(s, 1e-7, route=route, eps=1e-26)
+        u = ustar.copy()
+        pr(u, 0.0)
+        assert s.divergence_norm(u) < 1e-12, route
+        out[route] = (u.getArray().copy(), pr.p.getArray().copy(), pr.iterations)
+    du = np.abs(out["schur"][0] - out["uzawa"][0]).max() / np.abs(out["schur"][0]).max()
+    dp = np.abs(out["schur"][1] - out["uzawa"][1]).max() / np.abs(out["schur"][1]).max()
+    print("uzawa iterations", out["uzawa"][2], "differences u, p", du, dp)
+    assert du < 1e-9 and dp < 1e-9
+
+
+def test_inflow_outflow_channel_reaches_poiseuille():
+    """Parabolic inflow, traction-free outflow: the steady Stokes solution is that parabola everywhere.
+
+    The monolithic solve reproduces it; the Lie scheme's steady state differs from it by a splitting
+    error O(Δt G/ρ) (the pressure gradient lives only in the projection step), which falls at first
+    order in Δt. Body-force-driven periodic flow, as in the dissertation, has no such error.
+    """
+    from rbc_fem.fluid.stokes import StokesSolver
+
+    s, prof = _channel_with_outflow()
+    exact = s.from_callable(prof).getArray()
+    u, _ = StokesSolver(s).solve(None)
+    assert np.abs(u.getArray() - exact).max() / 1e-3 < 1e-8
+    dts, errs = [2e-7, 1e-7, 5e-8], []
+    for dt in dts:
+        ls = LieSplitting(s, dt)
+        for _ in range(int(round(8e-5 / dt))):
+            ls.step()
+        errs.append(np.abs(ls.u.getArray() - exact).max() / 1e-3)
+    print("inflow/outflow steady splitting errors", errs, "rates", rates(dts, errs))
+    assert rates(dts, errs)[-1] >= 0.9 and errs[-1] < 0.05
