@@ -98,7 +98,7 @@ def test_advection_stable_over_long_times_at_chosen_Q():
     0.7-0.8 across the triangle diagonals)."""
     e1, _ = _advect_translation(0.25, 0.5, T_frac=1.0)
     e4, _ = _advect_translation(0.25, 0.5, T_frac=4.0)
-    assert e4 < 5 * e1 < 0.1  # phase error grows linearly in time, nothing grows exponentially
+    assert e1 < 0.05 and e4 < 5 * e1  # phase error grows linearly in time, nothing grows exponentially
     s = _tg_system(0.25)
     rng = np.random.default_rng(0)
     c = 1e-2

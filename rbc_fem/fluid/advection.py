@@ -43,6 +43,7 @@ class AdvectionStep:
         V = s.V
         msh = s.domain.fine
         msh.topology.create_entities(1)
+        msh.topology.create_connectivity(1, msh.topology.dim)
         nedge = msh.topology.index_map(1).size_local
         # the shortest edge (the lattice spacing h on uniform meshes, not the cell diameter)
         self.h_min = s.comm.allreduce(float(msh.h(1, np.arange(nedge, dtype=np.int32)).min()), op=MPI.MIN)

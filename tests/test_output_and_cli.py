@@ -1,0 +1,94 @@
+"""XDMF output (checked with h5py and the XML), scene validation and the CLI."""
+
+import json
+import xml.etree.ElementTree as ET
+
+import h5py
+import numpy as np
+import pytest
+
+from rbc_fem.domain import rectangle
+from rbc_fem.fluid import BodyForce, FlowConditions, FluidSystem, LieSplitting, Wall
+from rbc_fem.io.xdmf import FluidWriter
+from rbc_fem.params import FluidParameters
+from rbc_fem.scene import SceneError, load_scene, validate
+
+from conftest import ROOT, run_script
+
+
+def test_xdmf_time_series(tmp_path):
+    dom = rectangle(4, 2, 0.25)
+    flow = FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))], body_forces=[BodyForce((1e5, 0))])
+    s = FluidSystem(dom, FluidParameters(), flow)
+    ls = LieSplitting(s, 1e-7)
+    with FluidWriter(s, tmp_path / "out") as w:
+        for _ in range(3):
+            ls.step()
+            w.write(ls.t, ls.u, ls.p)
+    for name, ncomp, nnodes in (("velocity", 2, 17 * 9), ("pressure", 1, 9 * 5)):
+        root = ET.parse(tmp_path / "out" / f"{name}.xdmf").getroot()
+        grids = root.findall(".//Grid[@GridType='Collection']/Grid")
+        times = [float(g.find("Time").get("Value")) for g in grids]
+        assert np.allclose(times, [1e-7, 2e-7, 3e-7])
+        with h5py.File(tmp_path / "out" / f"{name}.h5") as h5:
+            geom = h5["Mesh/mesh/geometry"][:]
+            assert geom.shape[0] == nnodes
+            steps = sorted(h5[f"Function/{name}"].keys(), key=float)
+            assert len(steps) == 3
+            last = h5[f"Function/{name}/{steps[-1]}"][:]
+            assert last.shape[0] == nnodes and last.shape[1] >= ncomp
+            assert np.all(np.isfinite(last)) and np.abs(last).max() > 0
+    # the stored velocity is the computed one: max u_x matches
+    with h5py.File(tmp_path / "out" / "velocity.h5") as h5:
+        ux = h5[f"Function/velocity/{sorted(h5['Function/velocity'].keys(), key=float)[-1]}"][:, 0]
+    assert np.isclose(ux.max(), ls.u.getArray()[0::2].max(), rtol=1e-12)
+
+
+@pytest.mark.parametrize("doc,match", [
+    ({"domain": {"size_um": [4, 2], "h_um": 0.25, "kind": "rectangl"}, "time": {"dt": 1e-7, "t_end": 1e-6}},
+     r"domain.kind = 'rectangl' is not accepted; accepted: 'rectangle' or 'box'"),
+    ({"domain": {"size_um": [4, 2], "hh_um": 0.25}, "time": {"dt": 1e-7, "t_end": 1e-6}},
+     r"unknown key 'domain.hh_um' \(did you mean 'h_um'\?\)"),
+    ({"domain": {"size_um": [4, 2], "h_um": -1}, "time": {"dt": 1e-7, "t_end": 1e-6}},
+     r"domain.h_um = -1 is not accepted; accepted: a positive mesh size"),
+    ({"domain": {"size_um": [4, 2], "h_um": 0.25}, "time": {"dt": "1e-7", "t_end": 1e-6}},
+     r"time.dt = '1e-7' has the wrong type"),
+    ({"domain": {"size_um": [4, 2], "h_um": 0.25}, "time": {"t_end": 1e-6}}, r"time.dt is required"),
+    ({"domain": {"size_um": [4, 2], "h_um": 0.25}, "flow": {"kind": "shear"}, "time": {"dt": 1e-7, "t_end": 1e-6}},
+     r"needs flow.shear_rate"),
+    ({"domian": {}}, r"unknown section \[domian\] \(did you mean 'domain'\?\)"),
+])
+def test_bad_scenes_are_rejected_clearly(doc, match):
+    with pytest.raises(SceneError, match=match):
+        validate(doc, "bad")
+
+
+def test_bundled_scenes_validate():
+    for name in ("poiseuille_startup_2d", "shear_2d"):
+        assert load_scene(name).values["time"]["dt"] > 0
+    with pytest.raises(SceneError, match="not a bundled scene"):
+        load_scene("poiseuile_startup_2d")
+
+
+def test_cli_runs_default_scene_and_never_overwrites(tmp_path):
+    code = "import sys\nfrom rbc_fem.cli import main\nraise SystemExit(main(sys.argv[1:]))\n"
+    run_script(code, tmp_path, args=("run", "--steps", "20", "--out", "res", "--quiet"))
+    run_script(code, tmp_path, args=("run", "--steps", "20", "--out", "res", "--quiet"))
+    first = json.loads((tmp_path / "res" / "summary.json").read_text())
+    second = json.loads((tmp_path / "res-2" / "summary.json").read_text())
+    assert first["steps"] == second["steps"] == 20
+    assert first["divergence"] < 1e-8  # of u^{n+1}: the diffusion step leaves an O(dt) divergence
+    assert (tmp_path / "res" / "velocity.h5").exists()
+
+
+def test_cli_bad_scene_writes_nothing(tmp_path):
+    import subprocess
+    import sys
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[domain]\nsize_um = [4, 2]\nh_um = 0.25\n[time]\ndt = 1e-7\nt_end = 1e-6\n[flow]\nkind = "sheer"\n')
+    res = subprocess.run([sys.executable, "-m", "rbc_fem.cli", "run", str(bad), "--out", "o"], cwd=tmp_path,
+                         capture_output=True, text=True, env={"PYTHONPATH": str(ROOT), "PATH": ""})
+    assert res.returncode == 2
+    assert "flow.kind = 'sheer' is not accepted" in res.stderr
+    assert not (tmp_path / "o").exists()
