@@ -20,6 +20,8 @@ import argparse
 import resource
 import time
 
+import numpy as np
+
 from rbc_fem._dolfinx import MPI
 from rbc_fem.domain import box, rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
@@ -65,12 +67,21 @@ def main():
         print(f"| projection | advection | set-up s | ms/step | projection % | advection % | diffusion % | "
               f"diffusion its/step | peak RSS MiB |")
         print("|---|---|---|---|---|---|---|---|---|")
+    # linear shear plus a 10 % perturbation that the first projection makes divergence free, so
+    # that every sub-step has real work (a steady linear shear would make them trivial)
+    H, k = dom.lengths[1], 2 * np.pi / dom.lengths[0]
+
+    def initial(x):
+        y = x[1] - dom.lower[1]
+        ux = gamma * (y - 0.5 * H) + 0.05 * gamma * H * np.sin(k * x[0]) * np.sin(np.pi * y / H)
+        return np.vstack([ux] + [0 * x[0]] * (dom.gdim - 1))
+
     for route in ("schur", "uzawa"):
         for adv in (True, False):
             t1 = time.perf_counter()
             ls = LieSplitting(system, dt, projection=route, advection=adv)
             t_ls = time.perf_counter() - t1
-            ls.set_velocity(lambda x: [gamma * (x[1] - dom.lower[1] - 0.5 * dom.lengths[1])] + [0 * x[0]] * (dom.gdim - 1))
+            ls.set_velocity(initial)
             ls.step()  # warm-up (first KSP solves, JIT already done)
             ls.timings.clear()
             its = 0

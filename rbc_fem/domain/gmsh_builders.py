@@ -432,9 +432,16 @@ _UNITS = {"um": UM, "m": 1.0}
 def _read_msh(gmsh, path: str) -> int:
     """Load ``path`` into the current (empty) model and check it; returns the geometric dimension.
 
-    Raises ValueError naming the file when gmsh cannot read it, it has no elements, or it has no
-    named physical group of facets. If no physical group of cells exists, one is added.
+    Raises ValueError naming the file when it is not a .msh file, gmsh cannot read it, it has no
+    cells, or it has no named physical group of facets. If no physical group of cells exists, one
+    is added.
     """
+    with open(path, "rb") as f:
+        head = f.read(64).lstrip()
+    if not head.startswith((b"$MeshFormat", b"$NOD")):
+        # checked before gmsh sees it: gmsh would parse it as a .geo script, and a syntax error
+        # there leaves gmsh's parser broken for the rest of the process
+        raise ValueError(f"{path}: not a gmsh .msh file (it does not start with $MeshFormat)")
     try:
         gmsh.merge(path)
     except Exception as exc:  # gmsh raises a bare Exception
@@ -477,7 +484,7 @@ def from_msh(path, *, unit: str = "um", comm: MPI.Comm = MPI.COMM_WORLD) -> Doma
     if missing:
         raise ValueError(missing)
     coarse, tags, ids = _coarse_from_gmsh(comm, "from_msh", lambda g: _read_msh(g, path), 3)
-    cmap = coarse.geometry.cmap
+    cmap = coarse.geometry.cmaps[0]
     if cmap.degree != 1 or coarse.topology.cell_type not in (dolfinx.mesh.CellType.triangle,
                                                              dolfinx.mesh.CellType.tetrahedron):
         raise ValueError(f"{path}: only first-order triangle/tetrahedron meshes can be refined")

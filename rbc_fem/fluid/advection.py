@@ -58,6 +58,8 @@ class AdvectionStep:
         jit = {"cffi_extra_compile_args": ["-O3", "-march=native"]}
         self.form_A = fem.form(ufl.inner(Ugrad(phi), Ugrad(v)) * ufl.dx, jit_options=jit)
         self.form_first = fem.form(ufl.inner(Ugrad(phi), v + 0.5 * self.tau * Ugrad(v)) * ufl.dx, jit_options=jit)
+        # self-advection (φ⁰ = U, the step (2.39)): one coefficient, one gather fewer per cell
+        self.form_first_self = fem.form(ufl.inner(Ugrad(U), v + 0.5 * self.tau * Ugrad(v)) * ufl.dx, jit_options=jit)
         self.has_outflow = bool(s.flow.outflows)
         if self.has_outflow:
             ids = [s.domain.boundary_ids[n] for o in s.flow.outflows for n in o.boundaries]
@@ -97,9 +99,9 @@ class AdvectionStep:
 
     def __call__(self, u: PETSc.Vec, t: float) -> PETSc.Vec:
         """Advect ``u`` (reduced, in place) by itself over one time step (2.39); inflow data g(t)."""
-        return self.advect(u, u, t)
+        return self.advect(u, u, t, _self=True)
 
-    def advect(self, u: PETSc.Vec, U: PETSc.Vec, t: float) -> PETSc.Vec:
+    def advect(self, u: PETSc.Vec, U: PETSc.Vec, t: float, _self: bool = False) -> PETSc.Vec:
         """Transport ``u`` (reduced, in place) by the frozen field ``U`` over one time step (2.60)."""
         s = self.sys
         Q = self.substep_count(U)
@@ -113,7 +115,10 @@ class AdvectionStep:
         u.copy(cur)
         m, minv = s.m, self.minv
         # q = 0: (2.64) substituted into (2.65)
-        self._apply(self.form_first, cur, work)  # C φ⁰ + ½τ A φ⁰
+        if _self:
+            self.sys.reduce(self._assemble(self.form_first_self), work)  # C U + ½τ A U
+        else:
+            self._apply(self.form_first, cur, work)  # C φ⁰ + ½τ A φ⁰
         work.pointwiseMult(work, minv)
         cur.copy(nxt)
         nxt.axpy(-tau, work)

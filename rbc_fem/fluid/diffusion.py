@@ -10,8 +10,10 @@ precomputed per boundary term, so that only vector operations remain in the time
 The vector operator is block diagonal with the same scalar block for every component (μ ∫ ∇u:∇v
 does not couple components and every Dirichlet condition fixes all components of a node), so
 the d components are solved one after the other with one scalar KSP: half (2D) or a third (3D)
-of the work of the blocked system. Default solver: CG + Jacobi, warm-started from u^{n+2/3}
-(options prefix ``rbc_diffusion_``); ν Δt/h² > 50 switches the default preconditioner to GAMG.
+of the work of the blocked system. Default solver: on a uniform lattice with periodic/Dirichlet
+axes (serial), the exact transform solver of :mod:`.fastsolve` as a PETSc python PC; otherwise
+CG + Jacobi warm-started from u^{n+2/3}, GAMG when ν Δt/h² > 50 (options prefix ``rbc_diffusion_``,
+which also overrides the default).
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ __all__ = ["DiffusionStep"]
 class DiffusionStep:
     """Backward-Euler viscous step on the reduced space, one scalar solve per component."""
 
-    def __init__(self, system: FluidSystem, dt: float, prefix: str = "rbc_diffusion_", rtol: float = 1e-8):
+    def __init__(self, system: FluidSystem, dt: float, prefix: str = "rbc_diffusion_", rtol: float = 1e-8,
+                 fast: bool = True):
         s = system
         self.sys, self.dt = s, dt
         self.alpha = alpha = s.fluid.rho / dt
@@ -59,8 +62,15 @@ class DiffusionStep:
         defaults = {"ksp_type": "cg", "pc_type": "gamg" if nu_dt_h2 > 50 else "jacobi",
                     "ksp_rtol": rtol, "ksp_atol": 1e-300, "ksp_max_it": 5000,
                     "ksp_converged_use_initial_residual_norm": None}
-        self.ksp = make_ksp(s.comm, As_bc, prefix, defaults)
-        self.ksp.setInitialGuessNonzero(True)
+        from .._dolfinx import PETSc as _P
+        from .fastsolve import lattice_helmholtz
+
+        user_chose = _P.Options().hasName(prefix + "pc_type") or _P.Options().hasName(prefix + "ksp_type")
+        self.fast = None if (user_chose or not fast) else lattice_helmholtz(s, As_bc, alpha, self.dirichlet_scalar)
+        if self.fast is not None:  # exact transform solver: one application, no iterations
+            defaults.update({"ksp_type": "preonly", "pc_type": "python"})
+        self.ksp = make_ksp(s.comm, As_bc, prefix, defaults, pc_context=self.fast)
+        self.ksp.setInitialGuessNonzero(self.fast is None)
         # lifting of each Dirichlet term: L_k = A G_k on free rows
         self.lifts = []
         for schedule, G in s.dirichlet_terms:

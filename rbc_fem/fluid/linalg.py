@@ -37,28 +37,48 @@ def matrix_from_triplets(comm: MPI.Comm, rows, cols, vals, local_sizes, global_s
     return A
 
 
-def set_default_options(prefix: str, defaults: dict[str, object]) -> None:
+def set_default_options(prefix: str, defaults: dict[str, object]) -> list[str]:
     """Put ``defaults`` into the PETSc options database under ``prefix`` unless the user set them.
 
     Users override any solver from the command line or ``PETSC_OPTIONS``, e.g.
-    ``-rbc_diffusion_ksp_type preonly -rbc_diffusion_pc_type lu``.
+    ``-rbc_diffusion_ksp_type preonly -rbc_diffusion_pc_type lu``. Returns the names inserted, so
+    that the caller removes them after ``setFromOptions`` (defaults must not leak to the next
+    solver created with the same prefix).
     """
     opts = PETSc.Options()
+    inserted = []
     for key, value in defaults.items():
         full = f"{prefix}{key}"
         if not opts.hasName(full):
             opts[full] = "" if value is None else value
+            inserted.append(full)
+    return inserted
+
+
+def clear_options(names: list[str]) -> None:
+    opts = PETSc.Options()
+    for name in names:
+        opts.delValue(name)
 
 
 def make_ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str, defaults: dict[str, object],
-             P: PETSc.Mat | None = None) -> PETSc.KSP:
-    """A KSP on ``A`` with its own options prefix, defaults filled in, set up once."""
-    set_default_options(prefix, defaults)
-    ksp = PETSc.KSP().create(comm)
-    ksp.setOptionsPrefix(prefix)
-    ksp.setOperators(A, P if P is not None else A)
-    ksp.setFromOptions()
-    ksp.setUp()
+             P: PETSc.Mat | None = None, pc_context=None) -> PETSc.KSP:
+    """A KSP on ``A`` with its own options prefix, defaults filled in, set up once.
+
+    ``pc_context``: a petsc4py python-PC object used when the PC type ends up ``python``.
+    """
+    inserted = set_default_options(prefix, defaults)
+    try:
+        ksp = PETSc.KSP().create(comm)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setOperators(A, P if P is not None else A)
+        if pc_context is not None and PETSc.Options().getString(prefix + "pc_type", "") == "python":
+            ksp.getPC().setType("python")
+            ksp.getPC().setPythonContext(pc_context)
+        ksp.setFromOptions()
+        ksp.setUp()
+    finally:
+        clear_options(inserted)
     return ksp
 
 

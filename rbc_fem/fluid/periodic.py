@@ -32,6 +32,15 @@ class PeriodicMap:
     n_reduced_global: int
     axes: tuple[int, ...]
     bs: int
+    master: PETSc.Vec  # full vector: 1 at the dofs that carry a reduced dof (not on a max face)
+
+    def restrict_values(self, f_full: PETSc.Vec, out: PETSc.Vec | None = None) -> PETSc.Vec:
+        """Nodal values of a full-space function on the reduced space (the masters' values)."""
+        out = out if out is not None else self.create_reduced_vec()
+        w = f_full.copy()
+        w.pointwiseMult(w, self.master)
+        self.R.multTranspose(w, out)
+        return out
 
     def create_reduced_vec(self) -> PETSc.Vec:
         return self.R.createVecRight()
@@ -92,4 +101,6 @@ def periodic_map(V: dolfinx.fem.FunctionSpace, domain: Domain, axes=()) -> Perio
         comm, rows, cols, np.ones(rows.size),
         (n_own * bs, n_red_local * bs), (im.size_global * bs, n_red_global * bs),
     )
-    return PeriodicMap(R, n_red_local * bs, n_red_global * bs, axes, bs)
+    mask = R.createVecLeft()
+    mask.array[:] = np.repeat(master.astype(float), bs)
+    return PeriodicMap(R, n_red_local * bs, n_red_global * bs, axes, bs, mask)

@@ -114,15 +114,7 @@ class FluidSystem:
         else:
             fn, R = fem.Function(self.Q), self.Rp
         fn.interpolate(f)
-        out = R.create_reduced_vec()
-        # masters carry their own values: pick them with the transpose of R scaled by its row count
-        cnt = R.create_reduced_vec()
-        ones = R.create_full_vec()
-        ones.set(1.0)
-        R.R.multTranspose(ones, cnt)
-        R.R.multTranspose(fn.x.petsc_vec, out)
-        out.pointwiseDivide(out, cnt)
-        return out
+        return R.restrict_values(fn.x.petsc_vec)
 
     def new_velocity(self) -> PETSc.Vec:
         return self.Ru.create_reduced_vec()
