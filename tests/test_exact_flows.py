@@ -84,3 +84,38 @@ def test_startup_poiseuille_against_series():
         errs.append(worst)
     print("start-up errors", errs, "rates", rates(hs, errs))
     assert errs[-1] < 5e-3 and rates(hs, errs)[-1] >= 0.9
+
+
+def test_go_and_stop_walls_follow_the_schedule():
+    """Steady Couette flow whose walls stop at t_stop (§3.1.2): afterwards only even sine modes
+    decay, u = Σ_{n even} -4U/(nπ) sin(nπy/W) exp(-n²π²νt/W²)."""
+    from rbc_fem.fluid import GoAndStop
+
+    W, U = 10e-6, 5e-3
+    tw = W**2 / FLUID.nu
+    dom = rectangle(2, 10, 0.125)
+    stop = GoAndStop(0.0)  # walls already stopped: start from the steady Couette profile
+    flow = FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-U, 0), stop), Wall(("ymax",), (U, 0), stop)])
+    s = FluidSystem(dom, FLUID, flow)
+    ls = LieSplitting(s, 1e-4 * tw)
+    ls.set_velocity(lambda x: np.vstack([couette(x[1], 0, W, -U, U), 0 * x[0]]))
+    while ls.t < 0.02 * tw - 1e-12:
+        ls.step()
+    x = owned_dof_coordinates(s.V)
+    ux = s.to_function(ls.u).x.array[: 2 * x.shape[0]].reshape(-1, 2)[:, 0]
+    n = np.arange(2, 400, 2)[:, None]
+    exact = (-4 * U / (n * np.pi) * np.sin(n * np.pi * x[:, 1][None, :] / W)
+             * np.exp(-(n**2) * np.pi**2 * ls.t / tw)).sum(axis=0)
+    err = np.abs(ux - exact).max() / U
+    print("go-and-stop error / U", err)
+    assert err < 5e-3
+    # and before the stop the walls move: the same flow with t_stop later keeps its Couette profile
+    flow2 = FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-U, 0), GoAndStop(1.0)),
+                                                 Wall(("ymax",), (U, 0), GoAndStop(1.0))])
+    s2 = FluidSystem(dom, FLUID, flow2)
+    ls2 = LieSplitting(s2, 1e-4 * tw)
+    ls2.set_velocity(lambda x: np.vstack([couette(x[1], 0, W, -U, U), 0 * x[0]]))
+    for _ in range(20):
+        ls2.step()
+    ref = s2.from_callable(lambda x: np.vstack([couette(x[1], 0, W, -U, U), 0 * x[0]]))
+    assert np.abs(ls2.u.getArray() - ref.getArray()).max() < 1e-9 * U
