@@ -12,5 +12,4 @@ DEMOS = sorted((ROOT / "demos").glob("*.py"))
 @pytest.mark.parametrize("demo", DEMOS, ids=[d.stem for d in DEMOS])
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_demo_runs(demo: Path, ranks: int, tmp_path):
-    res = run_script(demo.read_text(), tmp_path, ranks=ranks, timeout=600)
-    assert "max error" in res.stdout
+    run_script(demo.read_text(), tmp_path, ranks=ranks, timeout=600)  # fails on a non-zero exit

@@ -166,3 +166,35 @@ def test_inflow_outflow_channel_reaches_poiseuille():
         errs.append(np.abs(ls.u.getArray() - exact).max() / 1e-3)
     print("inflow/outflow steady splitting errors", errs, "rates", rates(dts, errs))
     assert rates(dts, errs)[-1] >= 0.9 and errs[-1] < 0.05
+
+
+@pytest.mark.parametrize("route", ["schur", "uzawa"])
+def test_force_response_is_the_step_applied_to_a_force(route):
+    """force_response(F) is linear in F and equals a real step from rest (no-slip, no data) with
+    the load F, followed by the next step's projection; the factorisations are reused."""
+    s = FluidSystem(rectangle(8, 4, 0.25), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
+    ls = LieSplitting(s, 1e-8, projection=route, uzawa_eps=1e-28)
+    rng = np.random.default_rng(5)
+    F1, F2 = s.new_velocity(), s.new_velocity()
+    F1.array[:] = rng.standard_normal(F1.getLocalSize()) * 1e-12
+    F2.array[:] = rng.standard_normal(F2.getLocalSize()) * 1e-12
+    r1, r2, r12 = s.new_velocity(), s.new_velocity(), s.new_velocity()
+    ksp_before = ls.diffusion.ksp
+    ls.force_response(F1, r1)
+    ls.force_response(F2, r2)
+    F12 = F1.copy()
+    F12.scale(2.0)
+    F12.axpy(-3.0, F2)
+    ls.force_response(F12, r12)
+    comb = r1.copy()
+    comb.scale(2.0)
+    comb.axpy(-3.0, r2)
+    scale = np.abs(r12.getArray()).max()
+    assert np.abs(r12.getArray() - comb.getArray()).max() < 1e-9 * scale
+    assert s.divergence_norm(r1) < 1e-12
+    assert ls.diffusion.ksp is ksp_before
+    # the same through the time stepper
+    ls.u.zeroEntries()
+    ls.step(extra_rhs=F1)
+    ls.projection(ls.u, ls.t + ls.dt)
+    assert np.abs(ls.u.getArray() - r1.getArray()).max() < 1e-9 * np.abs(r1.getArray()).max()
