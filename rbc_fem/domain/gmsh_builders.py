@@ -29,6 +29,7 @@ from typing import Callable
 import numpy as np
 
 from .._dolfinx import MPI, dolfinx
+import dolfinx.io.gmsh  # noqa: E402,F401,I001  (after .._dolfinx; gmsh itself is imported lazily)
 from .core import UM, Domain, refine_with_parents
 
 __all__ = [
@@ -202,7 +203,10 @@ def _bounding_box(msh) -> tuple[np.ndarray, np.ndarray]:
     x = msh.geometry.x[:, : msh.geometry.dim]
     lo = np.full(msh.geometry.dim, np.inf) if x.size == 0 else x.min(axis=0)
     hi = np.full(msh.geometry.dim, -np.inf) if x.size == 0 else x.max(axis=0)
-    return msh.comm.allreduce(lo, op=MPI.MIN), msh.comm.allreduce(hi, op=MPI.MAX)
+    glo, ghi = np.empty_like(lo), np.empty_like(hi)
+    msh.comm.Allreduce(np.ascontiguousarray(lo), glo, op=MPI.MIN)
+    msh.comm.Allreduce(np.ascontiguousarray(hi), ghi, op=MPI.MAX)
+    return glo, ghi
 
 
 def _refined_domain(coarse, coarse_tags, ids, *, scale: float, h: float | None, description: str,
@@ -436,8 +440,11 @@ def _read_msh(gmsh, path: str) -> int:
     cells, or it has no named physical group of facets. If no physical group of cells exists, one
     is added.
     """
-    with open(path, "rb") as f:
-        head = f.read(64).lstrip()
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64).lstrip()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror})") from None
     if not head.startswith((b"$MeshFormat", b"$NOD")):
         # checked before gmsh sees it: gmsh would parse it as a .geo script, and a syntax error
         # there leaves gmsh's parser broken for the rest of the process
