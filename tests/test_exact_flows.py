@@ -45,6 +45,17 @@ def test_couette_and_poiseuille_2d_steady():
     assert rates(hs, ep)[-1] >= 1.9
 
 
+def test_couette_3d_steady():
+    """Walls at y = 0, W moving in x and z; periodic in x and z: the linear profile, exactly."""
+    W, U = 4e-6, 5e-3
+    dom = box((2, 4, 2), 0.25)
+    flow = FlowConditions(periodic=(0, 2), walls=[Wall(("ymin",), (-U, 0, 0.5 * U)), Wall(("ymax",), (U, 0, -0.5 * U))])
+    s, ls = _steady(dom, flow, steps=60)
+    exact = s.from_callable(lambda x: np.vstack([couette(x[1], 0, W, -U, U), 0 * x[0],
+                                                 couette(x[1], 0, W, 0.5 * U, -0.5 * U)]))
+    assert np.abs(ls.u.getArray() - exact.getArray()).max() < 1e-10 * U
+
+
 def test_duct_poiseuille_3d_against_series():
     """Rectangular duct (-5, 5) × (-2.5, 2.5) µm, periodic in z, flow driven by a body force along z."""
     a, b, G = 5e-6, 2.5e-6, 1e5

@@ -65,6 +65,54 @@ def test_first_order_in_time():
     assert r[-1] >= 0.9
 
 
+def test_first_order_in_time_forced_with_walls():
+    """Manufactured u = g(t) U(x) in a channel periodic in x with moving walls (data g(t) U on the
+    walls): the forcing ρ g' U + g (-μΔU + ∇P) + g² (U·∇)U enters as three separable body forces.
+    Errors against a fine-Δt run on the same mesh fall at first order."""
+    import ufl
+
+    from rbc_fem.fluid import BodyForce
+
+    Lx, W, U0 = 8e-6, 4e-6, 5e-3
+    k = 2 * np.pi / Lx
+    T = 0.05 * W**2 / FLUID.nu
+    om = np.pi / T
+
+    def U_of(x, m):  # curl of ψ = sin(kx) exp(y/W) W: divergence free, non-zero on the walls
+        return [U0 * m.sin(k * x[0] + 0.3) * m.exp(x[1] / W), -U0 * W * k * m.cos(k * x[0] + 0.3) * m.exp(x[1] / W)]
+
+    def Uvec(x):
+        return ufl.as_vector(U_of(x, ufl))
+
+    P = lambda x: 1e2 * ufl.cos(k * x[0]) * x[1] / W  # noqa: E731
+    g, dg = (lambda t: 1 + 0.5 * np.sin(om * t)), (lambda t: 0.5 * om * np.cos(om * t))
+    forces = [BodyForce(expression=lambda x: FLUID.rho * Uvec(x), schedule=dg),
+              BodyForce(expression=lambda x: -FLUID.mu * ufl.div(ufl.grad(Uvec(x))) + ufl.grad(P(x)), schedule=g),
+              BodyForce(expression=lambda x: FLUID.rho * ufl.grad(Uvec(x)) * Uvec(x), schedule=lambda t: g(t) ** 2)]
+    flow = FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"), lambda x: np.array(U_of(x, np)), g)],
+                          body_forces=forces)
+    s = FluidSystem(rectangle(8, 4, 0.25), FLUID, flow)
+
+    def run(n):
+        ls = LieSplitting(s, T / n)
+        ls.set_velocity(lambda x: np.array(U_of(x, np)) * g(0.0))
+        for _ in range(n):
+            ls.step()
+        return ls.u.getArray().copy()
+
+    ref = run(1280)
+    exact = s.from_callable(lambda x: np.array(U_of(x, np)) * g(T)).getArray()
+    scale = np.abs(exact).max()
+    ns = [10, 20, 40, 80]
+    errs = [np.abs(run(n) - ref).max() / scale for n in ns]
+    r = rates(1 / np.array(ns), errs)
+    print("forced time errors", errs, "rates", r, "reference vs exact", np.abs(ref - exact).max() / scale)
+    assert r[-1] >= 0.9
+    # the reference converges to the manufactured solution: its own error ≈ 1.5e-3 in time (the
+    # rate above extrapolated to 1280 steps) plus the spatial error
+    assert np.abs(ref - exact).max() / scale < 5e-3
+
+
 def _advect_translation(h, courant, T_frac=0.5):
     """Transport φ = (sin kx cos ky, cos kx) by U = (c, c/2) over T; exact φ(x - U T)."""
     s = _tg_system(h)
