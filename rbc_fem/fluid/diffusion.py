@@ -45,7 +45,6 @@ class DiffusionStep:
             diag = s.m.copy()
             diag.scale(alpha)
             A.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
-        self.A = A  # blocked, unconstrained (for the lifting and the residual)
         lo, hi = s.m.getOwnershipRange()
         comp0 = PETSc.IS().createStride((hi - lo) // d, first=lo, step=d, comm=s.comm)
         As = A.createSubMatrix(comp0, comp0)  # the scalar block
@@ -78,6 +77,7 @@ class DiffusionStep:
             A.mult(G, L)
             L.array[s.dirichlet_local] = 0.0
             self.lifts.append((schedule, L))
+        A.destroy()  # the blocked operator is only needed for the liftings (3D: ~0.4 GiB)
         self.mass_u = s.new_velocity()
         self.b = s.new_velocity()
         self._bs, self._xs = As_bc.createVecRight(), As_bc.createVecRight()

@@ -59,7 +59,10 @@ class ProjectionStep:
         if route == "schur":
             BD = s.B.copy()
             BD.diagonalScale(None, self.D)
-            self.S = BD.matTransposeMult(s.B)  # B D Bᵀ
+            S = BD.matTransposeMult(s.B)  # B D Bᵀ
+            self.S = S.copy()  # without the product's work data
+            S.destroy()
+            BD.destroy()
             if s.pressure_has_nullspace:
                 _pin(self.S, self._pin_rows)
             self.ksp = make_ksp(s.comm, self.S, prefix, DIRECT)

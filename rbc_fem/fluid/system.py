@@ -46,6 +46,14 @@ def _assemble_mat(form) -> PETSc.Mat:
     return A
 
 
+def _product(C: PETSc.Mat) -> PETSc.Mat:
+    """A plain copy of a matrix product: PETSc keeps the product's work data (for re-use) attached
+    to the result, which doubles the memory of the large restricted operators (3D: ~0.5 GiB each)."""
+    D = C.copy()
+    C.destroy()
+    return D
+
+
 class FluidSystem:
     """Spaces, periodic maps, operators and boundary data of the P1-iso-P2 / P1 discretisation."""
 
@@ -69,13 +77,13 @@ class FluidSystem:
         one = ufl.as_vector([1.0] * d)
 
         self.m = self.reduce(_assemble_vec(ufl.inner(one, v) * ufl.dx))
-        self.K = _assemble_mat(fluid.mu * ufl.inner(ufl.grad(u), ufl.grad(v)) * ufl.dx).PtAP(R)
-        self.M = _assemble_mat(ufl.inner(u, v) * ufl.dx).PtAP(R) if consistent_mass else None
+        self.K = _product(_assemble_mat(fluid.mu * ufl.inner(ufl.grad(u), ufl.grad(v)) * ufl.dx).PtAP(R))
+        self.M = _product(_assemble_mat(ufl.inner(u, v) * ufl.dx).PtAP(R)) if consistent_mass else None
 
         Bh = _assemble_mat(qh * ufl.div(u) * ufl.dx)  # fine P1 x velocity
         PR = sp.P.matMult(self.Rp.R)  # fine P1 x reduced coarse P1
-        self.B = PR.transposeMatMult(Bh.matMult(R))  # reduced coarse P1 x reduced velocity
-        self.Lp = _assemble_mat(ufl.inner(ufl.grad(p), ufl.grad(q)) * ufl.dx).PtAP(self.Rp.R)
+        self.B = _product(PR.transposeMatMult(Bh.matMult(R)))  # reduced coarse P1 x reduced velocity
+        self.Lp = _product(_assemble_mat(ufl.inner(ufl.grad(p), ufl.grad(q)) * ufl.dx).PtAP(self.Rp.R))
         mp_full = _assemble_vec(q * ufl.dx)
         self.mp = self.Rp.create_reduced_vec()
         self.Rp.R.multTranspose(mp_full, self.mp)
