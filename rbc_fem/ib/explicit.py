@@ -1,0 +1,67 @@
+"""Explicit immersed-boundary coupling: the fractional steps (2.71)-(2.73).
+
+One time step, in the dissertation's order:
+
+1. projection (2.71): uⁿ → u^{n+1/3};
+2. membrane update (2.69)-(2.70): Xⁿ⁺¹ = Xⁿ + Δt U(Xⁿ), U interpolated from u^{n+1/3};
+3. advection (2.72) (if the scene has it);
+4. membrane forces F(Xⁿ⁺¹) (2.9)/(2.22), spread to the load f_B (2.66)-(2.68);
+5. diffusion (2.73) with f = f_p + f_B.
+
+``midpoint=True`` evaluates the kinematics at the predicted midpoint X̃ = Xⁿ + (Δt/2) U(Xⁿ):
+Xⁿ⁺¹ = Xⁿ + Δt U(X̃), and the forces and kernel weights at X̃. Forward Euler (2.70) inflates the
+enclosed area of a cell in rotational flow by about (γ̇/2)² Δt per unit time (a rotation by ωΔt
+scales radii by √(1 + (ωΔt)²)); the midpoint rule removes that first-order drift.
+
+The membrane is any object with ``forces(X) -> (n, d)`` (SI: N, or N/m per unit thickness in
+2D): the 2D spring ring and the 3D triangulated membrane plug in unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..fluid.splitting import LieSplitting
+from .coupling import LatticeCoupling
+
+__all__ = ["ExplicitIB"]
+
+
+class ExplicitIB:
+    """A fluid (Lie splitting) and an immersed membrane advanced together, explicitly."""
+
+    def __init__(self, fluid: LieSplitting, membrane, X0: np.ndarray, *, midpoint: bool = False,
+                 coupling: LatticeCoupling | None = None):
+        self.fluid, self.membrane, self.midpoint = fluid, membrane, midpoint
+        self.coupling = coupling if coupling is not None else LatticeCoupling(fluid.sys)
+        self.X = np.array(X0, dtype=float, copy=True)
+        if self.X.ndim != 2 or self.X.shape[1] != fluid.sys.d:
+            raise ValueError(f"membrane positions have shape {self.X.shape}; expected (n, {fluid.sys.d})")
+        self.F = np.zeros_like(self.X)
+        self.U = np.zeros_like(self.X)
+        self._load = fluid.sys.new_velocity()
+
+    @property
+    def t(self) -> float:
+        return self.fluid.t
+
+    def _membrane_update(self, u_third):
+        """Steps 2 and 4: move the membrane with u^{n+1/3}, spread its forces; returns the load."""
+        dt, cpl = self.fluid.dt, self.coupling
+        U = cpl.interpolate(u_third, self.X)
+        if self.midpoint:
+            Xf = self.X + 0.5 * dt * U
+            st = cpl.stencil(Xf)
+            U = cpl.interpolate(u_third, Xf, st)
+            X_new = self.X + dt * U
+        else:
+            X_new = self.X + dt * U
+            Xf, st = X_new, None
+        self.F = self.membrane.forces(Xf)
+        self._load.zeroEntries()
+        cpl.spread(self.F, Xf, self._load, st)
+        self.X, self.U = X_new, U
+        return self._load
+
+    def step(self) -> None:
+        self.fluid.step(between=self._membrane_update)
