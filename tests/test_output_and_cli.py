@@ -92,3 +92,21 @@ def test_cli_bad_scene_writes_nothing(tmp_path):
     assert res.returncode == 2
     assert "flow.kind = 'sheer' is not accepted" in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_membrane_xdmf_moving_mesh(tmp_path):
+    from rbc_fem.io.membrane_xdmf import MembraneWriter
+
+    th = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    w = MembraneWriter(tmp_path / "m.xdmf", MembraneWriter.ring_cells(12))
+    for k in range(3):
+        X = np.stack([np.cos(th) * (1 + k), np.sin(th)], axis=1)
+        w.write(0.1 * k, X, force=X * 2)
+    root = ET.parse(tmp_path / "m.xdmf").getroot()
+    grids = root.findall(".//Grid[@CollectionType='Temporal']/Grid")
+    assert [float(g.find("Time").get("Value")) for g in grids] == [0.0, 0.1, 0.2]
+    assert grids[0].find("Topology").get("TopologyType") == "Polyline"
+    with h5py.File(tmp_path / "m.h5") as h5:
+        assert np.allclose(h5["X/2"][:, 0], 3 * np.cos(th))
+        assert np.allclose(h5["force/1"][:], 2 * h5["X/1"][:])
+        assert h5["cells"][:].tolist()[-1] == [11, 0]
