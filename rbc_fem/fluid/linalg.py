@@ -62,7 +62,7 @@ def clear_options(names: list[str]) -> None:
 
 
 def make_ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str, defaults: dict[str, object],
-             P: PETSc.Mat | None = None, pc_context=None) -> PETSc.KSP:
+             P: PETSc.Mat | None = None, pc_context=None, setup: bool = True) -> PETSc.KSP:
     """A KSP on ``A`` with its own options prefix, defaults filled in, set up once.
 
     ``pc_context``: a petsc4py python-PC object used when the PC type ends up ``python``.
@@ -76,7 +76,8 @@ def make_ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str, defaults: dict[str, obje
             ksp.getPC().setType("python")
             ksp.getPC().setPythonContext(pc_context)
         ksp.setFromOptions()
-        ksp.setUp()
+        if setup:
+            ksp.setUp()
     finally:
         clear_options(inserted)
     return ksp

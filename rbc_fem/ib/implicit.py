@@ -1,0 +1,190 @@
+"""Semi-implicit immersed-boundary coupling: the membrane's stiff forces solved with the fluid step.
+
+The explicit scheme (2.71)-(2.73) is stable only for Δt of order 1e-8 s with the dissertation's
+k_l (see :mod:`.stability`). Here the membrane force at the end of the step is linearised,
+F(Xⁿ⁺¹) ≈ F(Xⁿ) - Δt K U, with K a positive semi-definite (Gauss–Newton) Hessian of the stiff
+terms, and the node velocity U is solved for together with the fluid. K includes the area
+penalty by default: incompressibility would block the area mode in the continuum, but the
+discrete interpolated velocity is not exactly area preserving, and with Γ_s explicit a cell in
+shear (γ̇ = 500 1/s, h = 1/4 µm) lost 1.5 % of its area in 4 steps at Δt = 3e-6 s; with it
+implicit the same cell is stable up to Δt = 3e-5 s (1000× the explicit limit).
+
+1. projection, advection and diffusion with the explicit force F(Xⁿ) spread at the predicted
+   midpoint X̃ = Xⁿ + (Δt/2) U^{n-1}, then the projection of the result: the fluid velocity u₀;
+2. U₀ = J u₀ (interpolation at X̃);
+3. (I + Δt M K) U = U₀ by GMRES, where M = J A⁻¹ Jᵀ is the *mobility*: one application is one
+   homogeneous fluid step (:meth:`LieSplitting.force_response`: diffusion then projection, all
+   factorisations reused, applied to the projected force density) between spreading and
+   interpolation at the same weights;
+4. the fluid is corrected, u = u₀ - Δt A⁻¹ Jᵀ K U, and the nodes move, Xⁿ⁺¹ = Xⁿ + Δt U.
+
+GMRES (a PETSc shell matrix, options prefix ``rbc_implicit_``, rtol 1e-3 by default) is
+preconditioned by the dense (I + Δt M_lag K)⁻¹, where M_lag is assembled from one homogeneous
+solve per membrane degree of freedom and rebuilt every ``precondition_every`` steps (or when GMRES
+needs more than ``max_iterations_before_rebuild`` iterations). M is symmetric positive
+semi-definite because spreading is the exact transpose of interpolation, so the operator is a
+well-conditioned perturbation of the identity.
+
+The membrane is replicated on every rank; all ranks run the same small GMRES in lockstep
+(each mobility product is a collective fluid solve), so the result does not depend on the
+number of ranks.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .._dolfinx import MPI, PETSc
+from ..fluid.linalg import make_ksp
+from ..fluid.splitting import LieSplitting
+from .coupling import LatticeCoupling
+
+__all__ = ["SemiImplicitIB"]
+
+
+class _Operator:
+    """Shell matrix of I + Δt M K on the membrane's d·n degrees of freedom."""
+
+    def __init__(self, owner):
+        self.o = owner
+
+    def mult(self, mat, x, y):
+        y.array[:] = self.o.apply_operator(x.getArray(readonly=True))
+
+
+class _DensePC:
+    """Python PC applying a dense inverse (the lagged preconditioner)."""
+
+    def __init__(self):
+        self.inverse = None
+
+    def apply(self, pc, x, y):
+        y.array[:] = self.inverse @ x.getArray(readonly=True)
+
+
+class SemiImplicitIB:
+    """A fluid (Lie splitting) and a membrane advanced with linearised implicit membrane forces."""
+
+    def __init__(self, fluid: LieSplitting, membrane, X0: np.ndarray, *, rtol: float = 1e-3,
+                 precondition_every: int = 50, max_iterations_before_rebuild: int = 8,
+                 hessian_terms=("stretch", "bend", "area"), coupling: LatticeCoupling | None = None,
+                 prefix: str = "rbc_implicit_"):
+        self.fluid, self.membrane = fluid, membrane
+        self.coupling = coupling if coupling is not None else LatticeCoupling(fluid.sys)
+        self.X = np.array(X0, dtype=float, copy=True)
+        n, d = self.X.shape
+        if d != fluid.sys.d:
+            raise ValueError(f"membrane positions have shape {self.X.shape}; expected (n, {fluid.sys.d})")
+        self.n, self.d = n, d
+        self.U = np.zeros_like(self.X)
+        self.F = np.zeros_like(self.X)
+        self.hessian_terms = tuple(hessian_terms)
+        self.precondition_every = precondition_every
+        self.max_iterations_before_rebuild = max_iterations_before_rebuild
+        self._load = fluid.sys.new_velocity()
+        self._resp = fluid.sys.new_velocity()
+        self._st = None
+        self._K = None
+        self._since_rebuild = None
+        self.iterations = 0
+        self.mobility_products = 0
+        self.timings: dict[str, float] = {"fluid": 0.0, "gmres": 0.0, "preconditioner": 0.0, "correction": 0.0}
+        size = n * d
+        self._mat = PETSc.Mat().createPython([size, size], context=_Operator(self), comm=MPI.COMM_SELF)
+        self._mat.setUp()
+        self._pc = _DensePC()
+        self.ksp = make_ksp(MPI.COMM_SELF, self._mat, prefix,
+                            {"ksp_type": "gmres", "ksp_rtol": rtol, "ksp_max_it": 400, "ksp_gmres_restart": 400,
+                             "pc_type": "python"},
+                            pc_context=self._pc, setup=False)
+        self._rhs, self._sol = self._mat.createVecs()
+
+    @property
+    def t(self) -> float:
+        return self.fluid.t
+
+    # -- the mobility M = J A⁻¹ Jᵀ -----------------------------------------------------------
+    def _response(self, V: np.ndarray) -> PETSc.Vec:
+        """P A⁻¹ P Jᵀ V: the divergence-free fluid velocity that node forces V produce.
+
+        The force density is projected before the homogeneous step (diffusion, projection): its
+        gradient part, which in Stokes flow only raises the pressure, then drives no flow, and
+        the operator is symmetric on the free velocity dofs (P is self-adjoint for the lumped
+        mass, A⁻¹ is symmetric) — the split step without it is not (measured 8 % asymmetry)."""
+        s = self.fluid.sys
+        self._load.zeroEntries()
+        self.coupling.spread(V, None, self._load, self._st)
+        self._load.pointwiseDivide(self._load, s.m)  # force density at the nodes
+        self.fluid.projection(self._load, None, homogeneous=True)
+        self._load.pointwiseMult(self._load, s.m)
+        self.fluid.force_response(self._load, self._resp)
+        self.mobility_products += 1
+        return self._resp
+
+    def mobility(self, V: np.ndarray) -> np.ndarray:
+        """M V = J P A⁻¹ P Jᵀ V: node velocities from node forces V (n, d) in one homogeneous step."""
+        return self.coupling.interpolate(self._response(V), None, self._st)
+
+    def apply_operator(self, x: np.ndarray) -> np.ndarray:
+        KU = (self._K @ x).reshape(self.n, self.d)
+        return x + self.fluid.dt * self.mobility(KU).reshape(-1)
+
+    def _rebuild_preconditioner(self) -> None:
+        t0 = time.perf_counter()
+        size = self.n * self.d
+        M = np.empty((size, size))
+        for j in range(size):
+            e = np.zeros(size)
+            e[j] = 1.0
+            M[:, j] = self.mobility(e.reshape(self.n, self.d)).reshape(-1)
+        self.M_lag = M
+        self._pc.inverse = np.linalg.inv(np.eye(size) + self.fluid.dt * M @ self._K.toarray())
+        self._since_rebuild = 0
+        self.timings["preconditioner"] += time.perf_counter() - t0
+
+    # -- one step -------------------------------------------------------------------------------
+    def step(self) -> None:
+        ls, dt = self.fluid, self.fluid.dt
+        t1 = ls.t + dt
+        c0 = time.perf_counter()
+        ls.projection(ls.u, t1)  # u^{n+1/3}; a no-op up to round-off after the previous step's
+        Xm = self.X + 0.5 * dt * self.U  # predicted midpoint: kernel weights
+        self._st = self.coupling.stencil(Xm)
+        if ls.advection is not None:
+            ls.advection(ls.u, t1)
+        self.F = self.membrane.forces(self.X)
+        self._load.zeroEntries()
+        self.coupling.spread(self.F, None, self._load, self._st)
+        ls.diffusion(ls.u, t1, self._load)
+        ls.projection(ls.u, t1)
+        U0 = self.coupling.interpolate(ls.u, None, self._st)
+        self.timings["fluid"] += time.perf_counter() - c0
+
+        self._K = self.membrane.hessian(self.X, terms=self.hessian_terms, psd=True).tocsr()
+        if self._since_rebuild is None or self._since_rebuild >= self.precondition_every:
+            self._rebuild_preconditioner()
+        c1 = time.perf_counter()
+        self._rhs.array[:] = U0.reshape(-1)
+        self._sol.array[:] = U0.reshape(-1)
+        self.ksp.setOperators(self._mat)
+        self.ksp.solve(self._rhs, self._sol)
+        if self.ksp.getConvergedReason() < 0:
+            raise RuntimeError(f"semi-implicit GMRES diverged (reason {self.ksp.getConvergedReason()})")
+        self.iterations = self.ksp.getIterationNumber()
+        U = self._sol.getArray(readonly=True).reshape(self.n, self.d).copy()
+        self.timings["gmres"] += time.perf_counter() - c1
+
+        c2 = time.perf_counter()  # u = u₀ - Δt A⁻¹ Jᵀ K U
+        KU = (self._K @ U.reshape(-1)).reshape(self.n, self.d)
+        ls.u.axpy(-dt, self._response(KU))
+        self.timings["correction"] += time.perf_counter() - c2
+
+        self.F = self.F - dt * KU  # the linearised implicit force that acted
+        self.X = self.X + dt * U
+        self.U = U
+        ls.t, ls.n = t1, ls.n + 1
+        self._since_rebuild += 1
+        if self.iterations > self.max_iterations_before_rebuild:
+            self._since_rebuild = self.precondition_every  # rebuild next step
