@@ -1,0 +1,120 @@
+"""Benchmark: time to solution of one tumbling period, explicit versus semi-implicit coupling.
+
+The 2D dissertation grid (80 × 20 µm, h = 1/8 µm, periodic in x), shear flow at γ̇ = 500 1/s
+(Ca = 0.455, §3.2), the biconcave cell (s* = 0.481, N = 76, dissertation k_l, k_b, k_s) with α = 1,
+starting at 45°. The semi-implicit runs cover one tumbling period (the long axis turns by 180°)
+at each Δt; the explicit run (Δt below its stability limit) covers ``--explicit-steps`` steps, and
+its wall time for a whole period is extrapolated. Shape error: the largest distance between
+corresponding membrane points, relative to R0, against the finest semi-implicit run at the same
+times (after removing the centroid). Prints a Markdown table; peak memory included.
+
+    python benchmarks/semi_implicit_tumbling.py --dt 2e-5 1e-5 5e-6
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+import numpy as np
+
+from rbc_fem.analysis import inclination_angle, unwrap_axis_angle
+from rbc_fem.domain import rectangle
+from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
+from rbc_fem.ib.explicit import ExplicitIB
+from rbc_fem.ib.implicit import SemiImplicitIB
+from rbc_fem.membrane import Ring2DParameters, get_rest_shape
+from rbc_fem.params import FluidParameters
+
+GAMMA = 500.0
+R0 = 2.8e-6
+
+
+def setup():
+    dom = rectangle(80, 20, 0.125, origin_um=(-40, -10))
+    uw = GAMMA * 10e-6
+    flow = FlowConditions(periodic=(0,), walls=[Wall(("ymax",), (uw, 0.0)), Wall(("ymin",), (-uw, 0.0))])
+    system = FluidSystem(dom, FluidParameters(), flow)
+    rest = get_rest_shape(Ring2DParameters(alpha=1.0), 0.481)
+    c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
+    return system, rest.model(), rest.X @ np.array([[c, s], [-s, c]])
+
+
+def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4):
+    ls = LieSplitting(system, dt, advection=False)  # Re = 0.04: advection is negligible here
+    ls.set_velocity(lambda x: np.vstack([GAMMA * x[1], 0 * x[0]]))
+    ib = (SemiImplicitIB(ls, model, X0, precondition_every=1000) if kind == "semi-implicit"
+          else ExplicitIB(ls, model, X0, midpoint=True))
+    rec = max(1, int(round(record_every_s / dt)))
+    t, th, Xs = [0.0], [inclination_angle(X0)], [X0 - X0.mean(axis=0)]
+    t0 = time.perf_counter()
+    n = 0
+    while True:
+        ib.step()
+        n += 1
+        if not np.all(np.isfinite(ib.X)) or ib.t > 0.2:  # blew up, or no tumbling within 0.2 s
+            raise RuntimeError(f"{kind} dt = {dt:g}: unstable or not tumbling at t = {ib.t:.3g} s")
+        if n % rec == 0:
+            t.append(ib.t)
+            th.append(inclination_angle(ib.X))
+            Xs.append(ib.X - ib.X.mean(axis=0))
+            turned = abs(unwrap_axis_angle(np.array(th))[-1] - th[0])
+            if t_end is None and steps is None and turned >= np.pi:
+                break
+        if steps is not None and n >= steps:
+            break
+        if t_end is not None and ib.t >= t_end - 1e-12:
+            break
+    wall = time.perf_counter() - t0
+    fluid_solves = getattr(ib, "mobility_products", 0) / n + 1
+    return dict(t=np.array(t), theta=np.array(th), X=np.array(Xs), wall=wall, steps=n,
+                ms_per_step=1e3 * wall / n, fluid_solves=fluid_solves, area=model.area(ib.X) / model.area(X0) - 1)
+
+
+def period_of(t, theta):
+    u = np.abs(unwrap_axis_angle(theta) - theta[0])
+    return float(np.interp(np.pi, u, t)) if u.max() >= np.pi else float("nan")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dt", type=float, nargs="+", default=[2e-5, 1e-5, 5e-6])
+    ap.add_argument("--explicit-dt", type=float, default=2e-8)
+    ap.add_argument("--explicit-steps", type=int, default=2000)
+    args = ap.parse_args()
+    system, model, X0 = setup()
+    runs = {}
+    for dt in sorted(args.dt):
+        runs[dt] = run("semi-implicit", system, model, X0, dt)
+        r = runs[dt]
+        print(f"# semi-implicit dt = {dt:g}: period {period_of(r['t'], r['theta']) * 1e3:.3f} ms, "
+              f"{r['steps']} steps, {r['wall']:.0f} s", flush=True)
+    finest = runs[min(runs)]
+    ex = run("explicit", system, model, X0, args.explicit_dt, steps=args.explicit_steps, record_every_s=2e-6)
+    T_ref = period_of(finest["t"], finest["theta"])
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"# 80×20 µm, h = 1/8 µm, γ̇ = {GAMMA:g} 1/s (Ca = 0.455), α = 1, N = 76; reference: semi-implicit "
+          f"dt = {min(runs):g} s, tumbling period {T_ref * 1e3:.3f} ms; peak RSS {rss:.0f} MiB")
+    print("| coupling | dt s | steps/period | fluid solves/step | ms/step | wall time per period | "
+          "period ms | period vs ref | max shape error / R0 | max θ difference deg | area change |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for dt, r in sorted(runs.items(), reverse=True):
+        T = period_of(r["t"], r["theta"])
+        n = min(len(r["t"]), len(finest["t"]))
+        # compare at common record times (records are every 2e-4 s in both)
+        shape = np.abs(r["X"][:n] - finest["X"][:n]).max() / R0
+        dth = np.degrees(np.abs(unwrap_axis_angle(r["theta"][:n]) - unwrap_axis_angle(finest["theta"][:n])).max())
+        print(f"| semi-implicit | {dt:g} | {r['steps']} | {r['fluid_solves']:.1f} | {r['ms_per_step']:.0f} | "
+              f"{r['wall'] / 60:.1f} min | {T * 1e3:.3f} | {T / T_ref - 1:+.2%} | {shape:.2e} | {dth:.2f} | {r['area']:.1e} |")
+    steps_period = T_ref / args.explicit_dt
+    # explicit vs reference over the explicit window: interpolate the reference angle
+    th_ref = np.interp(ex["t"], finest["t"], unwrap_axis_angle(finest["theta"]))
+    dth = np.degrees(np.abs(unwrap_axis_angle(ex["theta"]) - th_ref).max())
+    print(f"| explicit (window of {ex['steps']} steps, {ex['t'][-1] * 1e3:.3f} ms) | {args.explicit_dt:g} | "
+          f"{steps_period:.3g} | 1 | {ex['ms_per_step']:.1f} | {steps_period * ex['ms_per_step'] / 6e4:.0f} min "
+          f"(extrapolated) | – | – | – | {dth:.2f} (window) | {ex['area']:.1e} |")
+
+
+if __name__ == "__main__":
+    main()

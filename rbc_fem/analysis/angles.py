@@ -1,0 +1,44 @@
+"""The inclination angle θ of a 2D cell (Figure 2.1b) and the tumbling period.
+
+θ is the angle between the flow direction (x) and the cell's long axis, the principal axis of
+largest second moment of the membrane points about their centroid, in (-90°, 90°]. As an axis it
+is defined modulo 180°: :func:`unwrap_axis_angle` removes the jumps, and a tumbling cell's
+unwrapped angle then decreases by 180° per period (clockwise in the shear u = γ̇ y).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["inclination_angle", "unwrap_axis_angle", "rotation_periods"]
+
+
+def inclination_angle(X: np.ndarray) -> float:
+    """θ in radians, in (-π/2, π/2], of the long axis of the points X (n, 2)."""
+    Y = X - X.mean(axis=0)
+    w, v = np.linalg.eigh(Y.T @ Y)
+    a = v[:, -1]
+    th = np.arctan2(a[1], a[0])
+    if th <= -np.pi / 2:
+        th += np.pi
+    elif th > np.pi / 2:
+        th -= np.pi
+    return float(th)
+
+
+def unwrap_axis_angle(theta: np.ndarray) -> np.ndarray:
+    """Unwrap an axis angle (period π)."""
+    return np.unwrap(2.0 * np.asarray(theta)) / 2.0
+
+
+def rotation_periods(t: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Times taken by each successive rotation of the axis by π (tumbling periods), by linear
+    interpolation of the unwrapped angle at the levels θ₀ - kπ."""
+    u = unwrap_axis_angle(theta)
+    t = np.asarray(t)
+    sign = -1.0 if u[-1] < u[0] else 1.0
+    s = np.maximum.accumulate(sign * (u - u[0]))  # total rotation so far (monotone)
+    levels = np.arange(np.pi, s.max(), np.pi)
+    crossings = np.interp(levels, s, t) if levels.size else np.zeros(0)
+    times = np.concatenate([[t[0]], crossings])
+    return np.diff(times)
