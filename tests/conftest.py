@@ -36,3 +36,12 @@ def rates(h, e) -> np.ndarray:
     """Observed convergence rates log(e_i/e_{i+1}) / log(h_i/h_{i+1})."""
     h, e = np.asarray(h, float), np.asarray(e, float)
     return np.log(e[:-1] / e[1:]) / np.log(h[:-1] / h[1:])
+
+
+def serial_and_two_ranks(code: str, tmp_path: Path, name: str = "X", args=()) -> tuple:
+    """Run ``code`` serially and on 2 ranks; it writes ``{name}_{size}.json`` on rank 0. Returns both arrays."""
+    import json
+
+    run_script(code, tmp_path, ranks=1, args=args)
+    run_script(code, tmp_path, ranks=2, args=args)
+    return tuple(np.array(json.loads((tmp_path / f"{name}_{n}.json").read_text())) for n in (1, 2))

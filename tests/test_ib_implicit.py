@@ -1,7 +1,5 @@
 """Semi-implicit IB coupling: consistent with the explicit scheme, stable far beyond its limit."""
 
-import json
-
 import numpy as np
 import pytest
 
@@ -12,7 +10,7 @@ from rbc_fem.ib.implicit import SemiImplicitIB
 from rbc_fem.membrane import Ring2DParameters, SpringRing2D, get_rest_shape, signed_area
 from rbc_fem.params import FluidParameters
 
-from conftest import rates, run_script
+from conftest import rates, serial_and_two_ranks
 
 R0 = 2.8e-6
 DT_EXPLICIT = 3.3e-8  # measured explicit limit at h = 1/8 µm (benchmarks/ib_stable_dt.py)
@@ -113,10 +111,7 @@ if MPI.COMM_WORLD.rank == 0:
 
 @pytest.mark.mpi
 def test_semi_implicit_serial_equals_two_ranks(tmp_path):
-    run_script(SCRIPT, tmp_path, ranks=1)
-    run_script(SCRIPT, tmp_path, ranks=2)
-    a = np.array(json.loads((tmp_path / "X_1.json").read_text()))
-    b = np.array(json.loads((tmp_path / "X_2.json").read_text()))
+    a, b = serial_and_two_ranks(SCRIPT, tmp_path)
     d = np.abs(a - b).max() / R0
     print("max position difference / R0", d)
     assert d < 1e-9

@@ -1,17 +1,16 @@
 """A 2D cell coupled to the fluid (explicit IB, §2.3.5): rest state, relaxation, ranks."""
 
-import json
-
 import numpy as np
 import pytest
 
+from rbc_fem._dolfinx import MPI
 from rbc_fem.domain import rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
 from rbc_fem.ib.explicit import ExplicitIB
 from rbc_fem.membrane import Ring2DParameters, SpringRing2D, get_rest_shape, signed_area
 from rbc_fem.params import FluidParameters
 
-from conftest import run_script
+from conftest import serial_and_two_ranks
 
 R0 = 2.8e-6
 
@@ -34,17 +33,11 @@ def test_cell_at_rest_shape_stays_at_rest(alpha, u_bound):
     ib = ExplicitIB(LieSplitting(s, 1e-8, advection=False), model, rest.X)
     for _ in range(1500):
         ib.step()
-    umax = s.comm.allreduce(float(np.abs(ib.fluid.u.getArray()).max()), op=max_op())
+    umax = s.comm.allreduce(float(np.abs(ib.fluid.u.getArray()).max()), op=MPI.MAX)
     print(f"alpha={alpha}: max |u| = {umax:.2e} m/s, max |X - X0| / R0 = {np.abs(ib.X - rest.X).max() / R0:.2e}")
     assert umax < u_bound
     assert np.abs(ib.X - rest.X).max() < 2e-4 * R0
     assert abs(model.area(ib.X) / model.area(rest.X) - 1) < 1e-5
-
-
-def max_op():
-    from rbc_fem._dolfinx import MPI
-
-    return MPI.MAX
 
 
 @pytest.mark.parametrize("midpoint", [False, True])
@@ -90,10 +83,7 @@ if MPI.COMM_WORLD.rank == 0:
 @pytest.mark.mpi
 def test_cell_serial_equals_two_ranks(tmp_path):
     """A cell across the periodic seam in shear flow: positions agree between 1 and 2 ranks."""
-    run_script(SCRIPT, tmp_path, ranks=1)
-    run_script(SCRIPT, tmp_path, ranks=2)
-    a = np.array(json.loads((tmp_path / "X_1.json").read_text()))
-    b = np.array(json.loads((tmp_path / "X_2.json").read_text()))
+    a, b = serial_and_two_ranks(SCRIPT, tmp_path)
     d = np.abs(a - b).max() / R0
     print("max position difference / R0", d)
     assert d < 1e-10
