@@ -20,11 +20,12 @@ from .gmsh_builders import (  # noqa: F401
     constricted_channel_3d,
     from_msh,
     rectangle_gmsh,
+    rectangle_with_disc_gmsh,
 )
 from .lattice import box, rectangle  # noqa: F401
 
 __all__ = [
     "Domain", "Lattice", "rectangle", "box", "boundary_measure",
     "rectangle_gmsh", "box_gmsh", "constricted_channel_2d", "constricted_channel_3d", "from_msh",
-    "channel_wall_um",
+    "channel_wall_um", "rectangle_with_disc_gmsh",
 ]

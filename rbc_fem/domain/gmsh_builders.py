@@ -40,6 +40,7 @@ __all__ = [
     "from_msh",
     "channel_wall_um",
     "CHANNEL_UM",
+    "rectangle_with_disc_gmsh",
 ]
 
 AXES = "xyz"
@@ -309,6 +310,55 @@ def box_gmsh(lengths_um, h_um: float, *, origin_um=(0.0, 0.0, 0.0), periodic_axe
     if len(lengths_um) != 3:
         raise ValueError(f"lengths_um = {lengths_um!r}: a box needs three edge lengths")
     return _orthotope(lengths_um, h_um, origin_um, periodic_axes, comm, "box")
+
+
+def rectangle_with_disc_gmsh(length_um: float, width_um: float, h_um: float, center_um, radius_um: float, *,
+                             origin_um=(0.0, 0.0), periodic_x: bool = True,
+                             comm: MPI.Comm = MPI.COMM_WORLD) -> Domain:
+    """Body-fitted rectangle minus a disc (µm): gmsh T_2h (size 2h), T_h = refine(T_2h) (§2.3.2).
+
+    The body-fitted counterpart of a :class:`rbc_fem.fluid.dlm.Disc` obstacle (§2.3.6).
+    Boundaries ``xmin, xmax, ymin, ymax`` (as :func:`rectangle_gmsh`) and ``"disc"``; with
+    ``periodic_x`` the nodes of x = x0 and x = x0 + L match. The disc must lie strictly inside
+    the rectangle. Refined nodes on the circle lie on the chords of T_2h (error O((2h)^2)).
+    """
+    h_um = _check_h(h_um)
+    lower = np.asarray(origin_um, dtype=float)
+    lengths = np.array([float(length_um), float(width_um)])
+    c = np.asarray(center_um, dtype=float).reshape(-1)
+    r = float(radius_um)
+    if lower.size != 2 or c.size != 2 or not np.all(np.isfinite(lengths) & (lengths > 0)):
+        raise ValueError(f"rectangle_with_disc_gmsh: lengths ({length_um}, {width_um}) µm must be positive, "
+                         f"origin {origin_um!r} and centre {center_um!r} must have 2 coordinates")
+    upper = lower + lengths
+    if not (math.isfinite(r) and r > 0 and np.all(c - r > lower) and np.all(c + r < upper)):
+        raise ValueError(f"radius_um = {radius_um!r} at centre {tuple(c)}: the disc must be a positive radius "
+                         f"strictly inside [{lower[0]}, {upper[0]}] × [{lower[1]}, {upper[1]}] µm")
+
+    def build(gmsh):
+        occ = gmsh.model.occ
+        rect = occ.addRectangle(lower[0], lower[1], 0.0, lengths[0], lengths[1])
+        disc = occ.addDisk(c[0], c[1], 0.0, r, r)
+        occ.cut([(2, rect)], [(2, disc)])
+        occ.synchronize()
+        boundaries = _box_boundaries(gmsh, lower, upper)
+        on_box = {t for tags in boundaries.values() for t in tags}
+        boundaries["disc"] = [t for _, t in gmsh.model.getEntities(1) if t not in on_box]
+        _add_groups(gmsh, 2, boundaries)
+        if periodic_x:
+            _make_periodic(gmsh, 1, 0, lower[0], upper[0])
+        _set_mesh_size(gmsh, 2.0 * h_um)
+        gmsh.model.mesh.generate(2)
+        return 2
+
+    coarse, tags, ids = _coarse_from_gmsh(comm, "rectangle_with_disc", build, 2)
+    return _refined_domain(
+        coarse, tags, ids, scale=UM, h=h_um * UM,
+        meta={"periodic_axes": (0,) if periodic_x else (), "source": "gmsh", "disc_um": (tuple(c), r)},
+        description=f"rectangle {lengths[0]:g}×{lengths[1]:g} µm minus a disc r = {r:g} µm at {tuple(c)}, "
+        f"h = {h_um} µm (gmsh T_2h, refined)" + (", periodic in x" if periodic_x else ""),
+        lower=lower * UM, upper=upper * UM,
+    )
 
 
 # ------------------------------------------------------------------------------------------------

@@ -14,6 +14,11 @@ of the work of the blocked system. Default solver: on a uniform lattice with per
 axes (serial), the exact transform solver of :mod:`.fastsolve` as a PETSc python PC; otherwise
 CG + Jacobi warm-started from u^{n+2/3}, GAMG when ν Δt/h² > 50 (options prefix ``rbc_diffusion_``,
 which also overrides the default).
+
+Obstacles (§2.3.6): with ``constraints`` (a :class:`.dlm.PointConstraints`) each component is
+solved together with its Lagrange multipliers, the load ⟨λ, v_h⟩ added to the right-hand side of
+(2.40) and the velocity held at zero at the points of Λ_h ((2.79), (2.82)); see :mod:`.dlm`. The
+multipliers of the last step are ``constraints.lam``.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ class DiffusionStep:
     """Backward-Euler viscous step on the reduced space, one scalar solve per component."""
 
     def __init__(self, system: FluidSystem, dt: float, prefix: str = "rbc_diffusion_", rtol: float = 1e-8,
-                 fast: bool = True):
+                 fast: bool = True, constraints=None):
         s = system
         self.sys, self.dt = s, dt
         self.alpha = alpha = s.fluid.rho / dt
@@ -70,6 +75,9 @@ class DiffusionStep:
             defaults.update({"ksp_type": "preonly", "pc_type": "python"})
         self.ksp = make_ksp(s.comm, As_bc, prefix, defaults, pc_context=self.fast)
         self.ksp.setInitialGuessNonzero(self.fast is None)
+        self.constraints, self.dlm = constraints, None
+        if constraints is not None:
+            self._setup_constraints(constraints, defaults)
         # lifting of each Dirichlet term: L_k = A G_k on free rows
         self.lifts = []
         for schedule, G in s.dirichlet_terms:
@@ -82,6 +90,33 @@ class DiffusionStep:
         self.b = s.new_velocity()
         self._bs, self._xs = As_bc.createVecRight(), As_bc.createVecRight()
         self.iterations = 0
+
+    def _setup_constraints(self, constraints, defaults) -> None:
+        """The DLM solver of the scalar component system ((2.40) with ⟨λ, v⟩, (2.82)), built once."""
+        from .dlm import PointConstraints, SaddlePointSolve, UzawaSolve
+
+        s = self.sys
+        if not isinstance(constraints, PointConstraints):
+            raise ValueError(f"constraints = {constraints!r}: expected a rbc_fem.fluid.dlm.PointConstraints or None")
+        if constraints.sys is not s:
+            raise ValueError("constraints were built for another FluidSystem; build them on this one")
+        if constraints.route == "saddle":
+            self.dlm = SaddlePointSolve(self.As, constraints.C_free, constraints.node_local, constraints.n_node_rows)
+        else:  # inner solves: the same operator and solver, to round-off, from a zero guess
+            inner = dict(defaults)
+            inner.pop("ksp_converged_use_initial_residual_norm", None)
+            if self.fast is None:
+                inner.update({"ksp_rtol": 1e-13, "ksp_max_it": 20000})
+            self.dlm_inner = make_ksp(s.comm, self.As, "rbc_dlm_inner_", inner, pc_context=self.fast)
+            self.dlm = UzawaSolve(self.As, constraints.C_free, self.dlm_inner)
+        self._moving = constraints.couples_walls and any(
+            G.norm(PETSc.NormType.INFINITY) > 0 for _, G in s.dirichlet_terms)
+        self._gs, self._rs = self.As.createVecRight(), constraints.C.createVecLeft()
+        self._lam = np.zeros(constraints.n_local)
+        # multipliers of homogeneous solves (t=None: force_response, a linear map) are kept apart, so
+        # that constraints.lam stays those of the last time step
+        self.lam_homogeneous = np.zeros_like(constraints.lam)
+        self.dlm_iterations = 0
 
     def rhs(self, u: PETSc.Vec, t: float | None, extra: PETSc.Vec | None) -> PETSc.Vec:
         """α M u + F_body(t) + F_extra, lifted, with the Dirichlet values g(t) in the Dirichlet rows."""
@@ -111,6 +146,8 @@ class DiffusionStep:
         barr, uarr = b.getArray(readonly=True), u.array
         bs, xs = self._bs, self._xs
         self.iterations = 0
+        if self.dlm is not None:
+            return self._constrained(u, t, barr, uarr)
         for c in range(d):
             bs.array[:] = barr[c::d]
             xs.array[:] = uarr[c::d]
@@ -118,5 +155,26 @@ class DiffusionStep:
             if self.ksp.getConvergedReason() < 0:
                 raise RuntimeError(f"diffusion KSP diverged (reason {self.ksp.getConvergedReason()})")
             self.iterations += self.ksp.getIterationNumber()
+            uarr[c::d] = xs.getArray(readonly=True)
+        return u
+
+    def _constrained(self, u, t, barr, uarr) -> PETSc.Vec:
+        """Each component with its multipliers: A u_c - C_fᵀ λ_c = b_c, C u_c = 0 (C_D g_c on walls)."""
+        d, cons = self.sys.d, self.constraints
+        bs, xs, lam = self._bs, self._xs, self._lam
+        g = self.sys.dirichlet_values(t).getArray(readonly=True) if (t is not None and self._moving) else None
+        self.dlm_iterations = 0
+        for c in range(d):
+            bs.array[:] = barr[c::d]
+            xs.array[:] = uarr[c::d]
+            r = None
+            if g is not None:
+                self._gs.array[:] = g[c::d]
+                r = cons.wall_rhs(self._gs, self._rs).getArray(readonly=True)
+            store = cons.lam if t is not None else self.lam_homogeneous
+            lam[:] = store[:, c]
+            self.dlm.solve(bs, r, xs, lam)
+            store[:, c] = lam
+            self.dlm_iterations += self.dlm.iterations
             uarr[c::d] = xs.getArray(readonly=True)
         return u

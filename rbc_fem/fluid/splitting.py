@@ -12,6 +12,11 @@ with the velocity interpolated from u^{n+1/3} and its forces are spread into the
 right-hand side (``extra_rhs``). :meth:`LieSplitting.force_response` applies one step to a force
 alone (zero old velocity, zero data) reusing every factorisation — the linear map that a
 semi-implicit membrane coupling applies many times per step.
+
+Obstacles (§2.3.6): ``constraints`` (a :class:`.dlm.PointConstraints`) adds the multiplier load
+⟨λ, v_h⟩ to the diffusion step (2.40) and holds the velocity at zero at the points of Λ_h; the
+forces and torques on the obstacles are recorded after every step in ``obstacle_forces``
+(:class:`.dlm.ObstacleForceHistory`). Immersed-boundary loads still enter through ``extra_rhs``.
 """
 
 from __future__ import annotations
@@ -33,13 +38,19 @@ class LieSplitting:
 
     def __init__(self, system: FluidSystem, dt: float, *, projection: str = "schur",
                  advection: bool = True, courant: float = 0.5, uzawa_eps: float = 1e-16,
-                 diffusion_rtol: float = 1e-8, t0: float = 0.0):
+                 diffusion_rtol: float = 1e-8, t0: float = 0.0, constraints=None):
         if not dt > 0:
             raise ValueError(f"dt = {dt!r}: the time step must be a positive number of seconds")
         self.sys, self.dt, self.t, self.n = system, dt, t0, 0
         self.projection = ProjectionStep(system, dt, route=projection, eps=uzawa_eps)
         self.advection = AdvectionStep(system, dt, courant=courant) if advection else None
-        self.diffusion = DiffusionStep(system, dt, rtol=diffusion_rtol)
+        self.diffusion = DiffusionStep(system, dt, rtol=diffusion_rtol, constraints=constraints)
+        self.constraints = constraints
+        self.obstacle_forces = None
+        if constraints is not None:
+            from .dlm import ObstacleForceHistory
+
+            self.obstacle_forces = ObstacleForceHistory(constraints)
         self.u = system.new_velocity()
         self.timings: dict[str, float] = defaultdict(float)
 
@@ -69,6 +80,8 @@ class LieSplitting:
         self.timings["advection"] += t_c - t_b
         self.diffusion(self.u, t1, extra_rhs)
         self.timings["diffusion"] += clock() - t_c
+        if self.obstacle_forces is not None:
+            self.obstacle_forces.record(t1)
         self.t, self.n = t1, self.n + 1
         return self.u
 

@@ -7,6 +7,22 @@
 manufactured solutions (no splitting error) and as the monolithic black box of a semi-implicit
 membrane coupling. One MUMPS factorisation (options prefix ``rbc_stokes_``), then one pair of
 triangular solves per call.
+
+Obstacles (§2.3.6, (2.79)-(2.82)): with ``constraints`` (a :class:`.dlm.PointConstraints`) the
+multipliers join as a third block row, C ⊗ I_d the blocked point-evaluation matrix:
+
+    ⎡ αM + K   -Bᵀ   -Cᵀ ⎤ ⎡u⎤   ⎡ αM u_old + F ⎤
+    ⎢  -B       0     0  ⎥ ⎢p⎥ = ⎢      0       ⎥
+    ⎣  -C       0     0  ⎦ ⎣λ⎦   ⎣      0       ⎦
+
+Inside ω, p and λ are not separately determined: a pressure supported in ω whose load Bᵀp lies in
+the range of Cᵀ is balanced by multipliers (u is unique, (p, λ) are not). The pressure block gets
+-(δ/μ) m_p at the coarse nodes inside ω (φ < 0; δ = ``pressure_regularisation``, 1e-10 by default,
+relative to the scale h^d/μ of B A⁻¹ Bᵀ), which selects the solution of least pressure in ω and
+relaxes the divergence there by O(δ). Measured (2D constricted channel, h = 0.25 µm, against
+δ = 1e-12): δ = 1e-10 changes the flux by 2.5e-7 and u by 3e-5 (max norm, next to ∂ω), δ = 1e-8
+by 2e-5 and 2.6e-3. (The Lie scheme has no such ambiguity: its pressure comes from the projection
+step, which does not see the obstacles.)
 """
 
 from __future__ import annotations
@@ -24,7 +40,8 @@ __all__ = ["StokesSolver"]
 class StokesSolver:
     """Monolithic Stokes solver; ``solve(F, t)`` returns reduced (u, p)."""
 
-    def __init__(self, system: FluidSystem, dt: float | None = None, prefix: str = "rbc_stokes_"):
+    def __init__(self, system: FluidSystem, dt: float | None = None, prefix: str = "rbc_stokes_",
+                 constraints=None, pressure_regularisation: float = 1e-10):
         s = system
         self.sys = s
         self.alpha = 0.0 if dt is None else s.fluid.rho / dt
@@ -45,10 +62,28 @@ class StokesSolver:
         Z = PETSc.Mat().createAIJ([(np_loc, np_glob), (np_loc, np_glob)], nnz=1, comm=s.comm)
         zero = s.new_pressure()
         zero.zeroEntries()
+        self.constraints = constraints
+        if constraints is not None:
+            zero = self._obstacle_pressure_regularisation(constraints, pressure_regularisation)
         Z.setDiagonal(zero)  # structural zeros: zeroRowsColumns needs a diagonal entry in every row
         Z.assemble()
-        nest = PETSc.Mat().createNest([[A, Bt], [mB, Z]], comm=s.comm)
-        self.isu, self.isp = nest.getNestISs()[0]
+        if constraints is None:
+            nest = PETSc.Mat().createNest([[A, Bt], [mB, Z]], comm=s.comm)
+            self.isu, self.isp = nest.getNestISs()[0]
+        else:
+            Cb = constraints.blocked_matrix()
+            CbT = Cb.copy()
+            CbT.transpose()
+            CbT.scale(-1.0)
+            Cb.scale(-1.0)
+            nl_loc, nl_glob = Cb.getSizes()[0]
+            Zl = PETSc.Mat().createAIJ([(nl_loc, nl_glob), (nl_loc, nl_glob)], nnz=1, comm=s.comm)
+            zl = Cb.createVecLeft()
+            zl.zeroEntries()
+            Zl.setDiagonal(zl)  # structural zeros, as for Z
+            Zl.assemble()
+            nest = PETSc.Mat().createNest([[A, Bt, CbT], [mB, Z, None], [Cb, None, Zl]], comm=s.comm)
+            self.isu, self.isp, self.isl = nest.getNestISs()[0]
         self.K0 = nest.convert("aij")  # unconstrained, for the lifting
         K = self.K0.copy()
         rows = [self.isu.getIndices()[s.dirichlet_local]]
@@ -57,9 +92,24 @@ class StokesSolver:
         self._fixed = np.concatenate(rows).astype(PETSc.IntType)
         K.zeroRowsColumns(self._fixed, diag=1.0)
         self.K = K
-        self.ksp = make_ksp(s.comm, K, prefix, DIRECT)
+        # the multipliers' zero block and the weakly regularised pressures in ω need pivoting:
+        # MUMPS's default workspace estimate is then too small (INFOG(1) = -9 was seen)
+        opts = DIRECT if constraints is None else {**DIRECT, "mat_mumps_icntl_14": 200}
+        self.ksp = make_ksp(s.comm, K, prefix, opts)
         self.x, self.b, self.xg = K.createVecRight(), K.createVecLeft(), K.createVecRight()
         self._lo = self.x.getOwnershipRange()[0]
+
+    def _obstacle_pressure_regularisation(self, constraints, delta: float) -> PETSc.Vec:
+        """-(δ/μ) m_p on the diagonal of the pressure block at coarse nodes inside ω (φ < 0)."""
+        s = self.sys
+        xp = np.stack([s.from_callable(lambda x, a=a: x[a], space="pressure").getArray(readonly=True)
+                       for a in range(s.d)], axis=1)
+        inside = constraints.signed_distances(xp).min(axis=0) < 0.0
+        reg = s.mp.copy()
+        reg.scale(-delta / s.fluid.mu)
+        reg.array[~inside] = 0.0
+        self.n_regularised_pressure = s.comm.allreduce(int(inside.sum()))
+        return reg
 
     def solve(self, F: PETSc.Vec | None, t: float = 0.0, u_old: PETSc.Vec | None = None):
         """Solve for (u, p) with load F (reduced), data g(t) and, if unsteady, the old velocity."""
@@ -88,8 +138,13 @@ class StokesSolver:
         fixed_local = self._fixed - self._lo
         self.b.array[fixed_local] = self.xg.getArray(readonly=True)[fixed_local]
         self.ksp.solve(self.b, self.x)
+        if self.ksp.getConvergedReason() < 0:
+            raise RuntimeError(f"Stokes KSP failed (reason {self.ksp.getConvergedReason()})")
         u, p = s.new_velocity(), s.new_pressure()
         u.array[:] = self.x.getArray(readonly=True)[iu]
         p.array[:] = self.x.getArray(readonly=True)[ip]
+        if self.constraints is not None:
+            il = self.isl.getIndices() - self._lo
+            self.constraints.lam[:] = self.x.getArray(readonly=True)[il].reshape(-1, s.d)
         s.remove_pressure_mean(p)
         return u, p
