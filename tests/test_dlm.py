@@ -541,3 +541,40 @@ def test_serial_equals_two_ranks(tmp_path, case, route):
         rel = np.abs(x - y).max() / np.abs(x).max()
         print(case, route, key, "relative difference", rel)
         assert rel < 1e-10, (case, route, key, rel)
+
+
+def test_obstacle_from_a_gmsh_mesh(tmp_path):
+    """A disc meshed by gmsh gives the same constraint points (away from ∂ω) as the analytic Disc."""
+    import gmsh
+
+    from rbc_fem.fluid.dlm import Disc, PointConstraints, mesh_obstacle
+
+    path = tmp_path / "disc.msh"
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("disc")
+        gmsh.model.occ.addDisk(0.0, 0.0, 0.0, 1.5, 1.5)
+        gmsh.model.occ.synchronize()
+        gmsh.model.addPhysicalGroup(2, [1], name="disc")
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.05)
+        gmsh.model.mesh.generate(2)
+        gmsh.write(str(path))
+    finally:
+        gmsh.finalize()
+    ob = mesh_obstacle(path)
+    x = np.zeros((3, 5))
+    x[0] = [0.0, 1.4e-6, 1.6e-6, -1.0e-6, 0.0]
+    x[1] = [0.0, 0.0, 0.0, -1.0e-6, 1.49e-6]
+    assert ob.inside(x[:2].T).tolist() == [True, True, False, True, True]
+    from rbc_fem.domain import rectangle
+    from rbc_fem.fluid import FlowConditions, FluidSystem, Wall
+    from rbc_fem.params import FluidParameters
+
+    s = FluidSystem(rectangle(8, 6, 0.25, origin_um=(-4, -3)), FluidParameters(),
+                    FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
+    a = PointConstraints(s, [Disc((0, 0), 1.5)], boundary_points=False)
+    b = PointConstraints(s, [ob], boundary_points=False)
+    assert a.n_global == b.n_global > 0
+    with pytest.raises(ValueError, match="accepted are 'um' and 'm'"):
+        mesh_obstacle(path, unit="mm")

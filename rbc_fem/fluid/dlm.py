@@ -1243,3 +1243,60 @@ class ObstacleForceHistory:
             names += [f"{ob.name}_F{AXES[c]}" for c in range(d)]
             names += [f"{ob.name}_T{'z' if d == 2 else AXES[c]}" for c in range(1 if d == 2 else 3)]
         np.savetxt(path, np.hstack(cols), delimiter=",", header=",".join(names), comments="", fmt="%.12e")
+
+
+# ------------------------------------------------------------------------------------------------
+# An obstacle given as a gmsh (or any meshio-readable) mesh of ω
+# ------------------------------------------------------------------------------------------------
+
+
+def mesh_indicator(points: np.ndarray, cells: np.ndarray, candidates: int = 16) -> Callable:
+    """Indicator ``f(x)`` (x of shape (3, n), m) of the union of the simplices ``cells`` of a mesh.
+
+    Point location is vectorised: the ``candidates`` simplices with the nearest centroids are
+    tested by barycentric coordinates (>= -1e-12). Enough for shape-regular meshes, whose
+    containing simplex is always among the nearest few centroids.
+    """
+    d = cells.shape[1] - 1
+    P = np.asarray(points, dtype=float)[:, :d]
+    V = P[cells]  # (nc, d+1, d)
+    T = np.transpose(V[:, 1:, :] - V[:, :1, :], (0, 2, 1))  # (nc, d, d)
+    Tinv = np.linalg.inv(T)
+    tree = cKDTree(V.mean(axis=1))
+    k = min(candidates, cells.shape[0])
+
+    def indicator(x):
+        q = np.asarray(x, dtype=float)[:d].T  # (n, d)
+        _, j = tree.query(q, k=k)
+        j = j.reshape(q.shape[0], k)
+        lam = np.einsum("nkij,nkj->nki", Tinv[j], q[:, None, :] - V[j, 0, :])
+        lam0 = 1.0 - lam.sum(axis=2)
+        inside = (lam.min(axis=2) >= -1e-12) & (lam0 >= -1e-12)
+        return inside.any(axis=1)
+
+    return indicator
+
+
+def mesh_obstacle(path, *, unit: str = "um", name: str | None = None, **kw) -> FunctionObstacle:
+    """An obstacle ω meshed by gmsh (a ``.msh`` of ω's volume/area, triangles or tetrahedra).
+
+    ``unit`` is the file's length unit, ``"um"`` or ``"m"``; further keywords go to
+    :class:`FunctionObstacle` (kind ``"indicator"``).
+    """
+    import meshio
+
+    scale = {"um": UM, "m": 1.0}
+    if unit not in scale:
+        raise ValueError(f"unit = {unit!r}: accepted are 'um' and 'm'")
+    try:
+        m = meshio.read(path)
+    except Exception as e:  # noqa: BLE001 - report any reader failure with the file name
+        raise ValueError(f"obstacle mesh {str(path)!r} could not be read: {e}") from None
+    kinds = {"tetra": 3, "triangle": 2}
+    blocks = [(c.type, c.data) for c in m.cells if c.type in kinds]
+    if not blocks:
+        raise ValueError(f"obstacle mesh {str(path)!r} has no triangles or tetrahedra")
+    top = max(kinds[t] for t, _ in blocks)
+    cells = np.concatenate([c for t, c in blocks if kinds[t] == top])
+    return FunctionObstacle(mesh_indicator(m.points * scale[unit], cells), kind="indicator", dim=top,
+                            name=name or str(path), **kw)
