@@ -64,10 +64,10 @@ def main():
     if comm.rank == 0:
         print(f"# {dom.description}; ranks = {comm.size}; velocity unknowns {nvel}, pressure {npres}; "
               f"dt = {dt:g} s, ν dt/h² = {nu * dt / dom.h**2:.3g}; system set-up {t_setup:.2f} s")
-        print(f"| projection | advection | set-up s | ms/step | projection % | advection % | diffusion % | "
-              f"diffusion its/step | peak RSS MiB |")
+        print("| projection | advection | set-up s | ms/step | projection % | advection % | diffusion % | "
+              "diffusion its/step | peak RSS MiB |")
         print("|---|---|---|---|---|---|---|---|---|")
-    # linear shear plus a 10 % perturbation that the first projection makes divergence free, so
+    # linear shear plus a 5 % perturbation that the first projection makes divergence free, so
     # that every sub-step has real work (a steady linear shear would make them trivial)
     H, k = dom.lengths[1], 2 * np.pi / dom.lengths[0]
 

@@ -120,8 +120,6 @@ def _summary(scene, system, solver, reference, n_steps, loop, t_setup, out) -> d
     if reference is not None:
         from .fluid.spaces import owned_dof_coordinates
 
-        from ._dolfinx import PETSc  # noqa: F401
-
         # compare on the owned reduced nodes: masters carry their own coordinates
         full = system.to_function(solver.u)
         x = owned_dof_coordinates(system.V)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._dolfinx import MPI, PETSc, dolfinx
+from .._dolfinx import PETSc, dolfinx
 from ..domain import Domain
 from .linalg import matrix_from_triplets
 from .spaces import owned_dof_coordinates

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import ufl
 
-from .._dolfinx import MPI, PETSc, dolfinx
+from .._dolfinx import PETSc, dolfinx
 from ..domain import Domain
 from ..params import FluidParameters
 from .bcs import FlowConditions, Inflow, _evaluate

@@ -47,7 +47,7 @@ class MembraneWriter:
         h5 = self.h5path.name
         ncell, nv = self.cells.shape
         topo = {2: "Polyline", 3: "Triangle"}[nv]
-        extra = f' NodesPerElement="2"' if nv == 2 else ""
+        extra = ' NodesPerElement="2"' if nv == 2 else ""
         grids = []
         for t, k, n, names in self.steps:
             attrs = "".join(
