@@ -115,3 +115,32 @@ def test_semi_implicit_serial_equals_two_ranks(tmp_path):
     d = np.abs(a - b).max() / R0
     print("max position difference / R0", d)
     assert d < 1e-9
+
+
+def test_semi_implicit_with_a_dlm_obstacle():
+    """A cell next to a disc obstacle (DLM), semi-implicit at 100x the explicit limit: stable, area
+    kept, the fluid held at rest at the obstacle's points, the cell kept out of the disc."""
+    from rbc_fem.fluid.dlm import Disc, PointConstraints
+
+    s = FluidSystem(rectangle(24, 12, 0.25, origin_um=(-12, -6)), FluidParameters(),
+                    FlowConditions(periodic=(0,), walls=[Wall(("ymax",), (3e-3, 0)), Wall(("ymin",), (-3e-3, 0))]))
+    cons = PointConstraints(s, [Disc((6.5, 0.0), 1.5)])
+    rest = get_rest_shape(Ring2DParameters(alpha=1.0), 0.481)
+    m = rest.model()
+    ls = LieSplitting(s, 100 * DT_EXPLICIT, advection=False, constraints=cons)
+    ib = SemiImplicitIB(ls, m, rest.X)
+    for _ in range(40):
+        ib.step()
+    area = m.area(ib.X) / m.area(rest.X) - 1
+    held = cons.C.createVecLeft()
+    vals = []
+    for c in range(2):
+        comp = ls.diffusion._bs.duplicate()
+        comp.array[:] = ls.u.getArray(readonly=True)[c::2]
+        cons.C.mult(comp, held)
+        vals.append(np.abs(held.getArray()).max(initial=0.0))
+    umax = np.abs(ls.u.getArray()).max()
+    print(f"area {area:.2e}, max |u| at DLM points / max |u| = {max(vals) / umax:.2e}")
+    assert np.all(np.isfinite(ib.X)) and abs(area) < 1e-3
+    assert max(vals) < 1e-8 * umax
+    assert np.min(np.hypot(ib.X[:, 0] - 6.5e-6, ib.X[:, 1])) > 1.5e-6

@@ -16,7 +16,10 @@ implicit the same cell is stable up to Δt = 3e-5 s (1000× the explicit limit).
    homogeneous fluid step (:meth:`LieSplitting.force_response`: diffusion then projection, all
    factorisations reused, applied to the projected force density) between spreading and
    interpolation at the same weights;
-4. the fluid is corrected, u = u₀ - Δt A⁻¹ Jᵀ K U, and the nodes move, Xⁿ⁺¹ = Xⁿ + Δt U.
+4. the fluid is corrected, uⁿ⁺¹ = u_D - Δt A⁻¹ P Jᵀ K U (u_D the diffusion step's output: like
+   the Lie scheme, the step ends after diffusion, with obstacles' constraints satisfied, and
+   the next projection yields exactly the field whose interpolation is U), and the nodes move,
+   Xⁿ⁺¹ = Xⁿ + Δt U.
 
 GMRES (a PETSc shell matrix, options prefix ``rbc_implicit_``, rtol 1e-3 by default) is
 preconditioned by the dense (I + Δt M_lag K)⁻¹, where M_lag is assembled from one homogeneous
@@ -106,8 +109,9 @@ class SemiImplicitIB:
         return self.fluid.t
 
     # -- the mobility M = J A⁻¹ Jᵀ -----------------------------------------------------------
-    def _response(self, V: np.ndarray) -> PETSc.Vec:
-        """P A⁻¹ P Jᵀ V: the divergence-free fluid velocity that node forces V produce.
+    def _response(self, V: np.ndarray, project: bool = True) -> PETSc.Vec:
+        """P A⁻¹ P Jᵀ V: the divergence-free fluid velocity that node forces V produce
+        (``project=False``: A⁻¹ P Jᵀ V, the diffusion step's part of it).
 
         The force density is projected before the homogeneous step (diffusion, projection): its
         gradient part, which in Stokes flow only raises the pressure, then drives no flow, and
@@ -119,7 +123,7 @@ class SemiImplicitIB:
         self._load.pointwiseDivide(self._load, s.m)  # force density at the nodes
         self.fluid.projection(self._load, None, homogeneous=True)
         self._load.pointwiseMult(self._load, s.m)
-        self.fluid.force_response(self._load, self._resp)
+        self.fluid.force_response(self._load, self._resp, project=project)
         self.mobility_products += 1
         return self._resp
 
@@ -149,7 +153,7 @@ class SemiImplicitIB:
         ls, dt = self.fluid, self.fluid.dt
         t1 = ls.t + dt
         c0 = time.perf_counter()
-        ls.projection(ls.u, t1)  # u^{n+1/3}; a no-op up to round-off after the previous step's
+        ls.projection(ls.u, t1)  # u^{n+1/3}
         Xm = self.X + 0.5 * dt * self.U  # predicted midpoint: kernel weights
         self._st = self.coupling.stencil(Xm)
         if ls.advection is not None:
@@ -157,9 +161,12 @@ class SemiImplicitIB:
         self.F = self.membrane.forces(self.X)
         self._load.zeroEntries()
         self.coupling.spread(self.F, None, self._load, self._st)
-        ls.diffusion(ls.u, t1, self._load)
-        ls.projection(ls.u, t1)
-        U0 = self.coupling.interpolate(ls.u, None, self._st)
+        ls.diffusion(ls.u, t1, self._load)  # u_D = u^{n+1} of the explicit force (obstacles held)
+        if not hasattr(self, "_u0"):
+            self._u0 = ls.u.duplicate()
+        ls.u.copy(self._u0)
+        ls.projection(self._u0, t1)  # u₀ = P u_D: what the next step's projection will start from
+        U0 = self.coupling.interpolate(self._u0, None, self._st)
         self.timings["fluid"] += time.perf_counter() - c0
 
         self._K = self.membrane.hessian(self.X, terms=self.hessian_terms, psd=True).tocsr()
@@ -176,9 +183,9 @@ class SemiImplicitIB:
         U = self._sol.getArray(readonly=True).reshape(self.n, self.d).copy()
         self.timings["gmres"] += time.perf_counter() - c1
 
-        c2 = time.perf_counter()  # u = u₀ - Δt A⁻¹ Jᵀ K U
+        c2 = time.perf_counter()  # u^{n+1} = u_D - Δt A⁻¹ P Jᵀ K U, so that P u^{n+1} = u₀ - Δt M-part
         KU = (self._K @ U.reshape(-1)).reshape(self.n, self.d)
-        ls.u.axpy(-dt, self._response(KU))
+        ls.u.axpy(-dt, self._response(KU, project=False))
         self.timings["correction"] += time.perf_counter() - c2
 
         self.F = self.F - dt * KU  # the linearised implicit force that acted
