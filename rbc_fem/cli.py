@@ -46,7 +46,14 @@ def _cmd_run(args) -> int:
         if "reference_max_error_relative" in s:
             print(f"  vs exact solution max error / max |u_exact| = {s['reference_max_error_relative']:.3e}")
         print(f"  divergence        {s['divergence']:.3e} (‖B u‖∞ / ‖B‖∞‖u‖∞)")
-        print(f"  output            {s['output']}/ (velocity.xdmf, pressure.xdmf, summary.json)")
+        if "cell" in s:
+            c = s["cell"]
+            print(f"  cell ({c['coupling']})  inclination {c['final_inclination_deg']:.2f}°, max area error "
+                  f"{c['max_area_error']:.2e}, max perimeter error {c['max_perimeter_error']:.2e}")
+            if c["tumbling_periods_s"]:
+                print(f"  tumbling periods  {', '.join(f'{1e3 * p:.3f} ms' for p in c['tumbling_periods_s'])}")
+        extra = ", membrane.xdmf, cell_history.csv" if "cell" in s else ""
+        print(f"  output            {s['output']}/ (velocity.xdmf, pressure.xdmf{extra}, summary.json)")
     return 0
 
 

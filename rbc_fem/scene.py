@@ -54,6 +54,18 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "advection": ((bool,), True, None, "true or false"),
         "mass": ((str,), "lumped", lambda v: v in ("lumped", "consistent"), "'lumped' or 'consistent'"),
     },
+    "cell": {  # optional: without a [cell] section the scene is fluid only
+        "model": ((str,), "ring2d", lambda v: v == "ring2d", "'ring2d' (the 2D spring membrane of §2.1)"),
+        "swelling_ratio": (((int, float),), 0.481, lambda v: 0 < v <= 1, "a number in (0, 1] (s*, §2.1)"),
+        "alpha": (((int, float),), 1.0, lambda v: 0 <= v <= 1, "a number in [0, 1] (shape memory, (2.7))"),
+        "n_particles": ((int,), 76, lambda v: v >= 8 and v % 2 == 0, "an even integer >= 8"),
+        "center_um": ((list,), [0.0, 0.0], lambda v: len(v) == 2 and all(isinstance(a, (int, float)) for a in v),
+                      "a list of 2 coordinates in µm"),
+        "angle_deg": (((int, float),), 0.0, None, "an angle in degrees (long axis vs the flow)"),
+        "coupling": ((str,), "semi-implicit", lambda v: v in ("explicit", "semi-implicit"),
+                     "'explicit' (the dissertation's scheme) or 'semi-implicit'"),
+        "midpoint": ((bool,), True, None, "true or false (kinematics at the predicted midpoint)"),
+    },
     "output": {
         "every": ((int,), 100, lambda v: v > 0, "a positive number of steps"),
         "xdmf": ((bool,), True, None, "true or false"),
@@ -109,6 +121,10 @@ def validate(raw: dict, name: str = "scene") -> Scene:
                 raise SceneError(f"{name}: {where} = {v!r} is not accepted; accepted: {accepted}")
             out[key] = v
         values[section] = out
+    if "cell" not in raw:
+        values["cell"] = None
+    elif values["domain"]["kind"] != "rectangle":
+        raise SceneError(f"{name}: a [cell] of model 'ring2d' needs domain.kind = 'rectangle' (2D)")
     d, f = values["domain"], values["flow"]
     n = len(d["size_um"])
     if (d["kind"] == "rectangle") != (n == 2):

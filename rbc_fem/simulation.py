@@ -47,6 +47,44 @@ def build_fluid(scene: Scene, comm=MPI.COMM_WORLD):
     return dom, fluid, FlowConditions(periodic=periodic, walls=walls, body_forces=forces), reference
 
 
+def build_cell(scene: Scene, fluid: LieSplitting):
+    """The immersed cell of a scene (None without a [cell] section): rest shape, model, coupling."""
+    c = scene["cell"]
+    if c is None:
+        return None
+    from .ib.explicit import ExplicitIB
+    from .ib.implicit import SemiImplicitIB
+    from .membrane import Ring2DParameters, get_rest_shape
+
+    rest = get_rest_shape(Ring2DParameters(alpha=float(c["alpha"]), N=int(c["n_particles"])),
+                          swelling_ratio=float(c["swelling_ratio"]))
+    a = np.radians(c["angle_deg"])
+    rot = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+    X0 = rest.X @ rot + np.asarray(c["center_um"], dtype=float) * 1e-6
+    if c["coupling"] == "explicit":
+        return ExplicitIB(fluid, rest.model(), X0, midpoint=c["midpoint"])
+    return SemiImplicitIB(fluid, rest.model(), X0)
+
+
+def _cell_record(cell, t):
+    from .analysis import inclination_angle
+
+    m, X = cell.membrane, cell.X
+    if not hasattr(cell, "_area0"):
+        cell._area0, cell._perim0 = m.area(X), m.perimeter(X)
+    return [t, float(np.degrees(inclination_angle(X))), m.area(X) / cell._area0 - 1, m.perimeter(X) / cell._perim0 - 1]
+
+
+def _cell_summary(cell, history):
+    h = np.array(history)
+    from .analysis import rotation_periods
+
+    periods = rotation_periods(h[:, 0], np.radians(h[:, 1]))
+    return {"coupling": type(cell).__name__, "final_inclination_deg": float(h[-1, 1]),
+            "max_area_error": float(np.abs(h[:, 2]).max()), "max_perimeter_error": float(np.abs(h[:, 3]).max()),
+            "tumbling_periods_s": periods.tolist()}
+
+
 def fresh_folder(folder: Path, comm=MPI.COMM_WORLD) -> Path:
     """``folder`` if it is new or empty, else ``folder-2``, ``folder-3``, ...: outputs of earlier
     runs are never overwritten."""
@@ -68,9 +106,16 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
     dt, t_end = scene["time"]["dt"], scene["time"]["t_end"]
     n_steps = steps if steps is not None else int(round(t_end / dt))
     solver = LieSplitting(system, dt, projection=num["projection"], advection=num["advection"])
+    cell = build_cell(scene, solver)
     out = fresh_folder(Path(out), comm)
     every = scene["output"]["every"]
     writer = FluidWriter(system, out) if scene["output"]["xdmf"] else None
+    mwriter = None
+    if cell is not None:
+        from .io.membrane_xdmf import MembraneWriter
+
+        mwriter = MembraneWriter(out / "membrane.xdmf", MembraneWriter.ring_cells(cell.X.shape[0]), comm)
+        history = [_cell_record(cell, 0.0)]
     t_setup = time.perf_counter() - t_start
     bar = None
     if progress and comm.rank == 0:
@@ -83,11 +128,17 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
     try:
         if writer:
             writer.write(0.0, solver.u, solver.p)
+        if mwriter:
+            mwriter.write(0.0, cell.X, force=cell.F, velocity=cell.U)
         t_loop = time.perf_counter()
         for n in range(1, n_steps + 1):
-            solver.step()
-            if writer and (n % every == 0 or n == n_steps):
-                writer.write(solver.t, solver.u, solver.p)
+            (cell or solver).step()
+            if n % every == 0 or n == n_steps:
+                if writer:
+                    writer.write(solver.t, solver.u, solver.p)
+                if mwriter:
+                    mwriter.write(solver.t, cell.X, force=cell.F, velocity=cell.U)
+                    history.append(_cell_record(cell, solver.t))
             if bar is not None:
                 bar.update(1)
                 if n % 20 == 0:
@@ -98,7 +149,12 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
             bar.close()
         if writer:
             writer.close()
-    summary = _summary(scene, system, solver, reference, n_steps, loop, t_setup, out)
+    summary = _summary(scene, system, solver, reference if cell is None else None, n_steps, loop, t_setup, out)
+    if cell is not None:
+        summary["cell"] = _cell_summary(cell, history)
+        if comm.rank == 0:
+            np.savetxt(out / "cell_history.csv", np.array(history), delimiter=",",
+                       header="t_s,inclination_deg,area_error,perimeter_error", comments="")
     if comm.rank == 0:
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary

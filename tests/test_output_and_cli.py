@@ -110,3 +110,24 @@ def test_membrane_xdmf_moving_mesh(tmp_path):
         assert np.allclose(h5["X/2"][:, 0], 3 * np.cos(th))
         assert np.allclose(h5["force/1"][:], 2 * h5["X/1"][:])
         assert h5["cells"][:].tolist()[-1] == [11, 0]
+
+
+def test_cell_scene_runs_with_either_coupling(tmp_path):
+    import tomllib
+
+    from rbc_fem.scene import bundled_scenes
+    from rbc_fem.simulation import run_scene
+
+    raw = tomllib.loads(bundled_scenes()["cell_tumbling_2d"].read_text())
+    raw["domain"].update(size_um=[16.0, 12.0], h_um=0.5)
+    raw["cell"]["center_um"] = [8.0, 6.0]
+    for coupling, dt in (("explicit", 2e-8), ("semi-implicit", 1e-5)):
+        raw["cell"]["coupling"] = coupling
+        raw["time"]["dt"] = dt
+        s = run_scene(validate(raw, "cell"), tmp_path / coupling, steps=10, progress=False)
+        assert s["cell"]["max_area_error"] < 1e-3, (coupling, s["cell"])
+        assert (tmp_path / coupling / "membrane.xdmf").exists()
+        assert (tmp_path / coupling / "cell_history.csv").read_text().startswith("t_s,inclination_deg")
+    raw["cell"]["coupling"] = "implicit"
+    with pytest.raises(SceneError, match=r"cell.coupling = 'implicit' is not accepted; accepted: 'explicit'"):
+        validate(raw, "cell")
