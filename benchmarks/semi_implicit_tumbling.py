@@ -44,7 +44,7 @@ def setup():
 def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4):
     ls = LieSplitting(system, dt, advection=False)  # Re = 0.04: advection is negligible here
     ls.set_velocity(lambda x: np.vstack([GAMMA * x[1], 0 * x[0]]))
-    ib = (SemiImplicitIB(ls, model, X0, precondition_every=1000) if kind == "semi-implicit"
+    ib = (SemiImplicitIB(ls, model, X0) if kind == "semi-implicit"
           else ExplicitIB(ls, model, X0, midpoint=True))
     rec = max(1, int(round(record_every_s / dt)))
     t, th, Xs = [0.0], [inclination_angle(X0)], [X0 - X0.mean(axis=0)]

@@ -23,8 +23,9 @@ implicit the same cell is stable up to Δt = 3e-5 s (1000× the explicit limit).
 
 GMRES (a PETSc shell matrix, options prefix ``rbc_implicit_``, rtol 1e-3 by default) is
 preconditioned by the dense (I + Δt M_lag K)⁻¹, where M_lag is assembled from one homogeneous
-solve per membrane degree of freedom and rebuilt every ``precondition_every`` steps (or when GMRES
-needs more than ``max_iterations_before_rebuild`` iterations). M is symmetric positive
+solve per membrane degree of freedom (d·n products) and rebuilt when it has paid for itself: once
+the GMRES iterations spent beyond those of the first step after the last rebuild add up to d·n
+(or after ``precondition_every`` steps, if given). M is symmetric positive
 semi-definite because spreading is the exact transpose of interpolation, so the operator is a
 well-conditioned perturbation of the identity.
 
@@ -71,7 +72,7 @@ class SemiImplicitIB:
     """A fluid (Lie splitting) and a membrane advanced with linearised implicit membrane forces."""
 
     def __init__(self, fluid: LieSplitting, membrane, X0: np.ndarray, *, rtol: float = 1e-3,
-                 precondition_every: int = 50, max_iterations_before_rebuild: int = 8,
+                 precondition_every: int | None = None,
                  hessian_terms=("stretch", "bend", "area"), coupling: LatticeCoupling | None = None,
                  prefix: str = "rbc_implicit_"):
         self.fluid, self.membrane = fluid, membrane
@@ -85,7 +86,8 @@ class SemiImplicitIB:
         self.F = np.zeros_like(self.X)
         self.hessian_terms = tuple(hessian_terms)
         self.precondition_every = precondition_every
-        self.max_iterations_before_rebuild = max_iterations_before_rebuild
+        self._excess = 0  # GMRES iterations beyond the fresh preconditioner's, since the rebuild
+        self._fresh_iterations = None
         self._load = fluid.sys.new_velocity()
         self._resp = fluid.sys.new_velocity()
         self._st = None
@@ -146,6 +148,7 @@ class SemiImplicitIB:
         self.M_lag = M
         self._pc.inverse = np.linalg.inv(np.eye(size) + self.fluid.dt * M @ self._K.toarray())
         self._since_rebuild = 0
+        self._excess, self._fresh_iterations = 0, None
         self.timings["preconditioner"] += time.perf_counter() - t0
 
     # -- one step -------------------------------------------------------------------------------
@@ -170,7 +173,8 @@ class SemiImplicitIB:
         self.timings["fluid"] += time.perf_counter() - c0
 
         self._K = self.membrane.hessian(self.X, terms=self.hessian_terms, psd=True).tocsr()
-        if self._since_rebuild is None or self._since_rebuild >= self.precondition_every:
+        if (self._since_rebuild is None or self._excess >= self.n * self.d
+                or (self.precondition_every is not None and self._since_rebuild >= self.precondition_every)):
             self._rebuild_preconditioner()
         c1 = time.perf_counter()
         self._rhs.array[:] = U0.reshape(-1)
@@ -193,5 +197,6 @@ class SemiImplicitIB:
         self.U = U
         ls.t, ls.n = t1, ls.n + 1
         self._since_rebuild += 1
-        if self.iterations > self.max_iterations_before_rebuild:
-            self._since_rebuild = self.precondition_every  # rebuild next step
+        if self._fresh_iterations is None:
+            self._fresh_iterations = self.iterations
+        self._excess += max(self.iterations - self._fresh_iterations, 0)
