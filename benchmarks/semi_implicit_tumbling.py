@@ -6,7 +6,8 @@ starting at 45°. The semi-implicit runs cover one tumbling period (the long axi
 at each Δt; the explicit run (Δt below its stability limit) covers ``--explicit-steps`` steps, and
 its wall time for a whole period is extrapolated. Shape error: the largest distance between
 corresponding membrane points, relative to R0, against the finest semi-implicit run at the same
-times (after removing the centroid). Prints a Markdown table; peak memory included.
+times, after removing position and orientation (so that it measures the shape, not the phase of
+the rotation, which the period and θ columns show). Prints a Markdown table; peak memory included.
 
     python benchmarks/semi_implicit_tumbling.py --dt 2e-5 1e-5 5e-6
 """
@@ -72,6 +73,30 @@ def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4
                 ms_per_step=1e3 * wall / n, fluid_solves=fluid_solves, area=model.area(ib.X) / model.area(X0) - 1)
 
 
+def aligned(X, theta):
+    """The shape with its centroid at 0 and its long axis along x (orientation removed)."""
+    c, s = np.cos(-theta), np.sin(-theta)
+    Y = X - X.mean(axis=0)
+    return Y @ np.array([[c, s], [-s, c]])
+
+
+def polygon_distance(P, Q):
+    """max over the points of P of the distance to the closed polygon Q (both (n, 2))."""
+    A, B = Q, np.roll(Q, -1, axis=0)
+    AB = B - A
+    t = np.clip(np.einsum("pkd,kd->pk", P[:, None, :] - A[None], AB) / np.einsum("kd,kd->k", AB, AB), 0, 1)
+    D = np.linalg.norm(P[:, None, :] - (A[None] + t[..., None] * AB[None]), axis=2)
+    return float(D.min(axis=1).max())
+
+
+def shape_error(r, ref):
+    """Largest distance between the aligned shapes (orientation and position removed) over the
+    common record times, relative to R0: the shape, not the phase of the rotation."""
+    n = min(len(r["t"]), len(ref["t"]))
+    return max(polygon_distance(aligned(r["X"][k], r["theta"][k]), aligned(ref["X"][k], ref["theta"][k]))
+               for k in range(n)) / R0
+
+
 def period_of(t, theta):
     u = np.abs(unwrap_axis_angle(theta) - theta[0])
     return float(np.interp(np.pi, u, t)) if u.max() >= np.pi else float("nan")
@@ -103,7 +128,7 @@ def main():
         T = period_of(r["t"], r["theta"])
         n = min(len(r["t"]), len(finest["t"]))
         # compare at common record times (records are every 2e-4 s in both)
-        shape = np.abs(r["X"][:n] - finest["X"][:n]).max() / R0
+        shape = shape_error(r, finest)
         dth = np.degrees(np.abs(unwrap_axis_angle(r["theta"][:n]) - unwrap_axis_angle(finest["theta"][:n])).max())
         print(f"| semi-implicit | {dt:g} | {r['steps']} | {r['fluid_solves']:.1f} | {r['ms_per_step']:.0f} | "
               f"{r['wall'] / 60:.1f} min | {T * 1e3:.3f} | {T / T_ref - 1:+.2%} | {shape:.2e} | {dth:.2f} | {r['area']:.1e} |")
