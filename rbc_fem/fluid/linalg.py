@@ -6,7 +6,7 @@ import numpy as np
 
 from .._dolfinx import MPI, PETSc
 
-__all__ = ["matrix_from_triplets", "make_ksp", "set_default_options", "vec_to_numpy_global"]
+__all__ = ["matrix_from_triplets", "make_ksp", "set_default_options", "clear_options"]
 
 
 def matrix_from_triplets(comm: MPI.Comm, rows, cols, vals, local_sizes, global_sizes) -> PETSc.Mat:
@@ -81,9 +81,3 @@ def make_ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str, defaults: dict[str, obje
     finally:
         clear_options(inserted)
     return ksp
-
-
-def vec_to_numpy_global(v: PETSc.Vec) -> np.ndarray:
-    """All entries of a distributed vector on every rank (tests and small diagnostics only)."""
-    comm = v.getComm().tompi4py()
-    return np.concatenate(comm.allgather(v.getArray(readonly=True).copy()))
