@@ -280,19 +280,26 @@ class Obstacle:
         return f"{type(self).__name__}({self.name!r})"
 
 
-class Disc(Obstacle):
-    """A disc (2D) ``|x - c| < r``, centre and radius in µm; boundary points evenly on the circle."""
+class _Round(Obstacle):
+    """|x - c| < r in ``dim`` dimensions, centre and radius in µm (the torque centre is c)."""
 
-    dim = 2
-
-    def __init__(self, center_um, radius_um, name: str = "disc"):
-        self.center = _vector(center_um, "center_um", 2) * UM
+    def __init__(self, center_um, radius_um, name: str):
+        self.center = _vector(center_um, "center_um", self.dim) * UM
         self.radius = _positive(radius_um, "radius_um") * UM
         self.name = name
         self.reference_point = self.center.copy()
 
     def signed_distance(self, x):
-        return np.linalg.norm(x[:, :2] - self.center, axis=1) - self.radius
+        return np.linalg.norm(x[:, : self.dim] - self.center, axis=1) - self.radius
+
+
+class Disc(_Round):
+    """A disc (2D) ``|x - c| < r``, centre and radius in µm; boundary points evenly on the circle."""
+
+    dim = 2
+
+    def __init__(self, center_um, radius_um, name: str = "disc"):
+        super().__init__(center_um, radius_um, name)
 
     def boundary_points(self, spacing):
         n = max(8, int(math.ceil(2 * math.pi * self.radius / spacing)))
@@ -300,19 +307,13 @@ class Disc(Obstacle):
         return self.center + self.radius * np.stack([np.cos(th), np.sin(th)], axis=1)
 
 
-class Ball(Obstacle):
+class Ball(_Round):
     """A ball (3D) ``|x - c| < r`` (µm); boundary points on a Fibonacci lattice of the sphere."""
 
     dim = 3
 
     def __init__(self, center_um, radius_um, name: str = "ball"):
-        self.center = _vector(center_um, "center_um", 3) * UM
-        self.radius = _positive(radius_um, "radius_um") * UM
-        self.name = name
-        self.reference_point = self.center.copy()
-
-    def signed_distance(self, x):
-        return np.linalg.norm(x[:, :3] - self.center, axis=1) - self.radius
+        super().__init__(center_um, radius_um, name)
 
     def boundary_points(self, spacing):
         n = max(12, int(math.ceil(4 * math.pi * self.radius**2 / spacing**2)))
