@@ -1,7 +1,10 @@
 """``rbc-fem``: run scenes and list the bundled ones.
 
-    rbc-fem run [SCENE] [--out DIR] [--steps N]     (without SCENE: the bundled default scene)
+    rbc-fem run [SCENE] [--profile NAME] [--out DIR] [--steps N] [--restart CHECKPOINT]
+        (without SCENE: the bundled default scene)
     rbc-fem scenes
+
+Exit status: 0 done, 2 invalid scene or arguments, 3 stopped by the run-time guard.
 """
 
 from __future__ import annotations
@@ -17,7 +20,9 @@ def _cmd_scenes(args) -> int:
     from .scene import bundled_scenes, load_scene
 
     for name, path in sorted(bundled_scenes().items()):
-        print(f"{name:32s} {load_scene(path).values['']['description']}")
+        sc = load_scene(path)
+        profiles = f"  [profiles: {', '.join(sc.profiles)}]" if sc.profiles else ""
+        print(f"{name:34s} {sc.description}{profiles}")
     return 0
 
 
@@ -27,33 +32,40 @@ def _cmd_run(args) -> int:
     from .simulation import run_scene
 
     comm = MPI.COMM_WORLD
+    say = print if comm.rank == 0 else (lambda *a, **k: None)
     try:
-        scene = load_scene(args.scene)  # validated before anything is built or written
+        scene = load_scene(args.scene, profile=args.profile)  # validated before anything is built or written
+        out = Path(args.out) if args.out else Path("output") / scene.name
+        say(f"rbc-fem: scene {scene.name!r}" + (f" (profile {scene.profile!r})" if scene.profile else "")
+            + f": {scene.description}")
+        if scene.changed:
+            say("  profile sets     " + ", ".join(f"{k} = {v!r}" for k, v in scene.changed.items()))
+        s = run_scene(scene, out, comm, steps=args.steps, progress=not args.quiet,
+                      restart=Path(args.restart) if args.restart else None, log=say)
     except SceneError as e:
-        if comm.rank == 0:
-            print(f"rbc-fem: {e}", file=sys.stderr)
+        say(f"rbc-fem: {e}", file=sys.stderr)
         return 2
-    out = Path(args.out) if args.out else Path("output") / scene.name
-    if comm.rank == 0:
-        print(f"rbc-fem: scene {scene.name!r}: {scene.values['']['description']}")
-    s = run_scene(scene, out, comm, steps=args.steps, progress=not args.quiet)
-    if comm.rank == 0:
-        print(f"  domain            {s['domain']}, {s['ranks']} rank(s)")
-        print(f"  unknowns          velocity {s['velocity_unknowns']}, pressure {s['pressure_unknowns']}")
-        print(f"  steps             {s['steps']} to t = {s['t_end_s']:.6g} s, {s['ms_per_step']:.1f} ms/step "
-              f"(set-up {s['setup_s']:.1f} s)")
-        print(f"  max |u_x|         {s['max_ux_m_per_s']:.6g} m/s")
-        if "reference_max_error_relative" in s:
-            print(f"  vs exact solution max error / max |u_exact| = {s['reference_max_error_relative']:.3e}")
-        print(f"  divergence        {s['divergence']:.3e} (‖B u‖∞ / ‖B‖∞‖u‖∞)")
-        if "cell" in s:
-            c = s["cell"]
-            print(f"  cell ({c['coupling']})  inclination {c['final_inclination_deg']:.2f}°, max area error "
-                  f"{c['max_area_error']:.2e}, max perimeter error {c['max_perimeter_error']:.2e}")
-            if c["tumbling_periods_s"]:
-                print(f"  tumbling periods  {', '.join(f'{1e3 * p:.3f} ms' for p in c['tumbling_periods_s'])}")
-        extra = ", membrane.xdmf, cell_history.csv" if "cell" in s else ""
-        print(f"  output            {s['output']}/ (velocity.xdmf, pressure.xdmf{extra}, summary.json)")
+    say(f"  domain            {s['domain']}, {s['ranks']} rank(s)")
+    say(f"  unknowns          velocity {s['velocity_unknowns']}, pressure {s['pressure_unknowns']}")
+    say(f"  steps             {s['steps']} to t = {s['t_end_s']:.6g} s, dt = {s['dt_s']:.4g} s, "
+        f"{s['ms_per_step']:.1f} ms/step (set-up {s['setup_s']:.1f} s, wall {s['wall_s']:.1f} s)")
+    say(f"  max |u|           {s['max_speed_m_per_s']:.6g} m/s")
+    if "reference_max_error_relative" in s:
+        say(f"  vs exact solution max error / max |u_exact| = {s['reference_max_error_relative']:.3e}")
+    say(f"  divergence        {s['divergence']:.3e} (‖B u‖∞ / ‖B‖∞‖u‖∞)")
+    if "cell" in s:
+        c = s["cell"]
+        say(f"  cell ({c['coupling']})  θ = {c['final_inclination_deg']:.2f}°, max area error "
+            f"{c['max_area_error']:.2e}, max perimeter error {c['max_perimeter_error']:.2e}")
+        m = c.get("motion")
+        if m:
+            tb, tt = m["tumbling_periods"], m["tank_treading_periods"]
+            say(f"  motion            {m['kind']}" + (f"; TB periods {', '.join(f'{1e3 * p:.3f}' for p in tb)} ms" if tb else "")
+                + (f"; TT periods {', '.join(f'{1e3 * p:.3f}' for p in tt[:6])} ms" if tt else ""))
+    say(f"  output            {s['output']}/ (XDMF, diagnostics.csv, summary.json, checkpoint, plots)")
+    if s["status"] != "completed":
+        say(f"rbc-fem: {s['status']}: {s['guard']['message']}", file=sys.stderr)
+        return 3
     return 0
 
 
@@ -65,6 +77,9 @@ def main(argv=None) -> int:
     run.add_argument("scene", nargs="?", default=None, help="bundled scene name or path to a .toml file")
     run.add_argument("--out", default=None, help="output folder (default: output/<scene>; never overwritten)")
     run.add_argument("--steps", type=int, default=None, help="run this many steps instead of t_end/dt")
+    run.add_argument("--profile", default=None, help="a [profiles.NAME] of the scene (e.g. quick, dissertation)")
+    run.add_argument("--restart", default=None, metavar="CHECKPOINT",
+                     help="continue from a checkpoint.npz of an earlier run of the same scene (bit for bit)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
     sc = sub.add_parser("scenes", help="list the bundled scenes")

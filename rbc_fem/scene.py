@@ -1,89 +1,175 @@
 """Scene files (TOML): what to simulate, validated before anything is built or written.
 
-This first version describes fluid-only scenes (domain, fluid, flow, time, numerics, output);
-cells, obstacles and effects are added on the same schema. Every key is checked: an unknown key,
-a wrong type or a value out of range raises :class:`SceneError` naming the key, the value and
-what is accepted (with a suggestion for a misspelt key).
+A scene describes a whole simulation in sections ``[domain]``, ``[fluid]``, ``[flow]``, ``[cell]``,
+``[[obstacles]]``, ``[time]``, ``[numerics]``, ``[guard]`` and ``[output]``, and optional
+*profiles*: ``[profiles.quick]``, ``[profiles.dissertation]``, ... hold partial sections (TOML
+dotted keys, ``domain.h_um = 0.25``) that are merged over the base scene when that profile is
+chosen (``profile = "quick"`` at the top level names the default one; the CLI's ``--profile``
+overrides it). The keys a profile changed are recorded in the run summary.
 
-Units: lengths in µm (keys ending in ``_um``), everything else SI (m/s, s, kg/m³, Pa·s, N/m³).
+Every key is checked: an unknown key, a wrong type or a value out of range raises
+:class:`SceneError` naming the key, the value and what is accepted, with a suggestion for a
+misspelt key. Nothing is built or written before a scene validates.
+
+Units: lengths in µm (keys ending in ``_um``), everything else SI (m/s, s, kg/m³, Pa·s, Pa/m, N).
+
+Capillary numbers (§3.2, §3.5) are mapped to shear rates by :func:`capillary_time`:
+Ca = μ γ̇ R0³ / B with the bending modulus B = k_b l0 / 4 of the spring ring (l0 = 2 R0 sin(π/N)
+its spring length). With the dissertation's parameters (μ = 1.2e-3 Pa·s, R0 = 2.8 µm, k_b = 5e-10 N,
+N = 76) Ca/γ̇ = 9.1e-4 s: Ca = 0.455 at γ̇ = 500 1/s. For Poiseuille flow the shear rate is the
+wall shear rate 4 u_max / W of the channel of width W: Ca = 9.093 at u_max = 2.5 cm/s for W = 10 µm.
 """
 
 from __future__ import annotations
 
+import copy
 import difflib
+import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SceneError", "Scene", "load_scene", "bundled_scenes", "DEFAULT_SCENE"]
+__all__ = ["SceneError", "Scene", "load_scene", "validate", "bundled_scenes", "DEFAULT_SCENE",
+           "capillary_time"]
 
 DEFAULT_SCENE = "poiseuille_startup_2d"
+
+_num = (int, float)
 
 
 class SceneError(ValueError):
     """A scene file is invalid; the message names the key, the value and what is accepted."""
 
 
+def _vec(n):
+    return lambda v: len(v) == n and all(isinstance(a, _num) and not isinstance(a, bool) for a in v)
+
+
+def _pos_or_auto(v):
+    return v == "auto" if isinstance(v, str) else v > 0
+
+
 _SCHEMA: dict[str, dict[str, tuple]] = {
     # section: key -> (types, default, check(value) -> bool, accepted text)
-    "": {"description": ((str,), "", None, "a string")},
+    "": {"description": ((str,), "", None, "a string"),
+         "profile": ((str,), None, None, "the name of a [profiles.NAME] table")},
     "domain": {
         "kind": ((str,), "rectangle", lambda v: v in ("rectangle", "box"), "'rectangle' or 'box'"),
-        "size_um": ((list,), None, lambda v: len(v) in (2, 3) and all(isinstance(a, (int, float)) and a > 0 for a in v),
+        "size_um": ((list,), None, lambda v: len(v) in (2, 3) and all(isinstance(a, _num) and a > 0 for a in v),
                     "a list of 2 (rectangle) or 3 (box) positive lengths in µm"),
-        "h_um": (((int, float),), None, lambda v: v > 0, "a positive mesh size in µm"),
+        "h_um": ((_num,), None, lambda v: v > 0, "a positive mesh size in µm"),
     },
     "fluid": {
-        "rho": (((int, float),), 1000.0, lambda v: v > 0, "a positive density in kg/m³"),
-        "mu": (((int, float),), 1.2e-3, lambda v: v > 0, "a positive viscosity in Pa·s"),
+        "rho": ((_num,), 1000.0, lambda v: v > 0, "a positive density in kg/m³"),
+        "mu": ((_num,), 1.2e-3, lambda v: v > 0, "a positive viscosity in Pa·s"),
     },
     "flow": {
         "kind": ((str,), "rest", lambda v: v in ("rest", "shear", "poiseuille"), "'rest', 'shear' or 'poiseuille'"),
-        "shear_rate": (((int, float),), None, lambda v: v >= 0, "a shear rate >= 0 in 1/s"),
-        "u_max": (((int, float),), None, lambda v: v >= 0, "a steady centre-line speed >= 0 in m/s"),
-        "t_stop": (((int, float),), None, lambda v: v > 0, "a positive time in s (walls stop then)"),
-    },
-    "time": {
-        "dt": (((int, float),), None, lambda v: v > 0, "a positive time step in s"),
-        "t_end": (((int, float),), None, lambda v: v > 0, "a positive end time in s"),
-    },
-    "numerics": {
-        "projection": ((str,), "schur", lambda v: v in ("schur", "uzawa"), "'schur' or 'uzawa'"),
-        "advection": ((bool,), True, None, "true or false"),
-        "mass": ((str,), "lumped", lambda v: v in ("lumped", "consistent"), "'lumped' or 'consistent'"),
+        "shear_rate": ((_num,), None, lambda v: v >= 0, "a shear rate >= 0 in 1/s"),
+        "wall_speed": ((_num,), None, lambda v: v >= 0, "a wall speed >= 0 in m/s (walls move at ±wall_speed)"),
+        "capillary_number": ((_num,), None, lambda v: v >= 0, "a capillary number >= 0 (§3.2, §3.5)"),
+        "u_max": ((_num,), None, lambda v: v >= 0, "a steady centre-line speed >= 0 in m/s"),
+        "pressure_gradient": ((_num,), None, lambda v: v >= 0, "a driving pressure gradient -dp/dx >= 0 in Pa/m"),
+        "schedule": ((str,), "steady", lambda v: v in ("steady", "go-and-stop"), "'steady' or 'go-and-stop'"),
+        "t_stop": ((_num,), None, lambda v: v > 0, "a positive time in s (the walls stop then)"),
+        "initial": ((str,), "steady", lambda v: v in ("steady", "rest"),
+                    "'steady' (start from the imposed steady flow) or 'rest' (fluid at rest, a start-up flow)"),
     },
     "cell": {  # optional: without a [cell] section the scene is fluid only
         "model": ((str,), "ring2d", lambda v: v == "ring2d", "'ring2d' (the 2D spring membrane of §2.1)"),
-        "swelling_ratio": (((int, float),), 0.481, lambda v: 0 < v <= 1, "a number in (0, 1] (s*, §2.1)"),
-        "alpha": (((int, float),), 1.0, lambda v: 0 <= v <= 1, "a number in [0, 1] (shape memory, (2.7))"),
+        "swelling_ratio": ((_num,), 0.481, lambda v: 0 < v <= 1, "a number in (0, 1] (s*, §2.1)"),
+        "alpha": ((_num,), 1.0, lambda v: 0 <= v <= 1, "a number in [0, 1] (shape memory, (2.7))"),
         "n_particles": ((int,), 76, lambda v: v >= 8 and v % 2 == 0, "an even integer >= 8"),
-        "center_um": ((list,), [0.0, 0.0], lambda v: len(v) == 2 and all(isinstance(a, (int, float)) for a in v),
-                      "a list of 2 coordinates in µm"),
-        "angle_deg": (((int, float),), 0.0, None, "an angle in degrees (long axis vs the flow)"),
+        "k_l": ((_num,), 5e-8, lambda v: v > 0, "a positive stretching constant in N (2.6)"),
+        "k_b": ((_num,), 5e-10, lambda v: v > 0, "a positive bending constant in N (2.7)"),
+        "k_s": ((_num,), 1e-5, lambda v: v >= 0, "an area-penalty constant >= 0 in N (2.8)"),
+        "radius_um": ((_num,), 2.8, lambda v: v > 0, "a positive radius R0 of the initial circle in µm"),
+        "initial_shape": ((str,), "rest", lambda v: v in ("rest", "circle"),
+                          "'rest' (the biconcave rest shape of s*) or 'circle' (radius R0; the area penalty "
+                          "then reduces it to s*)"),
+        "center_um": ((list,), None, _vec(2), "a list of 2 coordinates in µm"),
+        "angle_deg": ((_num,), 0.0, None, "an angle in degrees (long axis vs the flow)"),
+        "marked": ((int, str), "dimple", lambda v: v == "dimple" if isinstance(v, str) else v >= 0,
+                   "'dimple' (the particle at the centre of the upper dimple, §3.1.2) or a particle index"),
         "coupling": ((str,), "semi-implicit", lambda v: v in ("explicit", "semi-implicit"),
                      "'explicit' (the dissertation's scheme) or 'semi-implicit'"),
         "midpoint": ((bool,), True, None, "true or false (kinematics at the predicted midpoint)"),
+        "rtol": ((_num,), 1e-3, lambda v: 0 < v < 1, "a GMRES tolerance in (0, 1) (semi-implicit coupling)"),
+    },
+    "time": {
+        "dt": ((_num, str), None, _pos_or_auto, "a positive time step in s or 'auto'"),
+        "t_end": ((_num,), None, lambda v: v > 0, "a positive end time in s"),
+    },
+    "numerics": {
+        "projection": ((str,), "schur", lambda v: v in ("schur", "uzawa"), "'schur' or 'uzawa'"),
+        "advection": ((bool, str), "auto", lambda v: v == "auto" if isinstance(v, str) else True,
+                      "true, false or 'auto' (on when the Reynolds number >= numerics.reynolds_threshold)"),
+        "reynolds_threshold": ((_num,), 1.0, lambda v: v > 0, "a positive Reynolds number"),
+        "mass": ((str,), "lumped", lambda v: v in ("lumped", "consistent"), "'lumped' or 'consistent'"),
+        "uzawa_eps": ((_num,), 1e-16, lambda v: 0 < v < 1, "a tolerance in (0, 1) ((2.59))"),
+        "diffusion_rtol": ((_num,), 1e-8, lambda v: 0 < v < 1, "a KSP tolerance in (0, 1)"),
+        "dlm_route": ((str,), "saddle", lambda v: v in ("saddle", "uzawa"), "'saddle' or 'uzawa'"),
+        "dt_safety": ((_num,), 0.5, lambda v: 0 < v <= 1, "a factor in (0, 1] applied to the estimated "
+                                                         "stable dt when time.dt = 'auto'"),
+        "shear_strain_per_step": ((_num,), 0.01, lambda v: 0 < v <= 1,
+                                  "γ̇·dt in (0, 1] for the semi-implicit coupling when time.dt = 'auto'"),
+    },
+    "guard": {
+        "enabled": ((bool,), True, None, "true or false"),
+        "area_tolerance": ((_num,), 0.01, lambda v: v > 0, "a positive relative area drift"),
+        "perimeter_tolerance": ((_num,), 0.05, lambda v: v > 0, "a positive relative perimeter drift"),
+        "energy_growth": ((_num,), 100.0, lambda v: v > 1, "a factor > 1 on the membrane energy"),
+        "every": ((int,), 1, lambda v: v > 0, "a positive number of steps between checks"),
     },
     "output": {
         "every": ((int,), 100, lambda v: v > 0, "a positive number of steps"),
         "xdmf": ((bool,), True, None, "true or false"),
+        "plots": ((bool,), True, None, "true or false (PNG plots at the end of the run)"),
+        "checkpoint_every": ((int,), 0, lambda v: v >= 0,
+                             "a number of steps >= 0 (0: only at the end of the run)"),
     },
 }
 
-_REQUIRED = {("domain", "size_um"), ("domain", "h_um"), ("time", "dt"), ("time", "t_end")}
+_OBSTACLE: dict[str, tuple] = {
+    "kind": ((str,), "disc", lambda v: v in ("disc", "ball"), "'disc' (2D) or 'ball' (3D)"),
+    "center_um": ((list,), None, lambda v: len(v) in (2, 3) and all(isinstance(a, _num) for a in v),
+                  "a list of 2 or 3 coordinates in µm"),
+    "radius_um": ((_num,), None, lambda v: v > 0, "a positive radius in µm"),
+    "name": ((str,), None, None, "a string"),
+}
+
+_REQUIRED = {("domain", "size_um"), ("domain", "h_um"), ("time", "dt"), ("time", "t_end"),
+             ("obstacles", "center_um"), ("obstacles", "radius_um")}
+
+
+def capillary_time(mu: float, R0: float, k_b: float, N: int) -> float:
+    """Ca / γ̇ = μ R0³ / B with B = k_b l0 / 4, l0 = 2 R0 sin(π/N) (s); see the module docstring."""
+    l0 = 2.0 * R0 * math.sin(math.pi / N)
+    return mu * R0**3 / (k_b * l0 / 4.0)
 
 
 @dataclass
 class Scene:
-    """A validated scene: ``values[section][key]``, defaults filled in."""
+    """A validated scene: ``values[section][key]``, defaults filled in.
+
+    ``values["cell"]`` is None without a cell; ``values["obstacles"]`` is a list (possibly empty).
+    ``profile`` is the applied profile (or None) and ``changed`` the keys it set.
+    """
 
     name: str
-    values: dict[str, dict[str, Any]] = field(default_factory=dict)
+    values: dict[str, Any] = field(default_factory=dict)
+    profile: str | None = None
+    changed: dict[str, Any] = field(default_factory=dict)
+    profiles: tuple[str, ...] = ()
 
-    def __getitem__(self, section: str) -> dict[str, Any]:
+    def __getitem__(self, section: str):
         return self.values[section]
+
+    @property
+    def description(self) -> str:
+        return self.values[""]["description"]
 
 
 def _suggest(word: str, choices) -> str:
@@ -91,52 +177,128 @@ def _suggest(word: str, choices) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def validate(raw: dict, name: str = "scene") -> Scene:
-    """Check a parsed TOML document against the schema; fill defaults."""
-    values: dict[str, dict[str, Any]] = {}
-    top = {k: v for k, v in raw.items() if not isinstance(v, dict)}
+def _check_table(name, section, given, spec, where_prefix):
+    for key in given:
+        if key not in spec:
+            where = f"{where_prefix}{key}"
+            raise SceneError(f"{name}: unknown key {where!r}{_suggest(key, spec)}; "
+                             f"accepted in [{section or 'top level'}]: {', '.join(spec)}")
+    out = {}
+    for key, (types, default, check, accepted) in spec.items():
+        where = f"{where_prefix}{key}"
+        if key not in given:
+            if (section, key) in _REQUIRED:
+                raise SceneError(f"{name}: {where} is required ({accepted})")
+            out[key] = default
+            continue
+        v = given[key]
+        if isinstance(v, bool) and bool not in types or not isinstance(v, types):
+            raise SceneError(f"{name}: {where} = {v!r} has the wrong type; accepted: {accepted}")
+        if check is not None and not check(v):
+            raise SceneError(f"{name}: {where} = {v!r} is not accepted; accepted: {accepted}")
+        out[key] = v
+    return out
+
+
+def _merge(base: dict, over: dict, prefix: str, changed: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v, f"{prefix}{k}.", changed)
+        else:
+            out[k] = copy.deepcopy(v)
+            changed[f"{prefix}{k}"] = v
+    return out
+
+
+def validate(raw: dict, name: str = "scene", profile: str | None = None,
+             overrides: dict | None = None) -> Scene:
+    """Check a parsed TOML document against the schema; apply a profile, then ``overrides``
+    (a nested dict); fill defaults."""
+    raw = dict(raw)
+    profiles = raw.pop("profiles", {})
+    if not isinstance(profiles, dict) or not all(isinstance(p, dict) for p in profiles.values()):
+        raise SceneError(f"{name}: [profiles] must hold tables [profiles.NAME]; got {profiles!r}")
+    chosen = profile if profile is not None else raw.get("profile")
+    changed: dict[str, Any] = {}
+    if chosen is not None:
+        if chosen not in profiles:
+            raise SceneError(f"{name}: profile = {chosen!r} is not defined{_suggest(chosen, profiles)}; "
+                             f"accepted: {', '.join(profiles) or 'none (the scene has no [profiles] tables)'}")
+        if "profile" in profiles[chosen] or "profiles" in profiles[chosen]:
+            raise SceneError(f"{name}: profiles.{chosen} may not set 'profile' or 'profiles'")
+        raw = _merge(raw, profiles[chosen], "", changed)
+    if overrides:
+        raw = _merge(raw, overrides, "", changed)
     for section in raw:
         if isinstance(raw[section], dict) and section not in _SCHEMA:
-            raise SceneError(f"{name}: unknown section [{section}]{_suggest(section, _SCHEMA)}; "
-                             f"accepted: {', '.join(s for s in _SCHEMA if s)}")
+            raise SceneError(f"{name}: unknown section [{section}]{_suggest(section, list(_SCHEMA) + ['obstacles'])}; "
+                             f"accepted: {', '.join(s for s in _SCHEMA if s)}, obstacles, profiles")
+    values: dict[str, Any] = {}
     for section, spec in _SCHEMA.items():
-        given = top if section == "" else raw.get(section, {})
-        for key in given:
-            if key not in spec:
-                where = key if section == "" else f"{section}.{key}"
-                raise SceneError(f"{name}: unknown key {where!r}{_suggest(key, spec)}; "
-                                 f"accepted in [{section or 'top level'}]: {', '.join(spec)}")
-        out = {}
-        for key, (types, default, check, accepted) in spec.items():
-            where = key if section == "" else f"{section}.{key}"
-            if key not in given:
-                if (section, key) in _REQUIRED:
-                    raise SceneError(f"{name}: {where} is required ({accepted})")
-                out[key] = default
-                continue
-            v = given[key]
-            if isinstance(v, bool) and bool not in types or not isinstance(v, types):
-                raise SceneError(f"{name}: {where} = {v!r} has the wrong type; accepted: {accepted}")
-            if check is not None and not check(v):
-                raise SceneError(f"{name}: {where} = {v!r} is not accepted; accepted: {accepted}")
-            out[key] = v
-        values[section] = out
-    if "cell" not in raw:
-        values["cell"] = None
-    elif values["domain"]["kind"] != "rectangle":
-        raise SceneError(f"{name}: a [cell] of model 'ring2d' needs domain.kind = 'rectangle' (2D)")
-    d, f = values["domain"], values["flow"]
+        given = ({k: v for k, v in raw.items() if not isinstance(v, (dict, list)) or k == "obstacles"}
+                 if section == "" else raw.get(section, {}))
+        if section == "":
+            given = {k: v for k, v in given.items() if k != "obstacles"}
+        if not isinstance(given, dict):
+            raise SceneError(f"{name}: [{section}] must be a table; got {given!r}")
+        values[section] = _check_table(name, section, given, spec, "" if section == "" else f"{section}.")
+    obstacles = raw.get("obstacles", [])
+    if not isinstance(obstacles, list) or not all(isinstance(o, dict) for o in obstacles):
+        raise SceneError(f"{name}: obstacles must be an array of tables [[obstacles]]; got {obstacles!r}")
+    values["obstacles"] = [_check_table(name, "obstacles", o, _OBSTACLE, f"obstacles[{i}].")
+                           for i, o in enumerate(obstacles)]
+    values["cell"] = values["cell"] if "cell" in raw else None
+    _check_consistency(name, values)
+    return Scene(name, values, chosen, changed, tuple(profiles))
+
+
+def _check_consistency(name: str, values: dict) -> None:
+    d, f, c = values["domain"], values["flow"], values["cell"]
     n = len(d["size_um"])
     if (d["kind"] == "rectangle") != (n == 2):
         raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} does not fit domain.kind = {d['kind']!r} "
                          "(a rectangle has 2 lengths, a box 3)")
-    if f["kind"] == "shear" and f["shear_rate"] is None:
-        raise SceneError(f"{name}: flow.kind = 'shear' needs flow.shear_rate (1/s)")
-    if f["kind"] == "poiseuille" and f["u_max"] is None:
-        raise SceneError(f"{name}: flow.kind = 'poiseuille' needs flow.u_max (m/s)")
-    if values["time"]["t_end"] < values["time"]["dt"]:
-        raise SceneError(f"{name}: time.t_end = {values['time']['t_end']!r} is shorter than time.dt")
-    return Scene(name, values)
+    speed_keys = {"shear": ("shear_rate", "wall_speed", "capillary_number"),
+                  "poiseuille": ("u_max", "pressure_gradient", "capillary_number")}
+    for kind, keys in speed_keys.items():
+        given = [k for k in keys if f[k] is not None]
+        if f["kind"] == kind and len(given) != 1:
+            raise SceneError(f"{name}: flow.kind = {kind!r} needs exactly one of "
+                             f"{', '.join('flow.' + k for k in keys)}; got {given or 'none'}")
+    others = {"rest": speed_keys["shear"] + speed_keys["poiseuille"],
+              "shear": ("u_max", "pressure_gradient"), "poiseuille": ("shear_rate", "wall_speed")}[f["kind"]]
+    for k in others:
+        if f[k] is not None:
+            raise SceneError(f"{name}: flow.{k} = {f[k]!r} does not apply to flow.kind = {f['kind']!r}")
+    if f["capillary_number"] is not None and c is None:
+        raise SceneError(f"{name}: flow.capillary_number = {f['capillary_number']!r} needs a [cell] "
+                         "(Ca is defined by the cell's bending modulus and radius)")
+    if (f["schedule"] == "go-and-stop") != (f["t_stop"] is not None):
+        raise SceneError(f"{name}: flow.schedule = {f['schedule']!r} and flow.t_stop = {f['t_stop']!r}: "
+                         "'go-and-stop' needs flow.t_stop, and flow.t_stop needs schedule = 'go-and-stop'")
+    if f["schedule"] == "go-and-stop" and f["kind"] != "shear":
+        raise SceneError(f"{name}: flow.schedule = 'go-and-stop' applies to flow.kind = 'shear' "
+                         f"(the walls stop); got flow.kind = {f['kind']!r}")
+    if c is not None:
+        if d["kind"] != "rectangle":
+            raise SceneError(f"{name}: a [cell] of model 'ring2d' needs domain.kind = 'rectangle' (2D)")
+        if c["center_um"] is None:
+            c["center_um"] = [0.5 * a for a in d["size_um"]]
+        if not all(0 < x < L for x, L in zip(c["center_um"], d["size_um"])):
+            raise SceneError(f"{name}: cell.center_um = {c['center_um']!r} lies outside the domain "
+                             f"[0, {d['size_um'][0]}] × [0, {d['size_um'][1]}] µm")
+        if isinstance(c["marked"], int) and c["marked"] >= c["n_particles"]:
+            raise SceneError(f"{name}: cell.marked = {c['marked']!r}; accepted: 'dimple' or an index in "
+                             f"[0, {c['n_particles'] - 1}]")
+    for i, o in enumerate(values["obstacles"]):
+        want = {"disc": 2, "ball": 3}[o["kind"]]
+        if want != n or len(o["center_um"]) != n:
+            raise SceneError(f"{name}: obstacles[{i}] (kind {o['kind']!r}, center_um {o['center_um']!r}) does not "
+                             f"fit a {n}D domain; accepted: kind 'disc' with 2 coordinates in 2D, 'ball' with 3 in 3D")
+    t = values["time"]
+    if isinstance(t["dt"], (int, float)) and t["t_end"] < t["dt"]:
+        raise SceneError(f"{name}: time.t_end = {t['t_end']!r} is shorter than time.dt = {t['dt']!r}")
 
 
 def bundled_scenes() -> dict[str, Path]:
@@ -145,8 +307,13 @@ def bundled_scenes() -> dict[str, Path]:
     return {p.name[:-5]: Path(str(p)) for p in folder.iterdir() if p.name.endswith(".toml")}
 
 
-def load_scene(name_or_path: str | Path | None = None) -> Scene:
-    """Load a bundled scene by name, or a TOML file by path (default: :data:`DEFAULT_SCENE`)."""
+def load_scene(name_or_path: str | Path | None = None, profile: str | None = None,
+               overrides: dict | None = None) -> Scene:
+    """Load a bundled scene by name, or a TOML file by path (default: :data:`DEFAULT_SCENE`).
+
+    ``profile`` picks a ``[profiles.NAME]`` table (default: the scene's ``profile`` key);
+    ``overrides`` is a nested dict merged last (as a demo or a study changes one knob).
+    """
     name_or_path = DEFAULT_SCENE if name_or_path is None else name_or_path
     bundled = bundled_scenes()
     path = bundled.get(str(name_or_path), Path(name_or_path))
@@ -157,4 +324,4 @@ def load_scene(name_or_path: str | Path | None = None) -> Scene:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"scene {path}: not valid TOML: {e}") from None
-    return validate(raw, name=path.stem)
+    return validate(raw, name=path.stem, profile=profile, overrides=overrides)

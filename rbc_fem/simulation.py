@@ -1,8 +1,19 @@
-"""Run a scene: build the domain and the fluid solver from it, advance, write outputs, summarise."""
+"""A scene, built: the domain, the fluid, the obstacles and the cell it calls for, and the run.
+
+:class:`Simulation` composes only the operators of :func:`rbc_fem.effects.plan_effects`;
+:func:`run_scene` advances it with outputs (fluid and membrane XDMF, a diagnostics CSV, a run
+summary, plots, checkpoints) and the run-time :mod:`guard <rbc_fem.guard>`. Checkpoints hold the
+complete state (fluid velocity and pressure, membrane positions, velocities and forces, the
+semi-implicit coupling's lagged preconditioner, obstacle multipliers), so a run restarted from one
+continues bit for bit (same number of ranks).
+"""
 
 from __future__ import annotations
 
+import csv
 import json
+import math
+import sys
 import time
 from pathlib import Path
 
@@ -10,80 +21,248 @@ import numpy as np
 
 from ._dolfinx import MPI
 from .domain import box, rectangle
+from .effects import ImposedFlow, describe_flow, format_effects, imposed_flow, plan_effects
 from .fluid import BodyForce, FlowConditions, FluidSystem, GoAndStop, LieSplitting, Wall
 from .fluid.exact import couette, poiseuille_startup
-from .io.xdmf import FluidWriter
 from .params import FluidParameters
-from .scene import Scene
+from .scene import Scene, SceneError
 
-__all__ = ["build_fluid", "run_scene", "fresh_folder"]
+__all__ = ["Simulation", "run_scene", "fresh_folder", "build_domain", "flow_conditions"]
+
+UM = 1e-6
 
 
-def build_fluid(scene: Scene, comm=MPI.COMM_WORLD):
-    """Domain, fluid parameters, flow conditions and a reference profile from a scene."""
-    d, f = scene["domain"], scene["flow"]
-    dom = (rectangle(*d["size_um"], d["h_um"], comm=comm) if d["kind"] == "rectangle"
-           else box(d["size_um"], d["h_um"], comm=comm))
-    fluid = FluidParameters(scene["fluid"]["rho"], scene["fluid"]["mu"])
-    dim = dom.gdim
-    y0, y1 = dom.lower[1], dom.upper[1]
-    W = y1 - y0
+def build_domain(scene: Scene, comm=MPI.COMM_WORLD):
+    """The lattice domain of ``[domain]``: walls at y = 0 and y = W, periodic in x (and z)."""
+    d = scene["domain"]
+    if d["kind"] == "rectangle":
+        return rectangle(*d["size_um"], d["h_um"], comm=comm)
+    return box(d["size_um"], d["h_um"], comm=comm)
+
+
+def flow_conditions(dim: int, flow: ImposedFlow, effects, t_stop: float | None = None) -> FlowConditions:
+    """Walls, periodicity and body forces of the imposed flow: moving-wall data only for shear,
+    a body force only when pressure driven."""
     periodic = (0,) if dim == 2 else (0, 2)
-    walls, forces, reference = [], [], None
-    if f["kind"] == "shear":
-        u_wall = f["shear_rate"] * W / 2
-        schedule = GoAndStop(f["t_stop"]) if f["t_stop"] else None
-        kw = {"schedule": schedule} if schedule else {}
-        walls = [Wall(("ymax",), [u_wall] + [0.0] * (dim - 1), **kw),
-                 Wall(("ymin",), [-u_wall] + [0.0] * (dim - 1), **kw)]
-        reference = lambda y, t: couette(y, y0, y1, -u_wall, u_wall)  # noqa: E731 (steady state)
+    zero = [0.0] * (dim - 1)
+    if effects["moving_walls"].on:
+        kw = {"schedule": GoAndStop(t_stop)} if effects["go_and_stop"].on else {}
+        walls = [Wall(("ymax",), [flow.wall_speed] + zero, **kw), Wall(("ymin",), [-flow.wall_speed] + zero, **kw)]
     else:
         walls = [Wall(("ymin", "ymax"))]
-        if f["kind"] == "poiseuille":
-            G = 8 * fluid.mu * f["u_max"] / W**2
-            forces = [BodyForce([G] + [0.0] * (dim - 1))]
-            if dim == 2:
-                reference = lambda y, t: poiseuille_startup(y, t, y0, y1, G, fluid.mu, fluid.rho)  # noqa: E731
-    return dom, fluid, FlowConditions(periodic=periodic, walls=walls, body_forces=forces), reference
+    forces = [BodyForce([flow.pressure_gradient] + zero)] if effects["body_force"].on else []
+    return FlowConditions(periodic=periodic, walls=walls, body_forces=forces)
 
 
-def build_cell(scene: Scene, fluid: LieSplitting):
-    """The immersed cell of a scene (None without a [cell] section): rest shape, model, coupling."""
-    c = scene["cell"]
-    if c is None:
-        return None
-    from .ib.explicit import ExplicitIB
-    from .ib.implicit import SemiImplicitIB
-    from .membrane import Ring2DParameters, get_rest_shape
+def steady_velocity(flow: ImposedFlow, dim: int):
+    """The imposed steady flow as a callable x -> (d, n) (walls at y = 0, W)."""
+    W = flow.width
 
-    rest = get_rest_shape(Ring2DParameters(alpha=float(c["alpha"]), N=int(c["n_particles"])),
-                          swelling_ratio=float(c["swelling_ratio"]))
-    a = np.radians(c["angle_deg"])
-    rot = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
-    X0 = rest.X @ rot + np.asarray(c["center_um"], dtype=float) * 1e-6
-    if c["coupling"] == "explicit":
-        return ExplicitIB(fluid, rest.model(), X0, midpoint=c["midpoint"])
-    return SemiImplicitIB(fluid, rest.model(), X0)
+    def f(x):
+        v = np.zeros((dim, x.shape[1]))
+        if flow.kind == "shear":
+            v[0] = flow.shear_rate * (x[1] - W / 2)
+        elif flow.kind == "poiseuille":
+            v[0] = 4.0 * flow.u_max * x[1] * (W - x[1]) / W**2
+        return v
+
+    return f
 
 
-def _cell_record(cell, t):
-    from .analysis import inclination_angle
+def marked_particle(X: np.ndarray, marked) -> int:
+    """Index of the marked particle: ``"dimple"`` = the particle nearest the +y axis on the upper
+    side of the rest shape (long axis x), the centre of its upper dimple."""
+    if not isinstance(marked, str):
+        return int(marked)
+    upper = np.flatnonzero(X[:, 1] > 0)
+    return int(upper[np.argmin(np.abs(X[upper, 0]))])
 
-    m, X = cell.membrane, cell.X
-    if not hasattr(cell, "_area0"):
-        cell._area0, cell._perim0 = m.area(X), m.perimeter(X)
-    return [t, float(np.degrees(inclination_angle(X))), m.area(X) / cell._area0 - 1, m.perimeter(X) / cell._perim0 - 1]
+
+class Simulation:
+    """The operators a scene calls for, built once; ``step()`` advances one Δt."""
+
+    def __init__(self, scene: Scene, comm=MPI.COMM_WORLD):
+        t0 = time.perf_counter()
+        self.scene, self.comm = scene, comm
+        self.effects = plan_effects(scene)
+        self.flow = imposed_flow(scene)
+        fl, num, c = scene["fluid"], scene["numerics"], scene["cell"]
+        self.fluid_params = FluidParameters(fl["rho"], fl["mu"])
+        self.domain = build_domain(scene, comm)
+        dim = self.domain.gdim
+        self.conditions = flow_conditions(dim, self.flow, self.effects, scene["flow"]["t_stop"])
+        self.system = FluidSystem(self.domain, self.fluid_params, self.conditions,
+                                  consistent_mass=num["mass"] == "consistent")
+        self.constraints = self._obstacles() if self.effects["dlm"].on else None
+        self.membrane, self.X0, self.marked = self._membrane() if c is not None else (None, None, None)
+        self.dt, self.dt_reason = self._time_step()
+        self.fluid = LieSplitting(self.system, self.dt, projection=num["projection"],
+                                  advection=self.effects["advection"].on, uzawa_eps=num["uzawa_eps"],
+                                  diffusion_rtol=num["diffusion_rtol"], constraints=self.constraints)
+        if scene["flow"]["initial"] == "steady" and self.flow.kind != "rest":
+            self.fluid.set_velocity(steady_velocity(self.flow, dim))
+        self.cell = self._coupling() if c is not None else None
+        self.setup_s = time.perf_counter() - t0
+
+    # -- construction --------------------------------------------------------------------------
+    def _obstacles(self):
+        from .fluid.dlm import Ball, Disc, PointConstraints
+
+        obs = [(Disc if o["kind"] == "disc" else Ball)(o["center_um"], o["radius_um"], name=o["name"] or f"obstacle{i}")
+               for i, o in enumerate(self.scene["obstacles"])]
+        return PointConstraints(self.system, obs, route=self.scene["numerics"]["dlm_route"])
+
+    def _membrane(self):
+        from .membrane import Ring2DParameters, SpringRing2D, circle, get_rest_shape
+
+        c = self.scene["cell"]
+        params = Ring2DParameters(k_l=float(c["k_l"]), k_b=float(c["k_b"]), k_s=float(c["k_s"]),
+                                  R0=c["radius_um"] * UM, N=int(c["n_particles"]), alpha=float(c["alpha"]))
+        rest = get_rest_shape(params.replace(k_s=max(params.k_s, 1e-12)), swelling_ratio=float(c["swelling_ratio"]))
+        area = rest.area_target if self.effects["area_penalty"].on else None
+        # shape memory only at α > 0: otherwise the uniform natural state, θ⁰ = 0 ((2.7))
+        theta0 = rest.theta0 if self.effects["shape_memory"].on else None
+        model = SpringRing2D(params, l0=rest.l0, theta0=theta0, area_target=area)
+        X = rest.X if c["initial_shape"] == "rest" else circle(params.R0, params.N)
+        marked = marked_particle(rest.X if c["initial_shape"] == "rest" else X, c["marked"])
+        a = math.radians(c["angle_deg"])
+        rot = np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])
+        return model, X @ rot + np.asarray(c["center_um"], dtype=float) * UM, marked
+
+    def _time_step(self) -> tuple[float, str]:
+        """Δt of the scene, or its a-priori estimate for ``dt = "auto"`` (:mod:`rbc_fem.ib.stability`)."""
+        dt = self.scene["time"]["dt"]
+        if dt != "auto":
+            return float(dt), "time.dt"
+        from .ib.stability import auto_time_step
+
+        dt, reason = auto_time_step(self)
+        return dt, f"auto: {reason}"
+
+    def _coupling(self):
+        from .ib.explicit import ExplicitIB
+        from .ib.implicit import SemiImplicitIB
+
+        c = self.scene["cell"]
+        if c["coupling"] == "explicit":
+            return ExplicitIB(self.fluid, self.membrane, self.X0, midpoint=c["midpoint"])
+        return SemiImplicitIB(self.fluid, self.membrane, self.X0, rtol=c["rtol"])
+
+    # -- time stepping ---------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.fluid.t
+
+    @property
+    def n(self) -> int:
+        return self.fluid.n
+
+    def step(self) -> None:
+        (self.cell or self.fluid).step()
+
+    # -- state -----------------------------------------------------------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        """Everything the next step depends on, as arrays (this rank's part of the fluid)."""
+        s = {"t": np.array(self.fluid.t), "n": np.array(self.fluid.n), "dt": np.array(self.dt),
+             "u": self.fluid.u.getArray(readonly=True).copy(), "p": self.fluid.p.getArray(readonly=True).copy()}
+        if self.constraints is not None:
+            s["lam"] = np.array(self.constraints.lam, copy=True)
+            if getattr(self.fluid.diffusion, "_lam", None) is not None:
+                s["lam_warm"] = np.array(self.fluid.diffusion._lam, copy=True)
+        if self.cell is not None:
+            cl = self.cell
+            s.update(X=cl.X.copy(), U=cl.U.copy(), F=cl.F.copy())
+            if hasattr(cl, "_pc"):
+                s["pc_inverse"] = np.zeros((0, 0)) if cl._pc.inverse is None else cl._pc.inverse.copy()
+                s["pc_counters"] = np.array([-1 if cl._since_rebuild is None else cl._since_rebuild, cl._excess,
+                                             -1 if cl._fresh_iterations is None else cl._fresh_iterations])
+        return s
+
+    def set_state(self, s: dict[str, np.ndarray]) -> None:
+        if abs(float(s["dt"]) - self.dt) > 1e-15 * self.dt:
+            raise SceneError(f"checkpoint: dt = {float(s['dt'])!r} s differs from the scene's dt = {self.dt!r} s")
+        u = self.fluid.u
+        if s["u"].shape != (u.getLocalSize(),):
+            raise SceneError(f"checkpoint: {s['u'].shape[0]} local velocity values on rank {self.comm.rank}, "
+                             f"this run has {u.getLocalSize()} (restart with the same scene and number of ranks)")
+        u.array[:] = s["u"]
+        self.fluid.p.array[:] = s["p"]
+        self.fluid.t, self.fluid.n = float(s["t"]), int(s["n"])
+        if self.constraints is not None and "lam" in s:
+            self.constraints.lam[...] = s["lam"]
+            if "lam_warm" in s:
+                self.fluid.diffusion._lam[...] = s["lam_warm"]
+        if self.cell is not None:
+            cl = self.cell
+            cl.X, cl.U, cl.F = s["X"].copy(), s["U"].copy(), s["F"].copy()
+            if "pc_inverse" in s:
+                inv = s["pc_inverse"]
+                cl._pc.inverse = inv.copy() if inv.size else None
+                a, b, c = (int(v) for v in s["pc_counters"])
+                cl._since_rebuild = None if a < 0 else a
+                cl._excess = b
+                cl._fresh_iterations = None if c < 0 else c
+
+    def checkpoint(self, path: Path) -> Path:
+        """Write the state to ``path`` (one .npz with every rank's part; written by rank 0,
+        atomically: a temporary file renamed)."""
+        parts = self.comm.gather(self.state(), root=0)
+        if self.comm.rank == 0:
+            flat = {"ranks": np.array(self.comm.size)}
+            for r, part in enumerate(parts):
+                flat.update({f"r{r}/{k}": v for k, v in part.items()})
+            tmp = path.with_name(path.name + ".tmp.npz")
+            np.savez(tmp, **flat)
+            tmp.replace(path)
+        self.comm.Barrier()
+        return path
+
+    def restore(self, path: Path) -> None:
+        """Continue from a checkpoint written by :meth:`checkpoint` (same scene, same ranks)."""
+        path = Path(path)
+        if not path.is_file():
+            raise SceneError(f"--restart {str(path)!r}: no such checkpoint file")
+        with np.load(path) as z:
+            ranks = int(z["ranks"])
+            if ranks != self.comm.size:
+                raise SceneError(f"--restart {str(path)!r}: written by {ranks} rank(s); this run has "
+                                 f"{self.comm.size} (restart with mpiexec -n {ranks})")
+            prefix = f"r{self.comm.rank}/"
+            self.set_state({k[len(prefix):]: z[k] for k in z.files if k.startswith(prefix)})
+
+    # -- diagnostics -----------------------------------------------------------------------------
+    def record(self) -> dict[str, float]:
+        """One row of the diagnostics table at the current time (see :mod:`rbc_fem.analysis`)."""
+        row = {"step": self.n, "t_s": self.t, "kinetic_energy": self.system.kinetic_energy(self.fluid.u),
+               "max_u": self._max_speed()}
+        if self.cell is not None:
+            from .analysis.diagnostics import CellReference, record_cell
+
+            if not hasattr(self, "_reference"):
+                self._reference = CellReference.from_positions(self.membrane, self.X0, self.marked)
+            row.update(record_cell(self.membrane, self.cell.X, self.t, self._reference))
+            if hasattr(self.cell, "iterations"):
+                row["gmres_iterations"] = self.cell.iterations
+        hist = self.fluid.obstacle_forces
+        if hist is not None and hist.t:
+            for k, ob in enumerate(self.constraints.obstacles):
+                F = hist.hydrodynamic_force[-1][k]
+                row.update({f"{ob.name}_F{'xyz'[c]}": float(F[c]) for c in range(self.system.d)})
+        return row
+
+    def _max_speed(self) -> float:
+        u = self.fluid.u.getArray(readonly=True).reshape(-1, self.system.d)
+        local = float(np.sqrt((u * u).sum(axis=1)).max(initial=0.0))
+        return self.comm.allreduce(local, op=MPI.MAX)
+
+    def describe(self) -> str:
+        return (f"{self.system.domain.description}; {describe_flow(self.flow)}; dt = {self.dt:.4g} s "
+                f"({self.dt_reason})\n{format_effects(self.effects)}")
 
 
-def _cell_summary(cell, history):
-    h = np.array(history)
-    from .analysis import rotation_periods
-
-    periods = rotation_periods(h[:, 0], np.radians(h[:, 1]))
-    return {"coupling": type(cell).__name__, "final_inclination_deg": float(h[-1, 1]),
-            "max_area_error": float(np.abs(h[:, 2]).max()), "max_perimeter_error": float(np.abs(h[:, 3]).max()),
-            "tumbling_periods_s": periods.tolist()}
-
+# ----------------------------------------------------------------------------------------------
+# the run
+# ----------------------------------------------------------------------------------------------
 
 def fresh_folder(folder: Path, comm=MPI.COMM_WORLD) -> Path:
     """``folder`` if it is new or empty, else ``folder-2``, ``folder-3``, ...: outputs of earlier
@@ -96,93 +275,205 @@ def fresh_folder(folder: Path, comm=MPI.COMM_WORLD) -> Path:
     return Path(comm.bcast(str(cand), root=0))
 
 
-def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = None,
-              progress: bool = True) -> dict:
-    """Run a fluid scene; returns (and writes ``summary.json``) the run summary."""
+class _Table:
+    """The diagnostics CSV, flushed after every row (readable if the run stops)."""
+
+    def __init__(self, path: Path, rank: int):
+        self.path, self.rank, self._w, self._f = path, rank, None, None
+        self.rows: list[dict] = []
+
+    def add(self, row: dict) -> None:
+        self.rows.append(row)
+        if self.rank != 0:
+            return
+        if self._w is None:
+            self._f = open(self.path, "w", newline="")
+            self._w = csv.DictWriter(self._f, fieldnames=list(row), extrasaction="ignore")
+            self._w.writeheader()
+        self._w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})
+        self._f.flush()
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+
+
+def _progress(n_steps, name, sim, enabled):
+    if not enabled or sim.comm.rank != 0:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=n_steps, unit="step", desc=name, dynamic_ncols=True, mininterval=0.5,
+                disable=not sys.stderr.isatty(), bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} "
+                "[{elapsed}<{remaining}, {rate_fmt}] {postfix}")
+
+
+def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = None, progress: bool = True,
+              restart: Path | None = None, log=print) -> dict:
+    """Run a scene; returns (and writes ``summary.json``) the run summary.
+
+    Outputs in a fresh folder (never overwriting): ``velocity.xdmf``/``pressure.xdmf``,
+    ``membrane.xdmf`` (with a cell), ``diagnostics.csv``, ``summary.json``, ``checkpoint.npz``
+    (the last state; also every ``output.checkpoint_every`` steps), PNG plots. With ``restart``
+    the run continues from a checkpoint to ``t_end`` (or ``steps`` more steps).
+    """
+    from .guard import Guard, GuardStop
+
     t_start = time.perf_counter()
-    dom, fluid, flow, reference = build_fluid(scene, comm)
-    num = scene["numerics"]
-    system = FluidSystem(dom, fluid, flow, consistent_mass=num["mass"] == "consistent")
-    dt, t_end = scene["time"]["dt"], scene["time"]["t_end"]
-    n_steps = steps if steps is not None else int(round(t_end / dt))
-    solver = LieSplitting(system, dt, projection=num["projection"], advection=num["advection"])
-    cell = build_cell(scene, solver)
+    sim = Simulation(scene, comm)
+    if restart is not None:
+        sim.restore(restart)
+    rank0 = comm.rank == 0
     out = fresh_folder(Path(out), comm)
-    every = scene["output"]["every"]
-    writer = FluidWriter(system, out) if scene["output"]["xdmf"] else None
-    mwriter = None
-    if cell is not None:
-        from .io.membrane_xdmf import MembraneWriter
+    if rank0:
+        out.mkdir(parents=True, exist_ok=True)
+        log(sim.describe())
+    o = scene["output"]
+    n_total = int(round(scene["time"]["t_end"] / sim.dt))
+    n_steps = steps if steps is not None else max(n_total - sim.n, 0)
+    writer = mwriter = None
+    if o["xdmf"]:
+        from .io.xdmf import FluidWriter
 
-        mwriter = MembraneWriter(out / "membrane.xdmf", MembraneWriter.ring_cells(cell.X.shape[0]), comm)
-        history = [_cell_record(cell, 0.0)]
-    t_setup = time.perf_counter() - t_start
-    bar = None
-    if progress and comm.rank == 0:
-        from tqdm import tqdm
+        writer = FluidWriter(sim.system, out)
+        if sim.cell is not None:
+            from .io.membrane_xdmf import MembraneWriter
 
-        import sys
+            mwriter = MembraneWriter(out / "membrane.xdmf", MembraneWriter.ring_cells(sim.cell.X.shape[0]), comm)
+    table = _Table(out / "diagnostics.csv", comm.rank)
+    guard = Guard(sim, scene["guard"]) if sim.effects["guard"].on else None
+    stop: GuardStop | None = None
+    bar = _progress(n_steps, scene.name, sim, progress)
 
-        bar = tqdm(total=n_steps, unit="step", desc=scene.name, dynamic_ncols=True, mininterval=0.5,
-                   disable=not sys.stderr.isatty())
-    try:
+    shapes = []
+
+    def write_outputs():
+        table.add(sim.record())
+        if sim.cell is not None:
+            shapes.append((sim.t, sim.cell.X.copy()))
         if writer:
-            writer.write(0.0, solver.u, solver.p)
+            writer.write(sim.t, sim.fluid.u, sim.fluid.p)
         if mwriter:
-            mwriter.write(0.0, cell.X, force=cell.F, velocity=cell.U)
+            mwriter.write(sim.t, sim.cell.X, force=sim.cell.F, velocity=sim.cell.U)
+
+    loop = 0.0
+    try:
+        write_outputs()
         t_loop = time.perf_counter()
-        for n in range(1, n_steps + 1):
-            (cell or solver).step()
-            if n % every == 0 or n == n_steps:
-                if writer:
-                    writer.write(solver.t, solver.u, solver.p)
-                if mwriter:
-                    mwriter.write(solver.t, cell.X, force=cell.F, velocity=cell.U)
-                    history.append(_cell_record(cell, solver.t))
+        for k in range(1, n_steps + 1):
+            sim.step()
+            if guard is not None:
+                stop = guard.check()
+                if stop is not None:
+                    break
+            if k % o["every"] == 0 or k == n_steps:
+                write_outputs()
+            if o["checkpoint_every"] and sim.n % o["checkpoint_every"] == 0:
+                sim.checkpoint(out / "checkpoint.npz")
             if bar is not None:
                 bar.update(1)
-                if n % 20 == 0:
-                    bar.set_postfix_str(f"t = {solver.t * 1e3:.4g} ms")
+                if k % 10 == 0:
+                    bar.set_postfix_str(f"t = {sim.t * 1e3:.5g} ms")
         loop = time.perf_counter() - t_loop
     finally:
         if bar is not None:
             bar.close()
         if writer:
             writer.close()
-    summary = _summary(scene, system, solver, reference if cell is None else None, n_steps, loop, t_setup, out)
-    if cell is not None:
-        summary["cell"] = _cell_summary(cell, history)
-        if comm.rank == 0:
-            np.savetxt(out / "cell_history.csv", np.array(history), delimiter=",",
-                       header="t_s,inclination_deg,area_error,perimeter_error", comments="")
-    if comm.rank == 0:
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        table.close()
+    if stop is not None:
+        guard.restore_last_good()
+        sim.checkpoint(out / "checkpoint_last_good.npz")
+        if rank0:
+            log(f"rbc-fem: STOPPED at step {stop.step} (t = {stop.t:.6g} s): {stop.message}")
+    else:
+        sim.checkpoint(out / "checkpoint.npz")
+    summary = _summary(sim, scene, out, n_steps if stop is None else stop.step, loop, time.perf_counter() - t_start)
+    summary["status"] = "completed" if stop is None else "stopped by guard"
+    if stop is not None:
+        summary["guard"] = stop.as_dict()
+    if sim.cell is not None:
+        from .analysis.motion import classify_motion
+
+        h = table.rows
+        summary["cell"] = _cell_summary(sim, h, classify_motion)
+    if rank0:
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+        if o["plots"] and len(table.rows) > 1:
+            try:
+                from .io.plots import plot_run
+
+                plot_run(table.rows, out, scene.name, marked=sim.marked, shapes=shapes or None)
+            except ImportError as e:  # matplotlib is an optional extra
+                log(f"rbc-fem: no plots ({e})")
     return summary
 
 
-def _summary(scene, system, solver, reference, n_steps, loop, t_setup, out) -> dict:
-    d = system.d
-    u = solver.u.getArray(readonly=True).reshape(-1, d)
-    comm = system.comm
-    umax = comm.allreduce(float(np.abs(u[:, 0]).max(initial=0.0)), op=MPI.MAX)
+def _cell_summary(sim, rows, classify_motion) -> dict:
+    t = np.array([r["t_s"] for r in rows])
+    th = np.radians([r["theta_deg"] for r in rows])
+    ph = np.radians([r["phi_deg"] for r in rows])
+    s = {"coupling": type(sim.cell).__name__, "final_inclination_deg": float(np.degrees(th[-1])),
+         "max_area_error": float(np.max(np.abs([r["area_error"] for r in rows]))),
+         "max_perimeter_error": float(np.max(np.abs([r["perimeter_error"] for r in rows]))),
+         "marked_particle": sim.marked}
+    if len(t) >= 3:
+        s["motion"] = _jsonable(classify_motion(t, th, ph, transient=0.2 * t[-1]))
+    return s
+
+
+def _jsonable(result) -> dict:
+    from dataclasses import asdict
+
+    out = {}
+    for k, v in asdict(result).items():
+        v = v.tolist() if isinstance(v, np.ndarray) else list(v) if isinstance(v, tuple) else v
+        out[k] = None if isinstance(v, float) and not math.isfinite(v) else v
+    return out
+
+
+def _summary(sim, scene, out, n_steps, loop, wall) -> dict:
+    system = sim.system
+    flow = sim.flow
     s = {
-        "scene": scene.name, "domain": system.domain.description, "ranks": comm.size,
+        "scene": scene.name, "description": scene.description, "profile": scene.profile,
+        "profile_changed": scene.changed, "domain": system.domain.description, "ranks": sim.comm.size,
         "velocity_unknowns": system.Ru.n_reduced_global, "pressure_unknowns": system.Rp.n_reduced_global,
-        "steps": n_steps, "t_end_s": solver.t, "setup_s": t_setup, "ms_per_step": 1e3 * loop / max(n_steps, 1),
-        "max_ux_m_per_s": umax, "divergence": system.divergence_norm(solver.u),
-        "kinetic_energy": system.kinetic_energy(solver.u), "output": str(out),
-        "substeps_s": dict(solver.timings),
+        "flow": {"kind": flow.kind, "shear_rate_1_per_s": flow.shear_rate, "wall_speed_m_per_s": flow.wall_speed,
+                 "u_max_m_per_s": flow.u_max, "pressure_gradient_Pa_per_m": flow.pressure_gradient,
+                 "capillary_number": flow.capillary_number, "reynolds": flow.reynolds},
+        "effects": {k: {"on": e.on, "reason": e.reason} for k, e in sim.effects.items()},
+        "dt_s": sim.dt, "dt_reason": sim.dt_reason, "steps": n_steps, "t_end_s": sim.t, "setup_s": sim.setup_s,
+        "ms_per_step": 1e3 * loop / max(n_steps, 1), "wall_s": wall,
+        "max_speed_m_per_s": sim._max_speed(), "divergence": system.divergence_norm(sim.fluid.u),
+        "kinetic_energy": system.kinetic_energy(sim.fluid.u), "output": str(out),
+        "substeps_s": dict(sim.fluid.timings),
     }
-    if reference is not None:
+    ref = _reference(scene, sim)
+    if ref is not None:
         from .fluid.spaces import owned_dof_coordinates
 
-        # compare on the owned reduced nodes: masters carry their own coordinates
-        full = system.to_function(solver.u)
+        d, comm = system.d, sim.comm
+        full = system.to_function(sim.fluid.u)
         x = owned_dof_coordinates(system.V)
-        n_own = x.shape[0]
-        ux = full.x.array[: n_own * d].reshape(-1, d)[:, 0]
-        ref = reference(x[:, 1], solver.t)
-        err = comm.allreduce(float(np.abs(ux - ref).max(initial=0.0)), op=MPI.MAX)
-        scale = comm.allreduce(float(np.abs(ref).max(initial=0.0)), op=MPI.MAX)
+        ux = full.x.array[: x.shape[0] * d].reshape(-1, d)[:, 0]
+        exact = ref(x[:, 1], sim.t)
+        err = comm.allreduce(float(np.abs(ux - exact).max(initial=0.0)), op=MPI.MAX)
+        scale = comm.allreduce(float(np.abs(exact).max(initial=0.0)), op=MPI.MAX)
         s["reference_max_error_relative"] = err / scale if scale else err
     return s
+
+
+def _reference(scene, sim):
+    """An exact solution for fluid-only scenes: steady Couette, start-up Poiseuille (2D)."""
+    if sim.cell is not None or sim.constraints is not None:
+        return None
+    f, W = sim.flow, sim.flow.width
+    if f.kind == "shear" and not sim.effects["go_and_stop"].on:
+        return lambda y, t: couette(y, 0.0, W, -f.wall_speed, f.wall_speed)
+    if f.kind == "poiseuille" and sim.system.d == 2:
+        if scene["flow"]["initial"] == "rest":
+            mu, rho = sim.fluid_params.mu, sim.fluid_params.rho
+            return lambda y, t: poiseuille_startup(y, t, 0.0, W, f.pressure_gradient, mu, rho)
+        return lambda y, t: 4 * f.u_max * y * (W - y) / W**2
+    return None

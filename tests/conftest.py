@@ -18,8 +18,10 @@ def mpiexec() -> str:
     return str(exe) if exe.exists() else "mpiexec"
 
 
-def run_script(code: str, tmp_path: Path, ranks: int = 1, timeout: int = 300, args=()) -> subprocess.CompletedProcess:
-    """Run ``code`` as a script (serially or under mpiexec -n ranks); fail with its output on error."""
+def run_script(code: str, tmp_path: Path, ranks: int = 1, timeout: int = 300, args=(),
+               check: bool = True) -> subprocess.CompletedProcess:
+    """Run ``code`` as a script (serially or under mpiexec -n ranks); fail with its output on error
+    (``check=False``: return the result whatever its exit status)."""
     script = tmp_path / "script.py"
     script.write_text(code)
     cmd = [sys.executable, str(script), *args]
@@ -27,7 +29,7 @@ def run_script(code: str, tmp_path: Path, ranks: int = 1, timeout: int = 300, ar
         cmd = [mpiexec(), "-n", str(ranks), *cmd]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=tmp_path, env=env)
-    if res.returncode != 0:
+    if check and res.returncode != 0:
         pytest.fail(f"{' '.join(cmd)} failed ({res.returncode}):\n{res.stdout}\n{res.stderr}")
     return res
 

@@ -52,10 +52,10 @@ def test_xdmf_time_series(tmp_path):
     ({"domain": {"size_um": [4, 2], "h_um": -1}, "time": {"dt": 1e-7, "t_end": 1e-6}},
      r"domain.h_um = -1 is not accepted; accepted: a positive mesh size"),
     ({"domain": {"size_um": [4, 2], "h_um": 0.25}, "time": {"dt": "1e-7", "t_end": 1e-6}},
-     r"time.dt = '1e-7' has the wrong type"),
+     r"time.dt = '1e-7' is not accepted; accepted: a positive time step in s or 'auto'"),
     ({"domain": {"size_um": [4, 2], "h_um": 0.25}, "time": {"t_end": 1e-6}}, r"time.dt is required"),
     ({"domain": {"size_um": [4, 2], "h_um": 0.25}, "flow": {"kind": "shear"}, "time": {"dt": 1e-7, "t_end": 1e-6}},
-     r"needs flow.shear_rate"),
+     r"needs exactly one of flow.shear_rate, flow.wall_speed, flow.capillary_number"),
     ({"domian": {}}, r"unknown section \[domian\] \(did you mean 'domain'\?\)"),
 ])
 def test_bad_scenes_are_rejected_clearly(doc, match):
@@ -127,7 +127,7 @@ def test_cell_scene_runs_with_either_coupling(tmp_path):
         s = run_scene(validate(raw, "cell"), tmp_path / coupling, steps=10, progress=False)
         assert s["cell"]["max_area_error"] < 1e-3, (coupling, s["cell"])
         assert (tmp_path / coupling / "membrane.xdmf").exists()
-        assert (tmp_path / coupling / "cell_history.csv").read_text().startswith("t_s,inclination_deg")
+        assert (tmp_path / coupling / "diagnostics.csv").read_text().startswith("step,t_s,kinetic_energy")
     raw["cell"]["coupling"] = "implicit"
     with pytest.raises(SceneError, match=r"cell.coupling = 'implicit' is not accepted; accepted: 'explicit'"):
         validate(raw, "cell")

@@ -20,7 +20,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse.linalg as sla
 
-__all__ = ["membrane_stiffness", "explicit_dt_estimate"]
+__all__ = ["membrane_stiffness", "explicit_dt_estimate", "auto_time_step", "ADVECTION_SUBSTEPS"]
+
+ADVECTION_SUBSTEPS = 20
 
 
 def membrane_stiffness(model, X: np.ndarray) -> float:
@@ -35,3 +37,43 @@ def explicit_dt_estimate(stiffness: float, h: float, rho: float, mu: float, d: i
     kappa = 2.0 * d
     a, b, c = stiffness * S, 2.0 * mu * kappa * h ** (d - 2), 2.0 * rho * h**d
     return (b + np.sqrt(b * b + 4.0 * a * c)) / (2.0 * a)
+
+
+def auto_time_step(sim) -> tuple[float, str]:
+    """The time step of a scene with ``time.dt = "auto"`` and the reason, from a-priori limits:
+
+    - explicit coupling: ``dt_safety`` × :func:`explicit_dt_estimate` of the initial membrane;
+    - semi-implicit coupling: accuracy, not stability, sets Δt (issue 5's measurements: stable at
+      >= 1000× the explicit limit; shape error <= 0.3 % R0 needs γ̇Δt <= 0.01-0.02):
+      Δt = ``shear_strain_per_step`` / γ̇, or 100× the explicit estimate in a fluid at rest;
+    - fluid only: Δt = ρh²/μ, the viscous time of one mesh cell (the splitting is implicit in the
+      viscous term; this resolves start-up transients);
+    - with advection, the sub-cycled advection step (Courant 0.5 per sub-step) caps Δt at
+      ``ADVECTION_SUBSTEPS`` × 0.5 h / U for the largest imposed speed U (beyond that the
+      explicit advection would cost more than the rest of the step).
+    """
+    scene = sim.scene
+    num = scene["numerics"]
+    fp = sim.fluid_params
+    h, d = sim.domain.h, sim.domain.gdim
+    limits = []
+    if sim.membrane is not None:
+        est = explicit_dt_estimate(membrane_stiffness(sim.membrane, sim.X0), h, fp.rho, fp.mu, d)
+        if scene["cell"]["coupling"] == "explicit":
+            limits.append((num["dt_safety"] * est, f"{num['dt_safety']:g} × explicit IB estimate {est:.3g} s"))
+        elif sim.flow.shear_rate > 0:
+            g = sim.flow.shear_rate
+            limits.append((num["shear_strain_per_step"] / g,
+                           f"semi-implicit, γ̇Δt = {num['shear_strain_per_step']:g} at γ̇ = {g:.4g} 1/s"))
+        else:
+            limits.append((100.0 * est, f"semi-implicit at rest, 100 × explicit IB estimate {est:.3g} s"))
+    else:
+        limits.append((fp.rho * h * h / fp.mu, f"fluid only: ρh²/μ at h = {h:.3g} m"))
+    if sim.effects["advection"].on and sim.flow.speed > 0:
+        n_sub = ADVECTION_SUBSTEPS
+        limits.append((n_sub * 0.5 * h / sim.flow.speed, f"advection: {n_sub} sub-steps at Courant 0.5"))
+    dt, why = min(limits)
+    t_end = scene["time"]["t_end"]
+    if dt > t_end:
+        dt, why = t_end, f"t_end (the limits allow {dt:.3g} s: {why})"
+    return float(dt), why

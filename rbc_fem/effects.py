@@ -1,0 +1,145 @@
+"""Which effects a scene calls for: the simulation composes only these operators.
+
+:func:`imposed_flow` turns the ``[flow]`` section into the physical parameters of the imposed
+flow (shear rate, wall speed, centre-line speed, pressure gradient, capillary number), and
+:func:`plan_effects` decides, from the scene alone, which operators are built. An effect that is
+off is never constructed — no form compiled, no matrix assembled, nothing executed in the time
+loop — and every run prints and records the plan with the reason for each decision.
+
+Advection ``"auto"``: the convective term is built when the Reynolds number of the imposed flow,
+Re = ρ U W / μ (U the largest imposed speed — the wall speed ±U of a shear flow or the centre-line
+speed of a Poiseuille flow — and W the channel width), reaches ``numerics.reynolds_threshold``
+(default 1). Below it the nonlinear term is at most Re times the viscous one on the channel scale;
+for the simple shear flows it vanishes identically on the imposed flow (u·∇u = 0 for Couette
+flow) and only acts on the disturbance of the cell, whose Reynolds number ρ γ̇ R0² / μ is smaller
+still. A fluid at rest has Re = 0 (advection off).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from .scene import Scene, capillary_time
+
+__all__ = ["ImposedFlow", "Effect", "imposed_flow", "plan_effects", "format_effects"]
+
+
+@dataclass(frozen=True)
+class ImposedFlow:
+    """The imposed flow in SI units (None where it does not apply)."""
+
+    kind: str
+    width: float                     # W, m: the channel width (distance between the walls y = 0, W)
+    shear_rate: float = 0.0          # γ̇, 1/s: the shear rate (shear), the wall shear rate 4 u_max / W (Poiseuille)
+    wall_speed: float = 0.0          # U, m/s: the walls move at ±U (shear)
+    u_max: float = 0.0               # m/s: the centre-line speed (Poiseuille)
+    pressure_gradient: float = 0.0   # G = -dp/dx, Pa/m (Poiseuille), driven as a body force
+    capillary_number: float | None = None  # Ca = μ γ̇ R0³ / B (with a cell)
+    reynolds: float = 0.0            # ρ max(U, u_max) W / μ
+
+    @property
+    def speed(self) -> float:
+        return max(self.wall_speed, self.u_max)
+
+
+def imposed_flow(scene: Scene) -> ImposedFlow:
+    """The physical parameters of the scene's imposed flow (see :mod:`rbc_fem.scene` for the
+    capillary-number mapping)."""
+    f, fl, c = scene["flow"], scene["fluid"], scene["cell"]
+    W = scene["domain"]["size_um"][1] * 1e-6
+    mu, rho = fl["mu"], fl["rho"]
+    tc = capillary_time(mu, c["radius_um"] * 1e-6, c["k_b"], c["n_particles"]) if c is not None else None
+    if f["kind"] == "shear":
+        if f["shear_rate"] is not None:
+            g = float(f["shear_rate"])
+        elif f["wall_speed"] is not None:
+            g = 2.0 * f["wall_speed"] / W
+        else:
+            g = f["capillary_number"] / tc
+        U = g * W / 2.0
+        out = dict(shear_rate=g, wall_speed=U)
+    elif f["kind"] == "poiseuille":
+        if f["u_max"] is not None:
+            um = float(f["u_max"])
+        elif f["pressure_gradient"] is not None:
+            um = f["pressure_gradient"] * W**2 / (8.0 * mu)
+        else:
+            um = f["capillary_number"] / tc * W / 4.0
+        out = dict(u_max=um, shear_rate=4.0 * um / W, pressure_gradient=8.0 * mu * um / W**2)
+    else:
+        out = {}
+    flow = ImposedFlow(f["kind"], W, **out)
+    ca = flow.shear_rate * tc if tc is not None else None
+    return ImposedFlow(**{**asdict(flow), "capillary_number": ca, "reynolds": rho * flow.speed * W / mu})
+
+
+@dataclass(frozen=True)
+class Effect:
+    name: str
+    on: bool
+    reason: str
+
+
+def plan_effects(scene: Scene) -> dict[str, Effect]:
+    """The effects of a scene, each on or off with its reason (see the module docstring)."""
+    flow = imposed_flow(scene)
+    f, c, num = scene["flow"], scene["cell"], scene["numerics"]
+    obstacles = scene["obstacles"]
+    plan: list[Effect] = []
+
+    moving = f["kind"] == "shear" and flow.wall_speed > 0
+    plan.append(Effect("moving_walls", moving,
+                       f"shear flow: walls at ±{flow.wall_speed:.4g} m/s (γ̇ = {flow.shear_rate:.4g} 1/s)" if moving
+                       else f"flow.kind = {f['kind']!r}: walls at rest"))
+    if moving:
+        plan.append(Effect("go_and_stop", f["schedule"] == "go-and-stop",
+                           f"walls stop at t = {f['t_stop']} s" if f["schedule"] == "go-and-stop"
+                           else "flow.schedule = 'steady'"))
+    body = f["kind"] == "poiseuille" and flow.pressure_gradient > 0
+    plan.append(Effect("body_force", body,
+                       f"Poiseuille flow: G = {flow.pressure_gradient:.4g} Pa/m (u_max = {flow.u_max:.4g} m/s)" if body
+                       else "not pressure driven"))
+    adv = num["advection"]
+    thr = num["reynolds_threshold"]
+    if adv == "auto":
+        on = flow.reynolds >= thr
+        why = f"auto: Re = ρUW/μ = {flow.reynolds:.3g} {'>=' if on else '<'} {thr:g}"
+    else:
+        on, why = bool(adv), f"numerics.advection = {str(adv).lower()} (Re = {flow.reynolds:.3g})"
+    plan.append(Effect("advection", on, why))
+    plan.append(Effect("dlm", bool(obstacles),
+                       f"{len(obstacles)} obstacle(s): Lagrange-multiplier point constraints" if obstacles
+                       else "no [[obstacles]]"))
+    if c is None:
+        plan.append(Effect("membrane", False, "no [cell]: fluid only"))
+    else:
+        plan.append(Effect("membrane", True, f"{c['model']}: N = {c['n_particles']}, s* = {c['swelling_ratio']}"))
+        plan.append(Effect("coupling", True, f"{c['coupling']} immersed boundary"
+                           + (" (the dissertation's scheme (2.66)-(2.73))" if c["coupling"] == "explicit"
+                              else " (linearised stretching, bending and area forces solved with the fluid)")))
+        plan.append(Effect("shape_memory", c["alpha"] > 0,
+                           f"α = {c['alpha']}: non-uniform natural angles in (2.7)" if c["alpha"] > 0
+                           else "α = 0: the memory sum of (2.7) has zero weight and is not built"))
+        plan.append(Effect("area_penalty", c["k_s"] > 0,
+                           f"k_s = {c['k_s']} N (2.8)" if c["k_s"] > 0 else "cell.k_s = 0"))
+    g = scene["guard"]
+    plan.append(Effect("guard", g["enabled"], "run-time checks every "
+                       f"{g['every']} step(s)" if g["enabled"] else "guard.enabled = false"))
+    return {e.name: e for e in plan}
+
+
+def format_effects(plan: dict[str, Effect]) -> str:
+    """The plan as aligned text lines ('on'/'off', name, reason)."""
+    return "\n".join(f"  {'on ' if e.on else 'off'}  {e.name:13s} {e.reason}" for e in plan.values())
+
+
+def describe_flow(flow: ImposedFlow) -> str:
+    parts = [flow.kind]
+    if flow.kind != "rest":
+        parts.append(f"γ̇ = {flow.shear_rate:.4g} 1/s")
+    if flow.capillary_number is not None and flow.kind != "rest":
+        parts.append(f"Ca = {flow.capillary_number:.4g}")
+    parts.append(f"Re = {flow.reynolds:.3g}")
+    return ", ".join(parts)
+
+
