@@ -178,8 +178,11 @@ class Simulation:
                                              -1 if cl._fresh_iterations is None else cl._fresh_iterations])
         return s
 
-    def set_state(self, s: dict[str, np.ndarray]) -> None:
-        if abs(float(s["dt"]) - self.dt) > 1e-15 * self.dt:
+    def set_state(self, s: dict[str, np.ndarray], strict: bool = True) -> None:
+        """Restore :meth:`state`. ``strict=False`` continues under a changed scene (another Δt,
+        stopped walls): the fluid velocity, time, step count and membrane are taken over, the
+        solver history (lagged preconditioner, multipliers) is rebuilt."""
+        if strict and abs(float(s["dt"]) - self.dt) > 1e-15 * self.dt:
             raise SceneError(f"checkpoint: dt = {float(s['dt'])!r} s differs from the scene's dt = {self.dt!r} s")
         u = self.fluid.u
         if s["u"].shape != (u.getLocalSize(),):
@@ -188,6 +191,10 @@ class Simulation:
         u.array[:] = s["u"]
         self.fluid.p.array[:] = s["p"]
         self.fluid.t, self.fluid.n = float(s["t"]), int(s["n"])
+        if not strict:
+            if self.cell is not None:
+                self.cell.X, self.cell.U, self.cell.F = s["X"].copy(), s["U"].copy(), s["F"].copy()
+            return
         if self.constraints is not None and "lam" in s:
             self.constraints.lam[...] = s["lam"]
             if "lam_warm" in s:
@@ -217,8 +224,9 @@ class Simulation:
         self.comm.Barrier()
         return path
 
-    def restore(self, path: Path) -> None:
-        """Continue from a checkpoint written by :meth:`checkpoint` (same scene, same ranks)."""
+    def restore(self, path: Path, strict: bool = True) -> None:
+        """Continue from a checkpoint written by :meth:`checkpoint` (same scene, same ranks; with
+        ``strict=False`` a changed scene on the same domain, see :meth:`set_state`)."""
         path = Path(path)
         if not path.is_file():
             raise SceneError(f"--restart {str(path)!r}: no such checkpoint file")
@@ -228,7 +236,7 @@ class Simulation:
                 raise SceneError(f"--restart {str(path)!r}: written by {ranks} rank(s); this run has "
                                  f"{self.comm.size} (restart with mpiexec -n {ranks})")
             prefix = f"r{self.comm.rank}/"
-            self.set_state({k[len(prefix):]: z[k] for k in z.files if k.startswith(prefix)})
+            self.set_state({k[len(prefix):]: z[k] for k in z.files if k.startswith(prefix)}, strict)
 
     # -- diagnostics -----------------------------------------------------------------------------
     def record(self) -> dict[str, float]:
@@ -309,13 +317,17 @@ def _progress(n_steps, name, sim, enabled):
 
 
 def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = None, progress: bool = True,
-              restart: Path | None = None, log=print) -> dict:
+              restart: Path | None = None, log=print, continue_from: Path | None = None,
+              reference_X: np.ndarray | None = None) -> dict:
     """Run a scene; returns (and writes ``summary.json``) the run summary.
 
     Outputs in a fresh folder (never overwriting): ``velocity.xdmf``/``pressure.xdmf``,
     ``membrane.xdmf`` (with a cell), ``diagnostics.csv``, ``summary.json``, ``checkpoint.npz``
     (the last state; also every ``output.checkpoint_every`` steps), PNG plots. With ``restart``
-    the run continues from a checkpoint to ``t_end`` (or ``steps`` more steps).
+    the run continues from a checkpoint to ``t_end`` (or ``steps`` more steps), bit for bit;
+    ``continue_from`` continues from a checkpoint of a *different* scene on the same domain (the
+    next leg of a go-and-stop run with its own Δt), measuring conservation against ``reference_X``
+    (default: this scene's initial cell).
     """
     from .guard import Guard, GuardStop
 
@@ -323,14 +335,17 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
     sim = Simulation(scene, comm)
     if restart is not None:
         sim.restore(restart)
+    elif continue_from is not None:
+        sim.restore(continue_from, strict=False)
+    if reference_X is not None and sim.cell is not None:
+        sim.X0 = np.array(reference_X, dtype=float)
     rank0 = comm.rank == 0
     out = fresh_folder(Path(out), comm)
     if rank0:
         out.mkdir(parents=True, exist_ok=True)
         log(sim.describe())
     o = scene["output"]
-    n_total = int(round(scene["time"]["t_end"] / sim.dt))
-    n_steps = steps if steps is not None else max(n_total - sim.n, 0)
+    n_steps = steps if steps is not None else max(int(round((scene["time"]["t_end"] - sim.t) / sim.dt)), 0)
     writer = mwriter = None
     if o["xdmf"]:
         from .io.xdmf import FluidWriter
@@ -416,7 +431,7 @@ def _cell_summary(sim, rows, classify_motion) -> dict:
     s = {"coupling": type(sim.cell).__name__, "final_inclination_deg": float(np.degrees(th[-1])),
          "max_area_error": float(np.max(np.abs([r["area_error"] for r in rows]))),
          "max_perimeter_error": float(np.max(np.abs([r["perimeter_error"] for r in rows]))),
-         "marked_particle": sim.marked}
+         "marked_particle": sim.marked, "reference_X": sim.X0.tolist()}
     if len(t) >= 3:
         s["motion"] = _jsonable(classify_motion(t, th, ph, transient=0.2 * t[-1]))
     return s

@@ -1,0 +1,100 @@
+"""Running scenes from scripts: the demos' and studies' common plumbing.
+
+:func:`run_case` runs one scene (bundled name or path) with a profile and overrides and returns
+its summary and diagnostics rows; :func:`demo_arguments` is the command line every demo shares
+(``--profile``, ``--smoke``, ``--out``, ``--record``); :func:`markdown_table` and
+:func:`write_results` put a demo's numbers beside the dissertation's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+from ._dolfinx import MPI
+from .scene import Scene, load_scene
+from .simulation import run_scene
+
+__all__ = ["RunResult", "run_case", "demo_arguments", "markdown_table", "write_results", "read_rows",
+           "RESULTS_DIR"]
+
+RESULTS_DIR = Path(__file__).resolve().parent.parent / "docs" / "results"
+
+
+@dataclass
+class RunResult:
+    scene: Scene
+    summary: dict
+    rows: list[dict]
+    out: Path
+
+    @property
+    def initial_X(self):
+        """The cell's initial positions (from the membrane XDMF's first frame's checkpoint-free
+        source: the summary records the run's reference)."""
+        import numpy as np
+
+        return np.asarray(self.summary["cell"]["reference_X"]) if "cell" in self.summary else None
+
+    def column(self, key: str) -> list[float]:
+        return [r[key] for r in self.rows]
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a diagnostics.csv, as floats."""
+    with open(path, newline="") as f:
+        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def run_case(scene: str | Path, out: Path, *, profile: str | None = None, overrides: dict | None = None,
+             steps: int | None = None, comm=MPI.COMM_WORLD, quiet: bool = True,
+             continue_from: RunResult | None = None) -> RunResult:
+    """Run one scene (with ``profile`` and ``overrides``) into a fresh folder ``out``;
+    ``continue_from`` a previous leg (same domain): start from its final state, with conservation
+    measured against that leg's initial cell."""
+    sc = load_scene(scene, profile=profile, overrides=overrides)
+    log = (lambda *a, **k: None) if quiet else (print if comm.rank == 0 else (lambda *a, **k: None))
+    kw = {}
+    if continue_from is not None:
+        kw = dict(continue_from=continue_from.out / "checkpoint.npz", reference_X=continue_from.initial_X)
+    s = run_scene(sc, Path(out), comm, steps=steps, progress=not quiet, log=log, **kw)
+    rows = comm.bcast(read_rows(Path(s["output"]) / "diagnostics.csv") if comm.rank == 0 else None, root=0)
+    return RunResult(sc, s, rows, Path(s["output"]))
+
+
+def demo_arguments(description: str, default_out: str) -> argparse.Namespace:
+    """The common command line of the demos."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--profile", default="quick", help="scene profile: quick (default) or dissertation")
+    ap.add_argument("--smoke", action="store_true",
+                    help="a few steps of every case (checks the code path; no physics asserted)")
+    ap.add_argument("--out", default=default_out, help="output folder (never overwritten)")
+    ap.add_argument("--record", action="store_true",
+                    help=f"also write the results table to {RESULTS_DIR.relative_to(RESULTS_DIR.parents[1])}/")
+    return ap.parse_args()
+
+
+def markdown_table(header: list[str], rows: list[list]) -> str:
+    def fmt(v):
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return "" if v is None else str(v)
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def write_results(name: str, text: str, out: Path, record: bool, comm=MPI.COMM_WORLD) -> None:
+    """Write ``text`` to ``out/results.md`` (and ``docs/results/<name>.md`` with ``record``)."""
+    if comm.rank != 0:
+        return
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.md").write_text(text + "\n")
+    if record:
+        RESULTS_DIR.mkdir(parents=True, exist_ok=True)
+        (RESULTS_DIR / f"{name}.md").write_text(text + "\n")
+    print(text)
