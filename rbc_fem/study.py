@@ -156,10 +156,10 @@ def _write(study: Study, rows: list[dict], out: Path) -> None:
         w.writeheader()
         w.writerows(rows)
     what = "error vs exact" if rows[0]["is_error"] else "relative difference from the reference run"
-    table = markdown_table(["knob", "setting", study.metric, what, "wall s", "ms/step", "steps",
+    table = markdown_table(["knob", "setting", study.metric, what, "wall s", "ms/step", "steps", "status",
                             *study.extra_metrics],
                            [[r["knob"], r["setting"], r["value"], r["error"], r["wall_s"], r["ms_per_step"],
-                             r["steps"], *[r[m] for m in study.extra_metrics]] for r in rows])
+                             r["steps"], r["status"], *[r[m] for m in study.extra_metrics]] for r in rows])
     (out / "study.md").write_text(f"## Study `{study.name}`: {study.description}\n\nScene `{study.scene}`"
                                   f" (profile {study.profile}), base {study.base}.\n\n{table}\n")
     _plot(study, rows, out / "pareto.png", what)
