@@ -10,7 +10,10 @@ Checked every ``guard.every`` steps (:class:`Guard.check`), in this order:
    uniform stretch (a floor for cells that start at rest);
 5. fluid speed above sqrt(``energy_growth``) × the reference speed (the imposed speed, or the
    initial largest speed) — kinetic-energy growth by that factor;
-6. area and perimeter drift beyond ``guard.area_tolerance`` / ``guard.perimeter_tolerance``.
+6. area and perimeter drift beyond ``guard.area_tolerance`` / ``guard.perimeter_tolerance``;
+
+and a solver failing inside the step (the semi-implicit GMRES diverging) is turned into a stop
+('solver') the same way.
 
 On a failure :meth:`Guard.check` returns a :class:`GuardStop` naming the check, the likely cause
 (for the explicit coupling above its a-priori limit: the IB stiffness limit) and a suggested
@@ -122,6 +125,10 @@ class Guard:
         self._good = sim.state()
         self._good_step = sim.n
         return None
+
+    def solver_failure(self, error: Exception) -> GuardStop:
+        """A stop for a solver that failed inside the step (its message kept)."""
+        return self._fail("solver", f"a solver failed in step {self.sim.n + 1}: {error}")
 
     def restore_last_good(self) -> int:
         """Put the last state that passed the checks back into the simulation; its step."""

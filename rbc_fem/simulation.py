@@ -376,7 +376,13 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
         write_outputs()
         t_loop = time.perf_counter()
         for k in range(1, n_steps + 1):
-            sim.step()
+            try:
+                sim.step()
+            except RuntimeError as e:  # a solver that diverged (e.g. the semi-implicit GMRES)
+                if guard is None:
+                    raise
+                stop = guard.solver_failure(e)
+                break
             if guard is not None:
                 stop = guard.check()
                 if stop is not None:

@@ -13,7 +13,7 @@ from rbc_fem.params import FluidParameters
 from conftest import rates, serial_and_two_ranks
 
 R0 = 2.8e-6
-DT_EXPLICIT = 3.3e-8  # measured explicit limit at h = 1/8 µm (benchmarks/ib_stable_dt.py)
+DT_EXPLICIT = 3.3e-8  # measured explicit limit at h = 1/8 µm, midpoint off (issue 5; benchmarks/stable_dt.py: 2.3e-8 with midpoint)
 
 
 def _ellipse():

@@ -204,3 +204,23 @@ def test_guard_stops_an_unstable_explicit_run_and_keeps_the_outputs(tmp_path):
     ET.parse(tmp_path / "o" / "velocity.xdmf")
     good = np.load(tmp_path / "o" / "checkpoint_last_good.npz")
     assert np.all(np.isfinite(good["r0/X"])) and int(good["r0/n"]) < s["steps"] + 1
+
+
+def test_a_solver_failure_becomes_a_guard_stop(tmp_path, monkeypatch):
+    from rbc_fem.simulation import Simulation, run_scene
+
+    real = Simulation.step
+
+    def failing(self):
+        if self.n == 3:
+            raise RuntimeError("semi-implicit GMRES diverged (reason -3)")
+        real(self)
+
+    monkeypatch.setattr(Simulation, "step", failing)
+    sc = scene(flow={"kind": "shear", "shear_rate": 500.0}, cell={"center_um": [4.0, 2.0]},
+               time={"dt": 1e-6, "t_end": 1e-5}, output={"plots": False})
+    s = run_scene(sc, tmp_path / "o", progress=False, log=lambda *a: None)
+    assert s["status"] == "stopped by guard" and s["guard"]["check"] == "solver"
+    assert "GMRES diverged" in s["guard"]["message"] and s["guard"]["step"] == 3
+    good = np.load(tmp_path / "o" / "checkpoint_last_good.npz")
+    assert int(good["r0/n"]) == 3 and np.all(np.isfinite(good["r0/X"]))

@@ -10,9 +10,12 @@ U = Σ_j w_j u_j. With S = Σ_j w_j² = (3/8)^d the mode is multiplied by 1 - Δ
     λ S Δt² <= 2 ρ h^d + 2 μ κ h^{d-2} Δt.
 
 The model ignores incompressibility and the spread of the response over neighbouring nodes; it is
-checked against measured blow-up thresholds (``benchmarks/ib_stable_dt.py``): with the
-dissertation's membrane it is conservative, estimate/measured = 0.63 at h = 1/8 µm (2.1e-8 s vs
-3.3e-8 s) and 0.37 at h = 1/4 µm (viscous damping of the kernel's modes is underestimated).
+checked against measured blow-up thresholds by ``benchmarks/stable_dt.py`` (explicit coupling with
+midpoint kinematics, 300 steps in shear flow, stable = no guard stop with area ±0.1 %, perimeter
+±0.5 %). Estimate / measured: with the dissertation's k_l = 5e-8 N, 0.50 (h = 0.5 µm), 0.65–0.71
+(h = 0.25 µm), 0.92 (h = 0.125 µm); with a 10× stiffer k_l = 5e-7 N, 0.92, 1.09, 1.30 — not
+conservative for stiff membranes on fine meshes, which is why ``dt = "auto"`` applies
+``numerics.dt_safety`` = 0.5 (stable in all 12 configurations, margin >= 1.55).
 """
 
 from __future__ import annotations
