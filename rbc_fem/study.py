@@ -110,7 +110,8 @@ def pareto_front(cost: np.ndarray, err: np.ndarray) -> np.ndarray:
 
 
 def _label(setting: dict) -> str:
-    return ", ".join(f"{k.split('.')[-1]}={v}" for k, v in setting.items())
+    return ", ".join(f"{k.split('.')[-1]}={v:.4g}" if isinstance(v, float) else f"{k.split('.')[-1]}={v}"
+                     for k, v in setting.items())
 
 
 def run_study(study: Study, out: Path, comm=MPI.COMM_WORLD, log=print) -> list[dict]:
@@ -126,16 +127,16 @@ def run_study(study: Study, out: Path, comm=MPI.COMM_WORLD, log=print) -> list[d
         overrides = _merge(nested(study.base), nested(setting))
         key = repr(load_scene(study.scene, profile=study.profile, overrides=overrides).values)
         if key in done:
-            r, wall = done[key]
+            r, wall, cpu = done[key]
         else:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r = run_case(study.scene, out / f"run{i:02d}", profile=study.profile, overrides=overrides, comm=comm)
-            wall = time.perf_counter() - t0
-            done[key] = (r, wall)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            done[key] = (r, wall, cpu)
         value, is_error = METRICS[study.metric](r)
         extras = {m: METRICS[m](r)[0] for m in study.extra_metrics}
         results.append(dict(knob=knob, setting=_label(setting), value=value, is_error=is_error,
-                            wall_s=wall, ms_per_step=r.summary["ms_per_step"], steps=r.summary["steps"],
+                            wall_s=wall, cpu_s=cpu, ms_per_step=r.summary["ms_per_step"], steps=r.summary["steps"],
                             status=r.summary["status"], **extras))
         if comm.rank == 0:
             log(f"  [{i + 1}/{len(runs)}] {knob:16s} {_label(setting):40s} {study.metric} = {value:.6g} "
@@ -150,15 +151,15 @@ def run_study(study: Study, out: Path, comm=MPI.COMM_WORLD, log=print) -> list[d
 
 def _write(study: Study, rows: list[dict], out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    keys = ["knob", "setting", "value", "error", "wall_s", "ms_per_step", "steps", "status", *study.extra_metrics]
+    keys = ["knob", "setting", "value", "error", "wall_s", "cpu_s", "ms_per_step", "steps", "status", *study.extra_metrics]
     with open(out / "study.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
     what = "error vs exact" if rows[0]["is_error"] else "relative difference from the reference run"
-    table = markdown_table(["knob", "setting", study.metric, what, "wall s", "ms/step", "steps", "status",
+    table = markdown_table(["knob", "setting", study.metric, what, "wall s", "CPU s (rank 0)", "ms/step", "steps", "status",
                             *study.extra_metrics],
-                           [[r["knob"], r["setting"], r["value"], r["error"], r["wall_s"], r["ms_per_step"],
+                           [[r["knob"], r["setting"], r["value"], r["error"], r["wall_s"], r["cpu_s"], r["ms_per_step"],
                              r["steps"], r["status"], *[r[m] for m in study.extra_metrics]] for r in rows])
     (out / "study.md").write_text(f"## Study `{study.name}`: {study.description}\n\nScene `{study.scene}`"
                                   f" (profile {study.profile}), base {study.base}.\n\n{table}\n")
