@@ -1,6 +1,7 @@
 """Accuracy versus time: one-knob-at-a-time sweeps on scenes, with CSV, Markdown and a Pareto plot.
 
     python benchmarks/accuracy_vs_time.py --study fluid         [--quick] [--out output/studies]
+    python benchmarks/accuracy_vs_time.py --study obstacle      [--quick]
     python benchmarks/accuracy_vs_time.py --study tumbling      [--quick]
     python benchmarks/accuracy_vs_time.py --study inclination   [--quick]
 
@@ -9,6 +10,9 @@ the first setting of every knob; see :mod:`rbc_fem.study`):
 
 - ``fluid``: the start-up Poiseuille scene against its exact series solution — mesh size h, Δt,
   projection route, Uzawa ε, diffusion KSP rtol, advection on/off.
+- ``obstacle``: the drag on a DLM disc in Poiseuille flow (the pressure matters here, unlike in
+  the parallel start-up flow) against the reference run — h, Δt, projection route, Uzawa ε,
+  DLM route, advection.
 - ``tumbling``: the tumbling period of the α = 1 cell at Ca = 0.455 (γ̇ = 500 1/s) in the 20 µm
   channel, against the reference run — Δt, h, N, GMRES rtol, penalty-stiffness scale,
   projection route, advection. The explicit coupling is not in this study: at its stable
@@ -48,6 +52,18 @@ def studies(quick: bool) -> dict[str, Study]:
             "advection": [{"numerics.advection": v} for v in (True, False)],
         },
         description="start-up Poiseuille flow (10 µm channel, u_max = 2.5 cm/s) at t = 50 µs vs its series solution")
+    obstacle = Study(
+        "obstacle", "disc_in_channel_2d", "obstacle_drag",
+        base={"output.xdmf": False, "output.plots": False, "output.every": 50, "guard.enabled": False},
+        knobs={
+            "h_um": [{"domain.h_um": v} for v in (0.125, 0.25, 0.5)],
+            "dt": [{"time.dt": v} for v in ((2.5e-8, 1e-7, 4e-7) if q else (2.5e-8, 5e-8, 1e-7, 2e-7, 4e-7))],
+            "projection": [{"numerics.projection": v} for v in ("uzawa", "schur")],
+            "uzawa_eps": [{"numerics.projection": "uzawa", "numerics.uzawa_eps": v} for v in (1e-16, 1e-8, 1e-4)],
+            "dlm_route": [{"numerics.dlm_route": v} for v in ("saddle", "uzawa")],
+            "advection": [{"numerics.advection": v} for v in (True, False)],
+        },
+        description="drag on a disc (DLM) in Poiseuille flow, 20 × 10 µm channel, at t = 20 µs vs the reference run")
     cell_out = {"output.xdmf": False, "output.plots": False, "output.every": 20}
     tumbling = Study(
         "tumbling", "cell_tumbling_2d", "tumbling_period",
@@ -77,12 +93,12 @@ def studies(quick: bool) -> dict[str, Study]:
         },
         extra_metrics=("area_error", "perimeter_error"),
         description="steady inclination of a tank-treading cell (α = 0, s* = 0.7, γ̇ = 1e4 1/s), 24 × 10 µm channel")
-    return {"fluid": fluid, "tumbling": tumbling, "inclination": inclination}
+    return {"fluid": fluid, "obstacle": obstacle, "tumbling": tumbling, "inclination": inclination}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--study", choices=["fluid", "tumbling", "inclination"], required=True)
+    ap.add_argument("--study", choices=["fluid", "obstacle", "tumbling", "inclination"], required=True)
     ap.add_argument("--quick", action="store_true", help="fewer settings per knob")
     ap.add_argument("--out", default="output/studies")
     args = ap.parse_args()
@@ -91,6 +107,7 @@ def main() -> None:
     out = Path(args.out) / (st.name + ("-quick" if args.quick else ""))
     t0 = time.perf_counter()
     rows = run_study(st, out, comm)
+    out = Path(rows[0]["folder"])
     if comm.rank == 0:
         print((out / "study.md").read_text())
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -252,9 +252,9 @@ class Simulation:
             if hasattr(self.cell, "iterations"):
                 row["gmres_iterations"] = self.cell.iterations
         hist = self.fluid.obstacle_forces
-        if hist is not None and hist.t:
+        if hist is not None:  # the hydrodynamic force on each obstacle (nan before the first step)
             for k, ob in enumerate(self.constraints.obstacles):
-                F = hist.hydrodynamic_force[-1][k]
+                F = hist.hydrodynamic_force[-1][k] if hist.t else np.full(self.system.d, np.nan)
                 row.update({f"{ob.name}_F{'xyz'[c]}": float(F[c]) for c in range(self.system.d)})
         return row
 

@@ -73,6 +73,11 @@ def _steady_inclination(r: RunResult):
     return float(np.mean(th[-k:])), False
 
 
+def _obstacle_drag(r: RunResult):
+    keys = [k for k in r.rows[-1] if k.endswith("_Fx")]
+    return (float(r.rows[-1][keys[0]]) if keys else math.nan), False
+
+
 def _area_error(r: RunResult):
     return r.summary["cell"]["max_area_error"], True
 
@@ -83,6 +88,7 @@ def _perimeter_error(r: RunResult):
 
 METRICS: dict[str, Callable] = {"exact_error": _exact_error, "tumbling_period": _tumbling_period,
                                 "steady_inclination": _steady_inclination, "area_error": _area_error,
+                                "obstacle_drag": _obstacle_drag,
                                 "perimeter_error": _perimeter_error}
 
 
@@ -115,8 +121,11 @@ def _label(setting: dict) -> str:
 
 
 def run_study(study: Study, out: Path, comm=MPI.COMM_WORLD, log=print) -> list[dict]:
-    """Run the study (see the module docstring); returns its rows."""
-    out = Path(out)
+    """Run the study (see the module docstring) into a fresh folder (``out``, else ``out-2``, ...:
+    earlier studies are never overwritten); returns its rows (``rows[0]["folder"]`` the folder)."""
+    from .simulation import fresh_folder
+
+    out = fresh_folder(Path(out), comm)
     reference = {k: v for s in study.knobs.values() for k, v in s[0].items()}
     runs: list[tuple[str, dict]] = [("reference", reference)]
     for knob, settings in study.knobs.items():
@@ -144,6 +153,8 @@ def run_study(study: Study, out: Path, comm=MPI.COMM_WORLD, log=print) -> list[d
     ref = results[0]["value"]
     for row in results:
         row["error"] = abs(row["value"]) if row["is_error"] else abs(row["value"] - ref) / max(abs(ref), 1e-300)
+    for row in results:
+        row["folder"] = str(out)
     if comm.rank == 0:
         _write(study, results, out)
     return results
@@ -187,7 +198,8 @@ def _plot(study: Study, rows: list[dict], path: Path, what: str) -> None:
     if front.size > 1:
         ax.plot(cost[front], err[front], "k--", lw=1, alpha=0.6, label="Pareto front")
     ax.set_xscale("log")
-    ax.set_yscale("log")
+    if np.any(np.isfinite(err) & (err > 0)):
+        ax.set_yscale("log")
     ax.set_xlabel("wall time of the run (s)")
     ax.set_ylabel(f"{study.metric}: {what}")
     ax.set_title(f"{study.name}: accuracy versus time")
