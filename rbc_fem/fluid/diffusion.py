@@ -73,8 +73,14 @@ class DiffusionStep:
         self.fast = None if (user_chose or not fast) else lattice_helmholtz(s, As_bc, alpha, self.dirichlet_scalar)
         if self.fast is not None:  # exact transform solver: one application, no iterations
             defaults.update({"ksp_type": "preonly", "pc_type": "python"})
+        # without it (in parallel) a 2D scalar block is factored once by MUMPS: the semi-implicit
+        # coupling applies the step hundreds of times per preconditioner rebuild, where CG+Jacobi
+        # (~40 iterations per solve) made 2 ranks tens of times slower than 1; 3D keeps CG/GAMG
+        self.direct = self.fast is None and not user_chose and s.domain.gdim == 2
+        if self.direct:
+            defaults.update({"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"})
         self.ksp = make_ksp(s.comm, As_bc, prefix, defaults, pc_context=self.fast)
-        self.ksp.setInitialGuessNonzero(self.fast is None)
+        self.ksp.setInitialGuessNonzero(self.fast is None and not self.direct)
         self.constraints, self.dlm = constraints, None
         if constraints is not None:
             self._setup_constraints(constraints, defaults)
@@ -105,7 +111,7 @@ class DiffusionStep:
         else:  # inner solves: the same operator and solver, to round-off, from a zero guess
             inner = dict(defaults)
             inner.pop("ksp_converged_use_initial_residual_norm", None)
-            if self.fast is None:
+            if self.fast is None and not self.direct:
                 inner.update({"ksp_rtol": 1e-13, "ksp_max_it": 20000})
             self.dlm_inner = make_ksp(s.comm, self.As, "rbc_dlm_inner_", inner, pc_context=self.fast)
             self.dlm = UzawaSolve(self.As, constraints.C_free, self.dlm_inner)
