@@ -439,7 +439,7 @@ def _cell_summary(sim, rows, classify_motion) -> dict:
          "max_perimeter_error": float(np.max(np.abs([r["perimeter_error"] for r in rows]))),
          "marked_particle": sim.marked, "reference_X": sim.X0.tolist()}
     if len(t) >= 3:
-        s["motion"] = _jsonable(classify_motion(t, th, ph, transient=0.2 * t[-1]))
+        s["motion"] = _jsonable(classify_motion(t, th, ph, transient=0.2 * (t[-1] - t[0])))
     return s
 
 

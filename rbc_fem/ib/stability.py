@@ -26,6 +26,7 @@ import scipy.sparse.linalg as sla
 __all__ = ["membrane_stiffness", "explicit_dt_estimate", "auto_time_step", "ADVECTION_SUBSTEPS"]
 
 ADVECTION_SUBSTEPS = 20
+SEMI_IMPLICIT_FACTOR = 400.0  # cap of the semi-implicit auto Δt, in explicit estimates (measured)
 
 
 def membrane_stiffness(model, X: np.ndarray) -> float:
@@ -48,7 +49,9 @@ def auto_time_step(sim) -> tuple[float, str]:
     - explicit coupling: ``dt_safety`` × :func:`explicit_dt_estimate` of the initial membrane;
     - semi-implicit coupling: accuracy, not stability, sets Δt (issue 5's measurements: stable at
       >= 1000× the explicit limit; shape error <= 0.3 % R0 needs γ̇Δt <= 0.01-0.02):
-      Δt = ``shear_strain_per_step`` / γ̇, or 100× the explicit estimate in a fluid at rest;
+      Δt = ``shear_strain_per_step`` / γ̇, capped at ``SEMI_IMPLICIT_FACTOR`` = 400× the explicit
+      estimate (measured: at h = 0.25 µm, Δt above ~1e-5 s let membrane noise drive the fluid
+      faster than the walls);
     - fluid only: Δt = ρh²/μ, the viscous time of one mesh cell (the splitting is implicit in the
       viscous term; this resolves start-up transients);
     - with advection, the sub-cycled advection step (Courant 0.5 per sub-step) caps Δt at
@@ -64,12 +67,15 @@ def auto_time_step(sim) -> tuple[float, str]:
         est = explicit_dt_estimate(membrane_stiffness(sim.membrane, sim.X0), h, fp.rho, fp.mu, d)
         if scene["cell"]["coupling"] == "explicit":
             limits.append((num["dt_safety"] * est, f"{num['dt_safety']:g} × explicit IB estimate {est:.3g} s"))
-        elif sim.flow.shear_rate > 0:
-            g = sim.flow.shear_rate
-            limits.append((num["shear_strain_per_step"] / g,
-                           f"semi-implicit, γ̇Δt = {num['shear_strain_per_step']:g} at γ̇ = {g:.4g} 1/s"))
         else:
-            limits.append((100.0 * est, f"semi-implicit at rest, 100 × explicit IB estimate {est:.3g} s"))
+            if sim.flow.shear_rate > 0:
+                g = sim.flow.shear_rate
+                limits.append((num["shear_strain_per_step"] / g,
+                               f"semi-implicit, γ̇Δt = {num['shear_strain_per_step']:g} at γ̇ = {g:.4g} 1/s"))
+            # measured: above ~1e-5 s at h = 0.25 µm (~400× the estimate) membrane noise drives the
+            # fluid faster than the walls (7 µm channel: blow-up at 2e-5 s; 40×20 µm: 4e-5 s)
+            limits.append((SEMI_IMPLICIT_FACTOR * est,
+                           f"semi-implicit, {SEMI_IMPLICIT_FACTOR:g} × explicit IB estimate {est:.3g} s"))
     else:
         limits.append((fp.rho * h * h / fp.mu, f"fluid only: ρh²/μ at h = {h:.3g} m"))
     if sim.effects["advection"].on and sim.flow.speed > 0:

@@ -1,0 +1,315 @@
+# # §3.5: a red blood cell in Poiseuille flow in the narrow channel
+#
+# The 2D cell of §2.1 (76 particles, stretching (2.6), bending with shape memory α (2.7), area
+# penalty (2.8); s* = 0.481, the biconcave rest shape) is put into plane Poiseuille flow in the
+# narrow channel of §3.5, 80 × 10 µm: walls at rest, periodic in x, the flow driven by the body
+# force G = 8 μ u_max / W² ((2.1) with f_p = G x̂, §2.1). The capillary number is built on the wall
+# shear rate γ̇_w = 4 u_max / W, so Ca = 9.093 is u_max = 2.5 cm/s (§3.5).
+#
+# What the dissertation reports (§3.5, Figs 3.24-3.26, Table 3.1):
+#
+# * α = 0.05, Ca = 9.093: the equilibrium is a *breathing slipper with tank-treading*: the marked
+#   dimple particle circulates round the membrane (Fig. 3.24);
+# * α = 0.5 (and α = 1, "like α = 0.5"), Ca = 9.093: after a few swings, an *equilibrium shape
+#   without tank-treading* (Fig. 3.26);
+# * Table 3.1: the tank-treading period at α = 0 is 170.81 / 80.49 / 50.84 / 41.30 ms at
+#   Ca = 3.637 / 5.456 / 7.275 / 9.093 (and it rises as α rises).
+#
+# `python demos/ch3_5_poiseuille.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+#
+# The scene is `rbc_fem/scenes/ch3_5_poiseuille.toml`; this script only sets α, Ca and the time
+# span of each case through overrides.
+
+# +
+import json
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+from matplotlib.path import Path as PolygonPath
+
+from rbc_fem._dolfinx import MPI
+from rbc_fem.analysis.angles import unwrap_axis_angle
+from rbc_fem.analysis.diagnostics import center_of_mass
+from rbc_fem.analysis.motion import rotation_events
+from rbc_fem.runs import demo_arguments, markdown_table, run_case, write_results
+
+SCENE = "ch3_5_poiseuille"
+comm = MPI.COMM_WORLD
+args = demo_arguments("§3.5: a cell in Poiseuille flow in the narrow channel (slipper, tank-treading, "
+                      "Table 3.1)", "output/ch3_5_poiseuille")
+out = Path(args.out)
+# -
+
+# ## The cases
+#
+# Each case is (α, Ca), the outcome the dissertation reports, and a time span per profile. The
+# quick profile runs the two outcomes of Figs 3.24 and 3.26 at Ca = 9.093 and the α = 0 entry of
+# Table 3.1 at Ca = 9.093; the dissertation profile adds the other three α = 0 entries of Table
+# 3.1 and α = 1 ("behaves like α = 0.5", §3.5). Every case starts from the biconcave rest shape,
+# 0.5 µm above the centre line, long axis along the flow.
+#
+# The quick spans are what 10 minutes of this machine allow at the Δt below (64 000 steps in
+# all, ≈ 9 ms each): each TT case just long enough for one full circuit of the marked particle
+# (ψ below) including the ≈ 30 ms in which the cell leaves its rest shape and settles into its
+# slipper; 30 ms for α = 0.5. The dissertation profile runs every case for 0.5 s.
+
+# +
+TABLE_3_1_ALPHA0 = {3.637: 170.81e-3, 5.456: 80.49e-3, 7.275: 50.84e-3, 9.093: 41.30e-3}  # s
+
+CASES = [  # name, α, Ca, expected outcome, {profile: t_end (s)}
+    ("slipper_alpha0.05", 0.05, 9.093, "tank-treading", {"quick": 0.06, "dissertation": 0.5}),
+    ("steady_alpha0.5", 0.5, 9.093, "steady", {"quick": 0.03, "dissertation": 0.5}),
+    ("table_alpha0_Ca9.093", 0.0, 9.093, "tank-treading", {"quick": 0.07, "dissertation": 0.5}),
+]
+if args.profile == "dissertation":
+    CASES += [(f"table_alpha0_Ca{ca}", 0.0, ca, "tank-treading", {"dissertation": 0.5}) for ca in (3.637, 5.456, 7.275)]
+    CASES += [("steady_alpha1", 1.0, 9.093, "steady", {"dissertation": 0.5})]
+# -
+
+# ## The time step
+#
+# The semi-implicit coupling is stable far beyond the explicit limit, so Δt is set by accuracy.
+# The cell is carried along at ≈ 2.4 cm/s, but what deforms it is the flow *relative* to it: the
+# Poiseuille profile's deviation from the cell's speed, whose shear rate at a distance y from the
+# centre line is γ̇_w · 2y/W, on average ≈ γ̇_w/4 = 2.5e3 1/s over a cell of radius 2.8 µm in the
+# 10 µm channel. With the shear-flow accuracy bound γ̇Δt ≤ 0.01 (issue 5's measurements) that is
+# Δt ≈ 4e-6 s, four times the wall-rate value 1e-6 s (γ̇_w Δt = 0.01, `time.dt = "auto"`).
+#
+# Measured on the quick lattice (α = 0, the first 10 ms): Δt = 1e-5 s is unstable (the guard stops
+# it after ≈ 5 ms), 5e-6 s runs but its cell later drifts into the wall; between 5e-6, 2.5e-6 and
+# 1.25e-6 s the lateral position at t = 6 ms changes by 0.17 and then 0.07 µm (first order in Δt).
+# We use Δt = 2.5e-6 s (γ̇_w Δt = 0.025, ≈ 0.006 at the cell's mean shear rate; the cell moves
+# u_c Δt ≈ 0.06 µm ≈ h/4 per step). The dissertation profile halves it with h (1.25e-6 s).
+
+# ## The measures
+#
+# **Tank-treading (TT).** η (`eta_deg`) is the angle of the line from the mass centre to the
+# marked particle, counter-clockwise from the flow direction (§3.5). We unwrap it (period 360°)
+# and subtract the rotation of the cell body, the unwrapped inclination θ of its long axis (period
+# 180°): ψ = η − θ is the marked particle's position *on the membrane*, in the frame of the cell.
+# A slipper does not turn on average (θ stays bounded), so η and ψ drift at the same mean rate
+# (both are reported); ψ also stays meaningful while the body swings or tumbles.
+#
+# * TT: the marked particle circulates round the membrane: ψ changes by at least one full
+#   circuit, |Δψ| ≥ 360°, over the run, and is still advancing in the analysis window (the last
+#   half of the run): |Δψ| ≥ 90° there, in the same sense. The sense is that of the local
+#   vorticity: clockwise (ψ falling) below the centre line, counter-clockwise above it.
+# * No TT: the particle does not go round: |Δψ| < 180° over the run.
+# * TT period: one full circuit of the particle, Δψ = 360° (the convention that matches Table
+#   3.1; the half circuit, Δψ = 180°, the shear-flow convention of §3.2, is reported beside it):
+#   T = 360° / |dψ/dt|, the mean rate by a least-squares line over the analysis window, and the
+#   times between successive circuits where the window holds two or more.
+#
+# **Slipper or parachute.** A parachute is symmetric about the channel's centre line and centred
+# on it; a slipper sits off the centre line and is asymmetric. We measure the *mirror asymmetry*
+# of the shape about the horizontal line through its mass centre,
+#
+#     A = |S Δ S'| / (2 |S|),  S' = S reflected in y = y_c,
+#
+# (0 for a shape symmetric about that line, 1 for disjoint S and S'; on a raster of 201 × 201
+# points symmetric about y_c: the rest shape gives 0.000) averaged over the analysis window, and
+# the mean lateral offset d = y_c − W/2 of the mass centre there. Slipper if A > 0.1 or
+# |d| > 0.25 µm, parachute otherwise.
+#
+# **Steady shape.** Over the analysis window the shape in the frame of its mass centre does not
+# change: the rms displacement of the particles relative to the mass centre between each frame of
+# the window and its last frame stays below 2 % of R0 = 2.8 µm, and θ varies by less than 5°.
+
+# +
+R0_UM = 2.8
+ASYMMETRY_SLIPPER = 0.1
+OFFSET_SLIPPER_UM = 0.25
+STEADY_SHAPE_RMS = 0.02     # × R0
+STEADY_THETA_DEG = 5.0
+
+
+def membrane_frames(folder: Path) -> np.ndarray:
+    """The membrane positions at the output steps (T, N, 2), m, from membrane.h5."""
+    with h5py.File(folder / "membrane.h5", "r") as h5:
+        return np.array([h5[f"X/{k}"][()] for k in range(len(h5["X"]))])
+
+
+def mirror_asymmetry(X: np.ndarray, n: int = 201) -> float:
+    """A = |S Δ S'| / (2|S|) for the polygon S of X and its mirror image S' in the horizontal line
+    through its mass centre (raster estimate, the raster symmetric about that line)."""
+    xc = center_of_mass(X)
+    M = X.copy()
+    M[:, 1] = 2.0 * xc[1] - X[:, 1]
+    r = np.abs(X - xc).max(axis=0) * 1.05
+    gx = xc[0] + np.linspace(-r[0], r[0], n)
+    gy = xc[1] + np.linspace(-r[1], r[1], n)
+    P = np.stack(np.meshgrid(gx, gy), axis=-1).reshape(-1, 2)
+    a = PolygonPath(X).contains_points(P)
+    b = PolygonPath(M).contains_points(P)
+    return float((a ^ b).sum() / (a.sum() + b.sum()))
+
+
+def _slope(t, a):
+    return float(np.polyfit(t, a, 1)[0]) if t.size > 2 else float("nan")
+
+
+def analyse(res, W_um: float) -> dict:
+    """The measures above for one run; the analysis window is the last half of the run."""
+    rows = res.rows
+    t = np.array([r["t_s"] for r in rows])
+    eta = np.unwrap(np.radians([r["eta_deg"] for r in rows]))
+    th = unwrap_axis_angle(np.radians([r["theta_deg"] for r in rows]))
+    psi = eta - th
+    w = t >= 0.5 * t[-1]
+    tw, pw = t[w], psi[w]
+    rate_psi, rate_eta = _slope(tw, pw), _slope(tw, eta[w])
+    circuits = rotation_events(tw, pw, 2 * np.pi) if tw.size > 2 else np.zeros(0)
+    frames = membrane_frames(res.out)
+    if frames.shape[0] != t.size:
+        raise RuntimeError(f"{res.out}: {frames.shape[0]} membrane frames for {t.size} rows")
+    rel = frames[w] - np.array([center_of_mass(X) for X in frames[w]])[:, None, :]
+    rms = float(np.sqrt(((rel - rel[-1]) ** 2).sum(axis=2).mean(axis=1)).max())
+    A = np.array([mirror_asymmetry(X) for X in frames[w]])
+    d = float(np.mean([r["yc_um"] for r in np.array(rows)[w]]) - W_um / 2)
+    T_full = 2e3 * np.pi / abs(rate_psi) if rate_psi else float("inf")
+    m = {
+        "t_end_ms": 1e3 * float(t[-1]), "window_ms": [1e3 * float(tw[0]), 1e3 * float(tw[-1])],
+        "dpsi_run_deg": float(np.degrees(psi[-1] - psi[0])),
+        "dpsi_window_deg": float(np.degrees(pw[-1] - pw[0])),
+        "theta_range_window_deg": float(np.degrees(np.ptp(th[w]))),
+        "rate_psi_deg_per_ms": float(np.degrees(rate_psi) * 1e-3),
+        "T_full_ms": T_full, "T_half_ms": 0.5 * T_full,
+        "T_full_eta_ms": 2e3 * np.pi / abs(rate_eta) if rate_eta else float("inf"),
+        "circuit_periods_ms": (1e3 * np.diff(circuits)).tolist(),
+        "shape_rms_over_R0": rms / (R0_UM * 1e-6),
+        "asymmetry": float(A.mean()), "offset_um": d,
+        "yc_range_um": [float(np.min([r["yc_um"] for r in rows])), float(np.max([r["yc_um"] for r in rows]))],
+        "max_area_error": res.summary["cell"]["max_area_error"],
+        "max_perimeter_error": res.summary["cell"]["max_perimeter_error"],
+        "dt_s": res.summary["dt_s"], "steps": res.summary["steps"], "wall_s": res.summary["wall_s"],
+        "u_max_m_per_s": res.summary["flow"]["u_max_m_per_s"],
+        "capillary_number": res.summary["flow"]["capillary_number"],
+    }
+    m["sense"] = "clockwise" if m["dpsi_run_deg"] < 0 else "counter-clockwise"
+    m["shape"] = "slipper" if m["asymmetry"] > ASYMMETRY_SLIPPER or abs(d) > OFFSET_SLIPPER_UM else "parachute"
+    m["tank_treading"] = bool(abs(m["dpsi_run_deg"]) >= 360.0 and abs(m["dpsi_window_deg"]) >= 90.0
+                              and m["dpsi_window_deg"] * m["dpsi_run_deg"] > 0)
+    m["no_tank_treading"] = bool(abs(m["dpsi_run_deg"]) < 180.0)
+    m["steady_shape"] = bool(rms / (R0_UM * 1e-6) < STEADY_SHAPE_RMS and m["theta_range_window_deg"] < STEADY_THETA_DEG)
+    return m
+# -
+
+# ## Runs
+#
+# CPU time is measured per case (this process), since on a shared machine the wall time is not
+# the cost.
+
+# +
+results = {}
+for name, alpha, ca, expected, spans in CASES:
+    overrides = {"cell": {"alpha": alpha}, "flow": {"capillary_number": ca}}
+    if args.profile in spans:
+        overrides["time"] = {"t_end": spans[args.profile]}
+    cpu0 = time.process_time()
+    res = run_case(SCENE, out / name, profile=args.profile, overrides=overrides,
+                   steps=4 if args.smoke else None, comm=comm)
+    cpu = time.process_time() - cpu0
+    W_um = res.scene["domain"]["size_um"][1]
+    m = comm.bcast(analyse(res, W_um) if comm.rank == 0 else None, root=0)
+    m.update(name=name, alpha=alpha, ca=ca, expected=expected, cpu_s=cpu)
+    results[name] = m
+    if comm.rank == 0:
+        print(f"{name}: {json.dumps(m, default=str)}", flush=True)
+        (res.out / "poiseuille_measures.json").write_text(json.dumps(m, indent=2, default=str))
+# -
+
+# ## The table: our numbers beside the dissertation's
+
+# +
+DISSERTATION = {("tank-treading", True): "breathing slipper with TT (Fig. 3.24)",
+                ("tank-treading", False): "TT (Table 3.1); slipper at Ca = 9.093 (Fig. 3.27)",
+                ("steady", True): "a few swings, then a steady shape without TT (Figs 3.26, 3.28)"}
+
+
+def ours(m):
+    tt = "TT" if m["tank_treading"] else "no TT" if m["no_tank_treading"] else "partial TT"
+    return f"{tt}, {'steady' if m['steady_shape'] else 'unsteady'} {m['shape']}"
+
+
+outcome_rows = []
+for name, alpha, ca, expected, spans in CASES:
+    m = results[name]
+    outcome_rows.append([
+        name, alpha, ca, DISSERTATION[(expected, alpha > 0)], ours(m), f"{m['t_end_ms']:.0f}",
+        f"{m['dpsi_run_deg']:.0f} / {m['dpsi_window_deg']:.0f}", m["sense"], f"{m['asymmetry']:.2f}",
+        f"{m['offset_um']:+.2f}", f"{m['yc_range_um'][0]:.2f}–{m['yc_range_um'][1]:.2f}",
+        f"{m['shape_rms_over_R0']:.3f}", f"{m['theta_range_window_deg']:.0f}",
+        f"{100 * m['max_area_error']:.3f} / {100 * m['max_perimeter_error']:.3f}", f"{m['cpu_s']:.0f}"])
+table_rows = []
+for name, alpha, ca, expected, spans in CASES:
+    if alpha == 0.0:
+        m, ref = results[name], 1e3 * TABLE_3_1_ALPHA0[ca]
+        table_rows.append([ca, f"{ref:.2f}", f"{m['T_full_ms']:.2f}", f"{100 * (m['T_full_ms'] / ref - 1):+.1f} %",
+                           f"{m['T_half_ms']:.2f}", f"{100 * (m['T_half_ms'] / ref - 1):+.1f} %",
+                           f"{m['T_full_eta_ms']:.2f}", ", ".join(f"{p:.2f}" for p in m["circuit_periods_ms"]) or "—",
+                           f"{m['window_ms'][0]:.0f}–{m['window_ms'][1]:.0f}"])
+r0 = results[CASES[0][0]]
+text = "\n\n".join([
+    f"# §3.5 Poiseuille flow in the narrow channel (profile `{args.profile}`"
+    f"{', SMOKE: 4 steps per case, no physics' if args.smoke else ''})",
+    f"Scene `rbc_fem/scenes/{SCENE}.toml`, demo `demos/ch3_5_poiseuille.py`. Channel width 10 µm "
+    f"(confinement 0.56), walls at rest, body force; u_max = {100 * r0['u_max_m_per_s']:.3f} cm/s at Ca = 9.093 "
+    f"(wall shear rate 4 u_max / W); Δt = {r0['dt_s']:.3g} s. The cell starts from its biconcave rest shape "
+    "(s* = 0.481) 0.5 µm above the centre line, long axis along the flow. Analysis window: the last half of "
+    "each run.",
+    "## Outcomes",
+    markdown_table(["case", "α", "Ca", "dissertation", "ours", "span (ms)", "Δψ run / window (°)", "TT sense",
+                    "mirror asymmetry A", "offset d (µm)", "y_c range (µm)", "shape change (rms/R0)",
+                    "θ range in window (°)", "max area / perimeter error (%)", "CPU (s)"], outcome_rows),
+    "ψ = η − θ: the marked particle's angle on the membrane (η unwrapped, minus the body's unwrapped "
+    "inclination θ). TT: |Δψ| ≥ 360° over the run and ≥ 90° (same sense) in the window; no TT: |Δψ| < 180° over "
+    "the run; partial: in between. Slipper: A > 0.1 or |d| > 0.25 µm (else parachute). Steady: shape change < 2 % "
+    "R0 (rms, relative to the mass centre, each window frame vs the last) and θ range < 5° in the window. The TT "
+    "sense expected from the local vorticity: clockwise below the centre line (d < 0).",
+    "## Table 3.1, α = 0: tank-treading period (ms)",
+    markdown_table(["Ca", "Table 3.1", "ours: full circuit (Δψ = 360°)", "rel. diff.", "ours: half circuit",
+                    "rel. diff.", "η alone, 360°", "single circuits", "window (ms)"], table_rows),
+    "Full circuit: 360° / |dψ/dt|, the mean rate by a least-squares line over the window; half circuit: half "
+    "of it; η alone: the same from the unwrapped η without removing the body rotation.",
+])
+write_results(SCENE, text, out, args.record, comm)
+# -
+
+# ## The outcomes the dissertation reports
+#
+# Asserted for a full run (not with `--smoke`): conservation within §3.1.1's bounds (area
+# 0.1 %, perimeter 0.5 %); α = 0.05 and α = 0 tank-tread (Fig. 3.24, Table 3.1) in a slipper shape
+# (Figs 3.24 and 3.27 at Ca = 9.093), in the sense of the local vorticity; α = 0.5 (and α = 1)
+# reach a steady shape without TT (Fig. 3.26); in the dissertation profile the α = 0 period falls
+# as Ca rises (Table 3.1). The periods themselves are reported beside Table 3.1, not asserted.
+# All outcomes are checked before the first failure is raised, so that the message lists them all.
+
+# +
+if not args.smoke:
+    failures = []
+
+    def check(ok, what):
+        if not ok:
+            failures.append(what)
+
+    for name, alpha, ca, expected, spans in CASES:
+        m = results[name]
+        check(m["max_area_error"] < 1e-3 and m["max_perimeter_error"] < 5e-3,
+              f"{name}: area/perimeter error {m['max_area_error']:.2e}/{m['max_perimeter_error']:.2e} (bounds 1e-3/5e-3)")
+        if expected == "tank-treading":
+            check(m["tank_treading"], f"{name}: no TT (Δψ run {m['dpsi_run_deg']:.0f}°, window {m['dpsi_window_deg']:.0f}°)")
+            check(m["shape"] == "slipper", f"{name}: not a slipper (A = {m['asymmetry']:.3f}, d = {m['offset_um']:+.2f} µm)")
+            check((m["sense"] == "clockwise") == (m["offset_um"] < 0),
+                  f"{name}: TT {m['sense']} at d = {m['offset_um']:+.2f} µm (against the local vorticity)")
+        else:
+            check(m["no_tank_treading"], f"{name}: TT (Δψ run {m['dpsi_run_deg']:.0f}°)")
+            check(m["steady_shape"], f"{name}: shape not steady (rms change {m['shape_rms_over_R0']:.3f} R0, "
+                                     f"θ range {m['theta_range_window_deg']:.0f}° in the window)")
+    periods = [(ca, results[n]["T_full_ms"]) for n, a, ca, e, s in sorted(CASES, key=lambda c: c[2]) if a == 0.0]
+    check(all(p > q for (_, p), (_, q) in zip(periods, periods[1:])), f"α = 0 periods not falling with Ca: {periods}")
+    if comm.rank == 0:
+        print("outcomes:", "all as in the dissertation" if not failures else "MISMATCH: " + "; ".join(failures))
+    assert not failures, failures
+# -
