@@ -73,12 +73,15 @@ class DiffusionStep:
         self.fast = None if (user_chose or not fast) else lattice_helmholtz(s, As_bc, alpha, self.dirichlet_scalar)
         if self.fast is not None:  # exact transform solver: one application, no iterations
             defaults.update({"ksp_type": "preonly", "pc_type": "python"})
-        # without it (in parallel) a 2D scalar block is factored once by MUMPS: the semi-implicit
+        # without it (in parallel) a 2D scalar block is factored once (redundant LU): the semi-implicit
         # coupling applies the step hundreds of times per preconditioner rebuild, where CG+Jacobi
         # (~40 iterations per solve) made 2 ranks tens of times slower than 1; 3D keeps CG/GAMG
         self.direct = self.fast is None and not user_chose and s.domain.gdim == 2
         if self.direct:
-            defaults.update({"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"})
+            # redundant sequential LU (every rank factors the whole 2D block): unlike parallel
+            # MUMPS, whose asynchronous factorisation varies at round-off between runs, it keeps
+            # restarts bit for bit under MPI
+            defaults.update({"ksp_type": "preonly", "pc_type": "redundant", "redundant_pc_type": "lu"})
         self.ksp = make_ksp(s.comm, As_bc, prefix, defaults, pc_context=self.fast)
         self.ksp.setInitialGuessNonzero(self.fast is None and not self.direct)
         self.constraints, self.dlm = constraints, None
