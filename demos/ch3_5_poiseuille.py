@@ -50,17 +50,18 @@ out = Path(args.out)
 # 3.1 and α = 1 ("behaves like α = 0.5", §3.5). Every case starts from the biconcave rest shape,
 # 0.5 µm above the centre line, long axis along the flow.
 #
-# The quick spans are what 10 minutes of this machine allow at the Δt below (64 000 steps in
-# all, ≈ 9 ms each): each TT case just long enough for one full circuit of the marked particle
-# (ψ below) including the ≈ 30 ms in which the cell leaves its rest shape and settles into its
-# slipper; 30 ms for α = 0.5. The dissertation profile runs every case for 0.5 s.
+# The quick spans are what 10 minutes of this machine allow at the Δt below (57 600 steps in
+# all, ≈ 9.7 ms of CPU each): each TT case just long enough for one full circuit of the marked
+# particle (ψ below), including the ≈ 30 ms in which the cell leaves its rest shape and settles
+# into its slipper; what is left, 16 ms, for α = 0.5: its first swing, not the "few swings" after
+# which the dissertation finds it steady. The dissertation profile runs every case for 0.5 s.
 
 # +
 TABLE_3_1_ALPHA0 = {3.637: 170.81e-3, 5.456: 80.49e-3, 7.275: 50.84e-3, 9.093: 41.30e-3}  # s
 
 CASES = [  # name, α, Ca, expected outcome, {profile: t_end (s)}
-    ("slipper_alpha0.05", 0.05, 9.093, "tank-treading", {"quick": 0.06, "dissertation": 0.5}),
-    ("steady_alpha0.5", 0.5, 9.093, "steady", {"quick": 0.03, "dissertation": 0.5}),
+    ("slipper_alpha0.05", 0.05, 9.093, "tank-treading", {"quick": 0.058, "dissertation": 0.5}),
+    ("steady_alpha0.5", 0.5, 9.093, "steady", {"quick": 0.016, "dissertation": 0.5}),
     ("table_alpha0_Ca9.093", 0.0, 9.093, "tank-treading", {"quick": 0.07, "dissertation": 0.5}),
 ]
 if args.profile == "dissertation":
@@ -220,6 +221,41 @@ for name, alpha, ca, expected, spans in CASES:
         (res.out / "poiseuille_measures.json").write_text(json.dumps(m, indent=2, default=str))
 # -
 
+# ## The outcomes the dissertation reports
+#
+# Asserted for a full run (not with `--smoke`): conservation within §3.1.1's bounds (area
+# 0.1 %, perimeter 0.5 %); α = 0.05 and α = 0 tank-tread (Fig. 3.24, Table 3.1) in a slipper shape
+# (Figs 3.24 and 3.27 at Ca = 9.093), in the sense of the local vorticity; α = 0.5 (and α = 1)
+# reach a steady shape without TT (Fig. 3.26); in the dissertation profile the α = 0 period falls
+# as Ca rises (Table 3.1). The periods themselves are reported beside Table 3.1, not asserted.
+# Every outcome is checked first; the verdict goes into the results table, then it is asserted
+# (the message lists every mismatch).
+
+# +
+failures = []
+if not args.smoke:
+
+    def check(ok, what):
+        if not ok:
+            failures.append(what)
+
+    for name, alpha, ca, expected, spans in CASES:
+        m = results[name]
+        check(m["max_area_error"] < 1e-3 and m["max_perimeter_error"] < 5e-3,
+              f"{name}: area/perimeter error {m['max_area_error']:.2e}/{m['max_perimeter_error']:.2e} (bounds 1e-3/5e-3)")
+        if expected == "tank-treading":
+            check(m["tank_treading"], f"{name}: no TT (Δψ run {m['dpsi_run_deg']:.0f}°, window {m['dpsi_window_deg']:.0f}°)")
+            check(m["shape"] == "slipper", f"{name}: not a slipper (A = {m['asymmetry']:.3f}, d = {m['offset_um']:+.2f} µm)")
+            check((m["sense"] == "clockwise") == (m["offset_um"] < 0),
+                  f"{name}: TT {m['sense']} at d = {m['offset_um']:+.2f} µm (against the local vorticity)")
+        else:
+            check(m["no_tank_treading"], f"{name}: TT (Δψ run {m['dpsi_run_deg']:.0f}°)")
+            check(m["steady_shape"], f"{name}: shape not steady (rms change {m['shape_rms_over_R0']:.3f} R0, "
+                                     f"θ range {m['theta_range_window_deg']:.0f}° in the window)")
+    periods = [(ca, results[n]["T_full_ms"]) for n, a, ca, e, s in sorted(CASES, key=lambda c: c[2]) if a == 0.0]
+    check(all(p > q for (_, p), (_, q) in zip(periods, periods[1:])), f"α = 0 periods not falling with Ca: {periods}")
+# -
+
 # ## The table: our numbers beside the dissertation's
 
 # +
@@ -251,6 +287,8 @@ for name, alpha, ca, expected, spans in CASES:
                            f"{m['T_full_eta_ms']:.2f}", ", ".join(f"{p:.2f}" for p in m["circuit_periods_ms"]) or "—",
                            f"{m['window_ms'][0]:.0f}–{m['window_ms'][1]:.0f}"])
 r0 = results[CASES[0][0]]
+changed = {k: v for k, v in res.scene.changed.items() if k not in ("cell.alpha", "flow.capillary_number", "time.t_end")}
+spans = ", ".join(f"{results[c[0]]['t_end_ms']:.0f}" for c in CASES)
 text = "\n\n".join([
     f"# §3.5 Poiseuille flow in the narrow channel (profile `{args.profile}`"
     f"{', SMOKE: 4 steps per case, no physics' if args.smoke else ''})",
@@ -259,6 +297,9 @@ text = "\n\n".join([
     f"(wall shear rate 4 u_max / W); Δt = {r0['dt_s']:.3g} s. The cell starts from its biconcave rest shape "
     "(s* = 0.481) 0.5 µm above the centre line, long axis along the flow. Analysis window: the last half of "
     "each run.",
+    f"Profile `{args.profile}` sets {', '.join(f'{k} = {v}' for k, v in changed.items())}; spans {spans} ms "
+    "(the dissertation scene: 80 × 10 µm, h = 1/8 µm, Δt = 1.25e-6 s, 0.5 s). N = 76, the stiffnesses, Ca, α, s*, "
+    "the confinement and the viscosity ratio are the dissertation's.",
     "## Outcomes",
     markdown_table(["case", "α", "Ca", "dissertation", "ours", "span (ms)", "Δψ run / window (°)", "TT sense",
                     "mirror asymmetry A", "offset d (µm)", "y_c range (µm)", "shape change (rms/R0)",
@@ -274,42 +315,9 @@ text = "\n\n".join([
     "Full circuit: 360° / |dψ/dt|, the mean rate by a least-squares line over the window; half circuit: half "
     "of it; η alone: the same from the unwrapped η without removing the body rotation.",
 ])
+verdict = ("not checked (smoke run)" if args.smoke else "all as in the dissertation" if not failures
+           else "MISMATCH: " + "; ".join(failures))
+text += f"\n\n## Outcomes versus the dissertation\n\n{verdict}"
 write_results(SCENE, text, out, args.record, comm)
-# -
-
-# ## The outcomes the dissertation reports
-#
-# Asserted for a full run (not with `--smoke`): conservation within §3.1.1's bounds (area
-# 0.1 %, perimeter 0.5 %); α = 0.05 and α = 0 tank-tread (Fig. 3.24, Table 3.1) in a slipper shape
-# (Figs 3.24 and 3.27 at Ca = 9.093), in the sense of the local vorticity; α = 0.5 (and α = 1)
-# reach a steady shape without TT (Fig. 3.26); in the dissertation profile the α = 0 period falls
-# as Ca rises (Table 3.1). The periods themselves are reported beside Table 3.1, not asserted.
-# All outcomes are checked before the first failure is raised, so that the message lists them all.
-
-# +
-if not args.smoke:
-    failures = []
-
-    def check(ok, what):
-        if not ok:
-            failures.append(what)
-
-    for name, alpha, ca, expected, spans in CASES:
-        m = results[name]
-        check(m["max_area_error"] < 1e-3 and m["max_perimeter_error"] < 5e-3,
-              f"{name}: area/perimeter error {m['max_area_error']:.2e}/{m['max_perimeter_error']:.2e} (bounds 1e-3/5e-3)")
-        if expected == "tank-treading":
-            check(m["tank_treading"], f"{name}: no TT (Δψ run {m['dpsi_run_deg']:.0f}°, window {m['dpsi_window_deg']:.0f}°)")
-            check(m["shape"] == "slipper", f"{name}: not a slipper (A = {m['asymmetry']:.3f}, d = {m['offset_um']:+.2f} µm)")
-            check((m["sense"] == "clockwise") == (m["offset_um"] < 0),
-                  f"{name}: TT {m['sense']} at d = {m['offset_um']:+.2f} µm (against the local vorticity)")
-        else:
-            check(m["no_tank_treading"], f"{name}: TT (Δψ run {m['dpsi_run_deg']:.0f}°)")
-            check(m["steady_shape"], f"{name}: shape not steady (rms change {m['shape_rms_over_R0']:.3f} R0, "
-                                     f"θ range {m['theta_range_window_deg']:.0f}° in the window)")
-    periods = [(ca, results[n]["T_full_ms"]) for n, a, ca, e, s in sorted(CASES, key=lambda c: c[2]) if a == 0.0]
-    check(all(p > q for (_, p), (_, q) in zip(periods, periods[1:])), f"α = 0 periods not falling with Ca: {periods}")
-    if comm.rank == 0:
-        print("outcomes:", "all as in the dissertation" if not failures else "MISMATCH: " + "; ".join(failures))
-    assert not failures, failures
+assert not failures, failures
 # -
