@@ -1,7 +1,8 @@
 """Running scenes from scripts: the demos' and studies' common plumbing.
 
 :func:`run_case` runs one scene (bundled name or path) with a profile and overrides and returns
-its summary and diagnostics rows; :func:`demo_arguments` is the command line every demo shares
+its summary and diagnostics rows; :func:`run_cases` spreads a demo's independent cases over the
+MPI ranks; :func:`demo_arguments` is the command line every demo shares
 (``--profile``, ``--smoke``, ``--out``, ``--record``); :func:`markdown_table` and
 :func:`write_results` put a demo's numbers beside the dissertation's.
 """
@@ -17,7 +18,7 @@ from ._dolfinx import MPI
 from .scene import Scene, load_scene
 from .simulation import run_scene
 
-__all__ = ["RunResult", "run_case", "demo_arguments", "markdown_table", "write_results", "read_rows",
+__all__ = ["RunResult", "run_case", "run_cases", "demo_arguments", "markdown_table", "write_results", "read_rows",
            "RESULTS_DIR"]
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "docs" / "results"
@@ -62,6 +63,40 @@ def run_case(scene: str | Path, out: Path, *, profile: str | None = None, overri
     s = run_scene(sc, Path(out), comm, steps=steps, progress=not quiet, log=log, **kw)
     rows = comm.bcast(read_rows(Path(s["output"]) / "diagnostics.csv") if comm.rank == 0 else None, root=0)
     return RunResult(sc, s, rows, Path(s["output"]))
+
+
+def run_cases(run_one, cases, comm=MPI.COMM_WORLD) -> list:
+    """Run independent cases as a task farm over the ranks of ``comm``: rank r runs cases r, r + P,
+    r + 2P, ... (P = comm.size), each on ``MPI.COMM_SELF``, and every rank receives all results
+    in the order of ``cases``. ``run_one(case, comm)`` must return a picklable value.
+
+    A 2D case is too small to gain from domain decomposition (the membrane's dense implicit solve
+    is replicated on every rank and each GMRES iteration is a collective fluid solve: one case ran
+    3x slower per step on 2 ranks than on 1 on this 2-core machine), so the demos with several
+    cases use the ranks this way: ``mpiexec -n 2`` halves their wall time with the same numbers.
+    (The distributed single-scene path is tested in ``tests/test_scenes.py``.) An exception in
+    any case is re-raised on every rank, after all ranks have finished their share, so that no
+    rank hangs in the gather.
+    """
+    local = {}
+    for i, case in enumerate(cases):
+        if i % comm.size != comm.rank:
+            continue
+        try:
+            local[i] = ("ok", run_one(case, MPI.COMM_SELF))
+        except Exception as exc:  # re-raised below on every rank
+            if comm.size == 1:
+                raise
+            local[i] = ("error", f"case {i} ({case!r:.80s}) failed on rank {comm.rank}: "
+                                 f"{type(exc).__name__}: {exc}")
+            break
+    gathered = {}
+    for part in comm.allgather(local):
+        gathered.update(part)
+    errors = [v for _, (status, v) in sorted(gathered.items()) if status == "error"]
+    if errors:
+        raise RuntimeError("; ".join(errors))
+    return [gathered[i][1] for i in range(len(cases))]
 
 
 def demo_arguments(description: str, default_out: str) -> argparse.Namespace:
