@@ -25,7 +25,9 @@
 # semi-implicit coupling: see the scene file) and `dissertation` (80 × 20 / 80 × 10 µm at
 # h = 0.125 µm, explicit coupling, Δt = 1e-8 s).
 #
-# `python demos/ch3_2_motions.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+# `[mpiexec -n 2] python demos/ch3_2_motions.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+# (quick: eight cases, ≈ 9 min CPU in all; with `mpiexec -n 2` on this 2-core machine each rank
+# runs every other case, ≈ 5 min wall)
 
 # +
 import time
@@ -35,7 +37,7 @@ import numpy as np
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.motion import classify_records
-from rbc_fem.runs import demo_arguments, markdown_table, run_case, write_results
+from rbc_fem.runs import RESULTS_DIR, demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
 comm = MPI.COMM_WORLD
@@ -52,17 +54,17 @@ DT_MAX = base["time"]["dt"]                 # the profile's largest stable step 
 # ## The cases
 #
 # Per case: the channel width, the shear rate, α, the time span (a factor on the profile's span
-# at γ̇ = 500 1/s scaled by 500/γ̇: both are about two periods of the motion, tumbling or
-# tank-treading, from the start), the dissertation's outcome and the motion kinds that count as
-# that outcome. Figure 3.7 sorts the α sweep into TT and TB only; in the narrow channel §3.3
+# at γ̇ = 500 1/s, scaled by 500/γ̇), the dissertation's outcome and the motion kinds that count
+# as that outcome. The quick spans end 1-2 strain units after the second jump of θ (TB) or φ
+# (TT): two jumps after the transient are what the classifier needs for a motion and a period
+# (the first comes 12-24 ms after the start at γ̇ = 500 1/s, the cell starting along the flow
+# with its marked particle in the dimple), about two periods in all. Figure 3.7 sorts the α sweep into TT and TB only; in the narrow channel §3.3
 # (Figure 3.10) shows the cell *swinging* with tank-treading already at (α, Ca) = (0.1, 0.364)
 # and (0.05, 0.182), so "TT" at α = 0.05 and 0.1 (Ca = 0.455) is the tank-treading membrane with
 # or without a θ oscillation: both kinds are accepted there, and the θ amplitude is reported.
 # α = 0 has no memory to swing against: it must tank-tread with a steady θ.
 #
-# The quick profile leaves out α = 0.05 (its budget of 10 minutes does not hold all eight
-# cases; α = 0 and 0.1 on either side of it are run) and shortens the narrow channel's periodic
-# length to 16 µm (the wider one's to the profile's 24 µm).
+# The quick profile runs all eight cases (≈ 9 min of CPU; ≈ 5 min with `mpiexec -n 2`).
 #
 # The time step: Δt = min(profile Δt, 0.02/γ̇). The profile's Δt is the stability limit (quick:
 # 1e-5 s, see the scene file) or the dissertation's 1e-8 s; 0.02/γ̇ keeps γ̇Δt ≤ 0.02 at the
@@ -75,25 +77,22 @@ DT_MAX = base["time"]["dt"]                 # the profile's largest stable step 
 
 # +
 TB, SW, TT = ("tumbling",), ("swinging",), ("tank-treading",)
-# name, width (µm), γ̇ (1/s), α, span factor, in the quick profile, dissertation, accepted kinds
+# name, width (µm), γ̇ (1/s), α, span factor, dissertation, accepted kinds
 CASES = [
-    ("a_Ca0.455", 20.0, 500.0, 1.0, 0.95, True, "TB", TB),
-    ("a_Ca9.093", 20.0, 1e4, 1.0, 1.4, True, "SW (with TT)", SW),
-    ("a_Ca90.93", 20.0, 1e5, 1.0, 1.5, True, "TT", TT),
-    ("b_alpha0", 10.0, 500.0, 0.0, 1.2, True, "TT", TT),
-    ("b_alpha0.05", 10.0, 500.0, 0.05, 1.3, False, "TT", TT + SW),
-    ("b_alpha0.1", 10.0, 500.0, 0.1, 1.65, True, "TT", TT + SW),
-    ("b_alpha0.5", 10.0, 500.0, 0.5, 1.15, True, "TB", TB),
-    ("b_alpha1", 10.0, 500.0, 1.0, 1.12, True, "TB", TB),
+    ("a_Ca0.455", 20.0, 500.0, 1.0, 0.9, "TB", TB),
+    ("a_Ca9.093", 20.0, 1e4, 1.0, 1.3, "SW (with TT)", SW),
+    ("a_Ca90.93", 20.0, 1e5, 1.0, 1.4, "TT", TT),
+    ("b_alpha0", 10.0, 500.0, 0.0, 1.125, "TT", TT),
+    ("b_alpha0.05", 10.0, 500.0, 0.05, 1.3, "TT", TT + SW),
+    ("b_alpha0.1", 10.0, 500.0, 0.1, 1.56, "TT", TT + SW),
+    ("b_alpha0.5", 10.0, 500.0, 0.5, 1.13, "TB", TB),
+    ("b_alpha1", 10.0, 500.0, 1.0, 1.08, "TB", TB),
 ]
-if args.profile == "quick":
-    CASES = [c for c in CASES if c[5]]
-LENGTHS_UM = {20.0: LENGTH_UM, 10.0: 16.0 if args.profile == "quick" else LENGTH_UM}
 TRANSIENT = 0.2        # the share of each run left out of the classification (as the run summary's)
 
 
 def overrides(width, gamma, alpha, span):
-    return {"domain": {"size_um": [LENGTHS_UM[width], width]},
+    return {"domain": {"size_um": [LENGTH_UM, width]},
             "flow": {"shear_rate": gamma},
             "cell": {"alpha": alpha},
             "time": {"dt": min(DT_MAX, 0.02 / gamma), "t_end": span * T_END_500 * 500.0 / gamma}}
@@ -101,21 +100,29 @@ def overrides(width, gamma, alpha, span):
 
 # ## Run every case
 #
-# With `--smoke`, four steps each (the same code path, no physics asserted).
+# The cases are independent, and one 2D case gains nothing from two ranks (see
+# :func:`rbc_fem.runs.run_cases`), so under `mpiexec -n P` each rank runs every P-th case by
+# itself and the results are gathered: on this 2-core machine `mpiexec -n 2` halves the wall
+# time, with the same numbers. With `--smoke`, four steps each (the same code path, no physics
+# asserted).
 
 # +
-results = {}
-for name, width, gamma, alpha, span, _, _, _ in CASES:
+def run_one(case, sub):
+    name, width, gamma, alpha, span = case[:5]
     cpu0, wall0 = time.process_time(), time.perf_counter()
     r = run_case(SCENE, out / name, profile=args.profile, overrides=overrides(width, gamma, alpha, span),
-                 steps=4 if args.smoke else None)
+                 steps=4 if args.smoke else None, comm=sub)
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     t = np.array(r.column("t_s"))
     m = classify_records(r.rows, transient=0.0 if args.smoke else TRANSIENT * (t[-1] - t[0]))
-    results[name] = (r, m, cpu, wall)
-    if comm.rank == 0:
-        print(f"{name}: {m.kind} ({m.events}), {r.summary['steps']} steps of {r.summary['dt_s']:.3g} s, "
-              f"wall {wall:.0f} s, CPU {cpu:.0f} s", flush=True)
+    print(f"{name}: {m.kind} ({m.events}), {r.summary['steps']} steps of {r.summary['dt_s']:.3g} s, "
+          f"wall {wall:.0f} s, CPU {cpu:.0f} s (rank {comm.rank})", flush=True)
+    return r, m, cpu, wall
+
+
+t_farm = time.perf_counter()
+results = dict(zip([c[0] for c in CASES], run_cases(run_one, CASES, comm)))
+farm_wall = time.perf_counter() - t_farm
 # -
 
 # ## The table: our numbers beside the dissertation's
@@ -138,7 +145,7 @@ def _ms_and_strain(periods, gamma):
 
 
 motions, costs = [], []
-for name, width, gamma, alpha, span, _, paper, accepted in CASES:
+for name, width, gamma, alpha, span, paper, accepted in CASES:
     r, m, cpu, wall = results[name]
     t = np.array(r.column("t_s"))
     phi = np.array(r.column("phi_deg"))[t >= m.window[0]]
@@ -146,7 +153,7 @@ for name, width, gamma, alpha, span, _, paper, accepted in CASES:
                  f"{np.degrees(m.theta_mean):.1f}° ± {np.degrees(m.theta_amplitude):.2f}°")
     phi_txt = "wraps" if "T" in m.events else f"[{phi.min():.0f}°, {phi.max():.0f}°]"
     c = r.summary["cell"]
-    motions.append([name, f"{LENGTHS_UM[width]:g} × {width:g}", f"{r.summary['flow']['capillary_number']:.4g}",
+    motions.append([name, f"{LENGTH_UM:g} × {width:g}", f"{r.summary['flow']['capillary_number']:.4g}",
                     f"{gamma:g}", f"{alpha:g}", paper, m.kind, m.events or "—",
                     _ms_and_strain(m.tumbling_periods, gamma), _ms_and_strain(m.tank_treading_periods, gamma),
                     theta_txt, phi_txt, f"{c['max_area_error']:.1e}", f"{c['max_perimeter_error']:.1e}"])
@@ -180,14 +187,53 @@ text = "\n".join([
     "",
     markdown_table(["case", "Δt (s)", "γ̇Δt", "steps", "span (γ̇t)", "ms/step", "wall (s)", "CPU (s)"], costs),
     "",
-    f"Total: wall {total_wall:.0f} s, CPU {total_cpu:.0f} s (rank 0; wall and CPU times of this run, "
-    "the machine may have been shared with other jobs).",
+    f"Total: CPU {total_cpu:.0f} s and wall {total_wall:.0f} s summed over the cases; the demo's wall time "
+    f"{farm_wall:.0f} s on {comm.size} rank(s) (`mpiexec -n {comm.size}`, each rank running its share of the "
+    "cases; per case: the wall and CPU time on the rank that ran it).",
     "",
-    f"Profile `{args.profile}` changes: {changed or 'nothing'}. "
-    + ("The quick profile also shortens the narrow channel to 16 µm and leaves out α = 0.05 (time budget). "
-       if args.profile == "quick" else ""),
+    f"Profile `{args.profile}` changes: {changed or 'nothing'}.",
+    "",
+    f"θ and φ against γ̇t, one row per case (cf. Figures 3.6, 3.7): ![angle histories]({SCENE}_angles.png)",
 ])
 write_results(SCENE, text, out, args.record)
+# -
+
+# ## The angle histories (cf. Figures 3.6 and 3.7)
+#
+# θ (left) and φ (right) against the strain γ̇t, one row per case: `angles.png` in the output
+# folder.
+
+# +
+if comm.rank == 0:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:  # matplotlib is an optional extra
+        plt = None
+    if plt is not None:
+        fig, axes = plt.subplots(len(CASES), 2, figsize=(9, 1.5 * len(CASES) + 0.6), squeeze=False)
+        for (ax_t, ax_p), (name, width, gamma, alpha, span, paper, _) in zip(axes, CASES):
+            r, m = results[name][:2]
+            g = gamma * np.array(r.column("t_s"))
+            ax_t.plot(g, r.column("theta_deg"), lw=1)
+            ax_p.plot(g, r.column("phi_deg"), lw=1, color="C1")
+            ax_t.set_ylabel(f"{name}\nθ (°)", fontsize=8)
+            ax_p.set_ylabel("φ (°)", fontsize=8)
+            ax_p.set_title(f"{m.kind} (dissertation: {paper})", fontsize=8, loc="right")
+            for ax in (ax_t, ax_p):
+                ax.set_ylim(-95, 95)
+                ax.set_yticks([-90, 0, 90])
+                ax.tick_params(labelsize=7)
+        for ax in axes[-1]:
+            ax.set_xlabel("γ̇t")
+        fig.tight_layout()
+        out.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out / "angles.png", dpi=110)
+        if args.record:
+            fig.savefig(RESULTS_DIR / f"{SCENE}_angles.png", dpi=110)
+        plt.close(fig)
 # -
 
 # ## Verification
@@ -197,7 +243,7 @@ write_results(SCENE, text, out, args.record)
 
 # +
 if not args.smoke:
-    for name, width, gamma, alpha, span, _, paper, accepted in CASES:
+    for name, width, gamma, alpha, span, paper, accepted in CASES:
         r, m, _, _ = results[name]
         assert r.summary["status"] == "completed", (name, r.summary.get("guard"))
         assert m.kind in accepted, f"{name}: {m.kind} ({m.events}); the dissertation: {paper}"
