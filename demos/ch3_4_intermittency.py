@@ -17,7 +17,8 @@
 # The demo runs a sweep of Ca at α = 1 in the wider channel, classifies each run's motion from
 # θ(t) and φ(t) (:mod:`rbc_fem.analysis.motion`: TB = θ jumps only, SW = φ jumps only with θ
 # bounded, intermittent = both kinds of jump recurring), locates the transition, and checks the α
-# scaling with two runs at α = 0.5 placed at half the α = 1 bracket's Ca.
+# scaling with two runs at α = 0.5 placed at half the α = 1 bracket's Ca, and the effect of
+# confinement with two runs in the narrow channel on either side of its window.
 #
 # **Quick profile** (what it changes, see the scene's `[profiles.quick]`): h = 0.25 µm instead of
 # 0.125 µm, a periodic length of 24 µm instead of 80 µm (the width 20 µm, i.e. the confinement
@@ -36,7 +37,9 @@
 # 3.242 and beyond; α = 0.05 narrow at Ca = 0.163); it is far beyond a laptop (Δt = 1e-8 s:
 # about 2·10⁶ steps per 100 strain units) and asserts only what the dissertation reports.
 #
-# `python demos/ch3_4_intermittency.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+# `[mpiexec -n 2] python demos/ch3_4_intermittency.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+# (quick: eight cases, 70-135 s CPU each; serially ≈ 15 min, with `mpiexec -n 2` on this 2-core
+# machine ≈ 7.5 min: each rank runs four of the cases, see "The runs")
 
 # +
 import time
@@ -46,7 +49,7 @@ import numpy as np
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.motion import classify_records
-from rbc_fem.runs import demo_arguments, markdown_table, run_case, write_results
+from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
 args = demo_arguments("§3.4: intermittency between tumbling and swinging, and its alpha dependence "
@@ -84,6 +87,9 @@ if quick:
     # transition out of TB (4.410: TB, 4.7: not TB, as trial runs found): Ca_c(0.5) = Ca_c(1)/2
     # predicts that they fall on the same sides of it.
     CASES += [case(ca, 0.5, group="alpha 0.5") for ca in (2.205, 2.35)]
+    # α = 1, narrow channel (W = 10 µm): one run on either side of the dissertation's window
+    # 3.237-3.242 widened by the quick tolerance TOL_CA below (2.9: TB, 3.7: SW, as trial runs found)
+    CASES += [case(ca, width=10.0, group="narrow") for ca in (2.9, 3.7)]
     TRANSIENT = 5.0            # strain units left out of the classification (before the first event)
 else:
     CASES = [case(ca) for ca in (4.20, 4.274, 4.410, 4.456, 4.50)]
@@ -100,6 +106,12 @@ STRAIN = BASE["time"]["t_end"] * GAMMA_BASE
 #
 # Each case is the scene with its shear rate, α and channel width (the domain and the cell's
 # centre follow the width), for STRAIN strain units. `--smoke` runs every case for a few steps.
+#
+# The cases are independent, and one 2D case gains nothing from two ranks (see
+# :func:`rbc_fem.runs.run_cases`). So under `mpiexec -n P` each rank runs every P-th case by
+# itself (`MPI.COMM_SELF`), and the results are gathered: on this 2-core machine
+# `mpiexec -n 2 python demos/ch3_4_intermittency.py` takes half the wall time of a serial run,
+# with the same numbers (a case's result does not depend on where it ran).
 
 # +
 def overrides(c):
@@ -111,20 +123,24 @@ def overrides(c):
             "time": {"t_end": STRAIN / gamma}}
 
 
-results = []
-for i, c in enumerate(CASES):
+def run_one(case, sub):
+    i, c = case
     t0, c0 = time.perf_counter(), time.process_time()
     r = run_case(SCENE, out / f"case{i}_{c['group'].replace(' ', '_')}_ca{c['ca']:g}", profile=args.profile,
-                 overrides=overrides(c), steps=4 if args.smoke else None)
+                 overrides=overrides(c), steps=4 if args.smoke else None, comm=sub)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     t_end = r.rows[-1]["t_s"]
     gamma = r.summary["flow"]["shear_rate_1_per_s"]
     m = classify_records(r.rows, transient=TRANSIENT / gamma) if t_end * gamma > TRANSIENT else None
-    results.append(dict(c, r=r, m=m, wall=wall, cpu=cpu))
-    if comm.rank == 0:
-        print(f"{c['group']:>18s} Ca = {c['ca']:<6g} α = {c['alpha']:<4g}: "
-              f"{m.kind if m else '-':13s} events {m.events if m else ''}  ({wall:.0f} s wall, {cpu:.0f} s CPU)",
-              flush=True)
+    print(f"{c['group']:>18s} Ca = {c['ca']:<6g} α = {c['alpha']:<4g}: "
+          f"{m.kind if m else '-':13s} events {m.events if m else ''}  ({wall:.0f} s wall, {cpu:.0f} s CPU, "
+          f"rank {comm.rank})", flush=True)
+    return dict(c, summary=r.summary, m=m, wall=wall, cpu=cpu)
+
+
+t_farm = time.perf_counter()
+results = run_cases(run_one, list(enumerate(CASES)), comm)
+farm_wall = time.perf_counter() - t_farm
 # -
 
 # ## Results beside the dissertation's
@@ -161,7 +177,7 @@ def mean_or_none(a, scale):
 
 rows = []
 for res in results:
-    m, s = res["m"], res["r"].summary
+    m, s = res["m"], res["summary"]
     cell = s.get("cell", {})
     g = s["flow"]["shear_rate_1_per_s"]
     rows.append([res["group"], res["ca"], round(s["flow"]["capillary_number"], 4), res["alpha"],
@@ -202,7 +218,9 @@ text = (f"# §3.4 intermittency (profile {args.profile}{', smoke' if args.smoke 
         "are three or more). Periods: between two successive events of the same kind, in ms and in strain "
         "units γ̇T (a TB period is a 180° turn of the body, a TT period a 180° advance of φ). "
         "Area / perimeter errors: the largest relative drift from the rest shape (§3.1.1: < 0.1 %, "
-        "< 0.5 %). Re = ρUW/μ with the wall speed U = γ̇W/2. Wall and CPU times of each case on the shared 2-core machine (loaded by other jobs).")
+        "< 0.5 %). Re = ρUW/μ with the wall speed U = γ̇W/2. Wall and CPU times: of each case on the rank "
+        f"that ran it; CPU {sum(r['cpu'] for r in results):.0f} s in all, the demo's wall time "
+        f"{farm_wall:.0f} s on {comm.size} rank(s) (`mpiexec -n {comm.size}`, this 2-core machine).")
 # -
 
 # ## Verification
@@ -226,7 +244,11 @@ text = (f"# §3.4 intermittency (profile {args.profile}{', smoke' if args.smoke 
 #    shorter period (24 µm, the neighbouring images 17 µm apart instead of 73 µm) and γ̇Δt = 0.02
 #    add shifts of the same order. (The dissertation profile uses 1 %: the same grid, Δt and
 #    period, only the scheme and the time spans could differ.)
-# 5. α scaling (quick): at α = 0.5 the run at half of the highest α = 1 TB Ca is TB and the run
+# 5. confinement (quick): in the narrow channel the transition out of TB is bracketed by the two
+#    narrow runs (the lower TB, the upper not), the bracket lies inside the dissertation's narrow
+#    window widened by TOL_CA, [3.237 (1 - TOL_CA), 3.242 (1 + TOL_CA)], and below the wide
+#    channel's highest TB Ca: confinement lowers the transition (Figure 3.14a against 3.14b).
+# 6. α scaling (quick): at α = 0.5 the run at half of the highest α = 1 TB Ca is TB and the run
 #    at half of the lowest α = 1 Ca that is not TB is not TB. Then Ca_c(0.5) / Ca_c(1) lies in
 #    (Ca_TB(0.5) / Ca_notTB(1), Ca_notTB(0.5) / Ca_TB(1)): that interval must contain 1/2 and lie
 #    within TOL_ALPHA = 10 % of it. 10 %: it is as narrow as the α = 1 bracket allows; the
@@ -255,6 +277,12 @@ if not args.smoke:
     text += (f"\n\nFound (α = 1, W = 20 µm): TB up to Ca = {tb_exit[0] if tb_exit else '-'}, not TB from "
              f"{tb_exit[1] if tb_exit else '-'}; pure SW from between {sw_onset[0] if sw_onset else '-'} and "
              f"{sw_onset[1] if sw_onset else '-'}. Dissertation: {WINDOW_WIDE[0]} and {WINDOW_WIDE[1]}.")
+    narrow = sorted((r for r in results if r["group"] == "narrow"), key=lambda r: r["ca"])
+    narrow_exit = bracket(narrow, lambda k: k == "tumbling")
+    if narrow:
+        text += (f" Narrow channel (α = 1, W = 10 µm): "
+                 + ", ".join(f"{r['m'].kind} at {r['ca']:g}" for r in narrow)
+                 + f"; dissertation: window {WINDOW_NARROW[0]}-{WINDOW_NARROW[1]}.")
     half = sorted((r for r in results if r["group"] == "alpha 0.5"), key=lambda r: r["ca"])
     if half and tb_exit:
         text += (f" α = 0.5: {half[0]['m'].kind} at {half[0]['ca']:g}, {half[1]['m'].kind} at {half[1]['ca']:g}, "
@@ -265,8 +293,8 @@ if comm.rank == 0:
 
 if not args.smoke:
     for res in results:
-        cell = res["r"].summary["cell"]
-        assert res["r"].summary["status"] == "completed", (res["ca"], res["r"].summary["status"])
+        cell = res["summary"]["cell"]
+        assert res["summary"]["status"] == "completed", (res["ca"], res["summary"]["status"])
         assert cell["max_area_error"] < 1e-3, (res["ca"], cell["max_area_error"])
         assert cell["max_perimeter_error"] < 5e-3, (res["ca"], cell["max_perimeter_error"])
     kinds = [r["m"].kind for r in sweep]
@@ -277,13 +305,18 @@ if not args.smoke:
     assert all(RANK[a] <= RANK[b] for a, b in zip(kinds, kinds[1:])), list(zip([r["ca"] for r in sweep], kinds))
     frac = [r["m"].events.count("T") / max(len(r["m"].events), 1) for r in sweep]
     assert all(a <= b for a, b in zip(frac, frac[1:])), frac
-    tb_period = [float(np.mean(r["m"].tumbling_periods)) * r["r"].summary["flow"]["shear_rate_1_per_s"]
+    tb_period = [float(np.mean(r["m"].tumbling_periods)) * r["summary"]["flow"]["shear_rate_1_per_s"]
                  for r in sweep if r["m"].kind == "tumbling"]
     assert all(a < b for a, b in zip(tb_period, tb_period[1:])), tb_period
     assert tb_exit is not None and sw_onset is not None, (tb_exit, sw_onset)
     w_lo, w_hi = WINDOW_WIDE[0] * (1 - TOL_CA), WINDOW_WIDE[1] * (1 + TOL_CA)
     assert w_lo <= tb_exit[0] and tb_exit[1] <= w_hi, (tb_exit, (w_lo, w_hi))
     assert sw_onset[0] <= w_hi and sw_onset[1] >= w_lo, (sw_onset, (w_lo, w_hi))
+    if narrow:
+        n_lo, n_hi = WINDOW_NARROW[0] * (1 - TOL_CA), WINDOW_NARROW[1] * (1 + TOL_CA)
+        assert narrow_exit is not None, [(r["ca"], r["m"].kind) for r in narrow]
+        assert n_lo <= narrow_exit[0] and narrow_exit[1] <= n_hi, (narrow_exit, (n_lo, n_hi))
+        assert narrow_exit[1] < tb_exit[0], (narrow_exit, tb_exit)  # confinement lowers the transition
     if quick:
         assert half[0]["m"].kind == "tumbling", (half[0]["ca"], half[0]["m"])
         assert half[1]["m"].kind in RANK and half[1]["m"].kind != "tumbling", (half[1]["ca"], half[1]["m"])
