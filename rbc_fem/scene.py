@@ -96,7 +96,9 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "coupling": ((str,), "semi-implicit", lambda v: v in ("explicit", "semi-implicit"),
                      "'explicit' (the dissertation's scheme) or 'semi-implicit'"),
         "midpoint": ((bool,), True, None, "true or false (kinematics at the predicted midpoint)"),
-        "rtol": ((_num,), 1e-3, lambda v: 0 < v < 1, "a GMRES tolerance in (0, 1) (semi-implicit coupling)"),
+        "rtol": ((_num,), 1e-2, lambda v: 0 < v < 1,
+                 "a GMRES tolerance in (0, 1) (semi-implicit coupling: the reduction of the residual of "
+                 "the previous step's node velocity)"),
     },
     "time": {
         "dt": ((_num, str), None, _pos_or_auto, "a positive time step in s or 'auto'"),

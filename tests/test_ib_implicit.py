@@ -144,3 +144,35 @@ def test_semi_implicit_with_a_dlm_obstacle():
     assert np.all(np.isfinite(ib.X)) and abs(area) < 1e-3
     assert max(vals) < 1e-8 * umax
     assert np.min(np.hypot(ib.X[:, 0] - 6.5e-6, ib.X[:, 1])) > 1.5e-6
+
+
+def test_gmres_tolerance_resolves_the_change_of_the_node_velocity(tmp_path, monkeypatch):
+    """In Poiseuille flow the node velocity is mostly the cell's translation. The default test
+    (start Uⁿ; residual below 1e-2 of the start's and 1e-3 of ‖U₀ - Ū₀‖) follows a tightly
+    converged run (rtol 1e-8) closely; PETSc's default test (zero start, 1e-3 of ‖U₀‖, the old
+    setting) does not (negative control). Measured after 600 steps: 5.4e-4 R0 against 1.6e-2 R0.
+    The §3.5 quick scene (α = 0.05, Δt = 2.5e-6 s), coarsened to h = 1/2 µm, 600 steps (1.5 ms)."""
+    from rbc_fem._dolfinx import PETSc
+    from rbc_fem.runs import run_case
+
+    def final_X(tag, **cell):
+        ov = {"cell": {"alpha": 0.05, **cell}, "domain": {"h_um": 0.5},
+              "output": {"every": 600, "xdmf": False, "plots": False}}
+        r = run_case("ch3_5_poiseuille", tmp_path / tag, profile="quick", overrides=ov, steps=600)
+        assert r.summary["status"] == "completed", r.summary["status"]
+        return np.load(r.out / "checkpoint.npz")["r0/X"]
+
+    X_ref = final_X("ref", rtol=1e-8)
+    err_default = np.abs(final_X("default") - X_ref).max() / R0
+
+    def petsc_default(self, ksp, its, rnorm):  # ‖B r‖ < 1e-3 ‖B b‖ from a zero start
+        if its == 0:
+            self._ttol = 1e-3 * rnorm
+        return (PETSc.KSP.ConvergedReason.CONVERGED_RTOL if rnorm <= self._ttol
+                else PETSc.KSP.ConvergedReason.ITERATING)
+
+    monkeypatch.setattr(SemiImplicitIB, "_converged", petsc_default)
+    monkeypatch.setitem(SemiImplicitIB.__init__.__kwdefaults__, "initial_guess", "zero")
+    err_old = np.abs(final_X("old") - X_ref).max() / R0
+    assert err_default < 1e-3, err_default
+    assert err_old > 10 * err_default, (err_old, err_default)

@@ -21,23 +21,38 @@ implicit the same cell is stable up to Δt = 3e-5 s (1000× the explicit limit).
    the next projection yields exactly the field whose interpolation is U), and the nodes move,
    Xⁿ⁺¹ = Xⁿ + Δt U.
 
-GMRES (a PETSc shell matrix, options prefix ``rbc_implicit_``, rtol 1e-3 by default) is
+GMRES (a PETSc shell matrix, options prefix ``rbc_implicit_``) is
 preconditioned by the dense (I + Δt M_lag K)⁻¹, where M_lag is assembled from one homogeneous
 solve per membrane degree of freedom (d·n products) and rebuilt when it has paid for itself: once
 the GMRES iterations spent beyond those of the first step after the last rebuild add up to d·n
 (or after ``precondition_every`` steps, if given). M is symmetric positive
 semi-definite because spreading is the exact transpose of interpolation, so the operator is a
-well-conditioned perturbation of the identity. GMRES starts from the previous step's node
-velocity Uⁿ (``initial_guess="previous"``; the convergence test stays relative to the norm of
-the right-hand side, so the accuracy is that of a zero start). Measured on the dissertation grid
-(80 × 20 µm, h = 1/8 µm, γ̇ = 500 1/s, Δt = 1e-5 s, 150 steps): 3.6 GMRES iterations per step
-instead of 6.1 from zero (the explicit prediction U₀ as the start: 8.1; 2Uⁿ - Uⁿ⁻¹: 4.0), and
-with fewer iterations the lagged preconditioner is rebuilt less often: 8.6 instead of 12.2
-mobility products per step, 33 % less time.
+well-conditioned perturbation of the identity.
 
-The membrane is replicated on every rank; all ranks run the same small GMRES in lockstep
-(each mobility product is a collective fluid solve), so the result does not depend on the
-number of ranks.
+GMRES starts from the previous step's node velocity Uⁿ and stops when the (preconditioned)
+residual is below both ``rtol`` (1e-2) times the start's residual and ``rtol_velocity`` (1e-3)
+times the right-hand side's deviation from its mean, ‖U₀ - Ū₀‖ (:meth:`_converged`). The first
+measures the step's *change* of U; the second, Galilean invariant, keeps a poor start (U changing
+fast, e.g. an ellipse relaxing at 100x the explicit limit: 46 iterations in its second step)
+from loosening the tolerance beyond that of a zero start. A tolerance relative to ‖U₀‖, PETSc's
+default, measures the error against the whole node velocity, which in Poiseuille flow is mostly
+the cell's translation (2.4 cm/s, against deformation and tank-treading speeds of ~1 mm/s):
+measured in the §3.5 quick scene (α = 0.05, Δt = 2.5e-6 s), the old default (zero start, 1e-3
+of ‖U₀‖) left the converged trajectory within 10 ms (y_c off by 0.35 µm, θ by 7°) and went on to
+a different motion; the default here stays within 5e-4 µm of a rtol = 1e-6 run over 29 ms. On
+the dissertation grid in shear (80 × 20 µm, h = 1/8 µm, γ̇ = 500 1/s, Δt = 1e-5 s, 150 steps),
+the node positions against a 1e-8 run and the mobility products per step (GMRES iterations
+plus the amortised d·n-product preconditioner rebuilds):
+
+======================================  ==================  ====================
+start, tolerance                        max |X - X_ref|/R0  products per step
+======================================  ==================  ====================
+zero, 1e-3 of ‖U₀‖ (the old default)    4.8e-4              12.2
+Uⁿ, 1e-3 of ‖U₀‖                        9.3e-4              8.6
+Uⁿ, 1e-2 of the start's residual        7.1e-5              11.1
+Uⁿ, 1e-3 of the start's residual        2.3e-6              14.8
+Uⁿ, the default (both criteria)         7.1e-5              11.1
+======================================  ==================  ====================
 """
 
 from __future__ import annotations
@@ -77,7 +92,8 @@ class _DensePC:
 class SemiImplicitIB:
     """A fluid (Lie splitting) and a membrane advanced with linearised implicit membrane forces."""
 
-    def __init__(self, fluid: LieSplitting, membrane, X0: np.ndarray, *, rtol: float = 1e-3,
+    def __init__(self, fluid: LieSplitting, membrane, X0: np.ndarray, *, rtol: float = 1e-2,
+                 rtol_velocity: float = 1e-3,
                  precondition_every: int | None = None,
                  hessian_terms=("stretch", "bend", "area"), coupling: LatticeCoupling | None = None,
                  prefix: str = "rbc_implicit_", initial_guess: str = "previous"):
@@ -113,7 +129,23 @@ class SemiImplicitIB:
                             {"ksp_type": "gmres", "ksp_rtol": rtol, "ksp_max_it": 400, "ksp_gmres_restart": 400,
                              "pc_type": "python"},
                             pc_context=self._pc, setup=False)
+        self.rtol, self.rtol_velocity = self.ksp.getTolerances()[0], rtol_velocity
+        self.ksp.setConvergenceTest(self._converged)
         self._rhs, self._sol = self._mat.createVecs()
+
+    def _converged(self, ksp, its, rnorm):
+        """Stop when the (preconditioned) residual is below rtol times the start's residual *and*
+        below rtol_velocity times the right-hand side's deviation from its mean (the cell's
+        translation removed): the step's change of U is resolved, and a poor start (U changing
+        fast) cannot loosen the tolerance beyond that of a zero start."""
+        if its == 0:
+            b = self._rhs.getArray(readonly=True).reshape(self.n, self.d)
+            dev = (b - b.mean(axis=0)).reshape(-1)
+            bnorm = float(np.linalg.norm(self._pc.inverse @ dev))
+            self._ttol = min(self.rtol * rnorm, self.rtol_velocity * bnorm)
+        if rnorm <= self._ttol:
+            return PETSc.KSP.ConvergedReason.CONVERGED_RTOL
+        return PETSc.KSP.ConvergedReason.ITERATING
 
     @property
     def t(self) -> float:
@@ -189,7 +221,7 @@ class SemiImplicitIB:
         self._rhs.array[:] = U0.reshape(-1)
         previous = self.initial_guess == "previous"
         self.ksp.setInitialGuessNonzero(previous)
-        if previous:  # U^n: the convergence test stays relative to the right-hand side's norm
+        if previous:  # start from U^n; rtol is relative to this start's residual
             self._sol.array[:] = self.U.reshape(-1)
         self.ksp.setOperators(self._mat)
         self.ksp.solve(self._rhs, self._sol)
