@@ -15,7 +15,7 @@
 # * Table 3.1: the tank-treading period at α = 0 is 170.81 / 80.49 / 50.84 / 41.30 ms at
 #   Ca = 3.637 / 5.456 / 7.275 / 9.093 (and it rises as α rises).
 #
-# `python demos/ch3_5_poiseuille.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+# `[mpiexec -n 2] python demos/ch3_5_poiseuille.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
 #
 # The scene is `rbc_fem/scenes/ch3_5_poiseuille.toml`; this script only sets α, Ca and the time
 # span of each case through overrides.
@@ -33,7 +33,8 @@ from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.angles import unwrap_axis_angle
 from rbc_fem.analysis.diagnostics import center_of_mass
 from rbc_fem.analysis.motion import rotation_events
-from rbc_fem.runs import demo_arguments, markdown_table, run_case, write_results
+from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
+from rbc_fem.scene import load_scene
 
 SCENE = "ch3_5_poiseuille"
 comm = MPI.COMM_WORLD
@@ -50,19 +51,21 @@ out = Path(args.out)
 # 3.1 and α = 1 ("behaves like α = 0.5", §3.5). Every case starts from the biconcave rest shape,
 # 0.5 µm above the centre line, long axis along the flow.
 #
-# The quick spans are what 10 minutes of this machine allow at the Δt below (57 600 steps in
-# all, ≈ 9.7 ms of CPU each): each TT case just long enough for one full circuit of the marked
-# particle (ψ below), including the ≈ 30 ms in which the cell leaves its rest shape and settles
-# into its slipper; what is left, 16 ms, for α = 0.5: its first swing, not the "few swings" after
-# which the dissertation finds it steady. The dissertation profile runs every case for 0.5 s.
+# The quick spans are what 10 minutes of this 2-core machine allow at the Δt below with
+# `mpiexec -n 2` (the cases are farmed out over the ranks in turn, see "Runs"; ≈ 17 ms of CPU per
+# step): each TT case just long enough for one full circuit of the marked particle (ψ below)
+# after the ≈ 30 ms in which the cell leaves its rest shape and settles into its slipper, α = 0
+# on rank 1 (70 ms), α = 0.05 (58 ms) and then α = 0.5 (30 ms: its first swings, not the "few
+# swings" after which the dissertation finds it steady) on rank 0. A serial run takes twice as
+# long. The dissertation profile runs every case for 0.5 s.
 
 # +
 TABLE_3_1_ALPHA0 = {3.637: 170.81e-3, 5.456: 80.49e-3, 7.275: 50.84e-3, 9.093: 41.30e-3}  # s
 
 CASES = [  # name, α, Ca, expected outcome, {profile: t_end (s)}
     ("slipper_alpha0.05", 0.05, 9.093, "tank-treading", {"quick": 0.058, "dissertation": 0.5}),
-    ("steady_alpha0.5", 0.5, 9.093, "steady", {"quick": 0.016, "dissertation": 0.5}),
     ("table_alpha0_Ca9.093", 0.0, 9.093, "tank-treading", {"quick": 0.07, "dissertation": 0.5}),
+    ("steady_alpha0.5", 0.5, 9.093, "steady", {"quick": 0.03, "dissertation": 0.5}),
 ]
 if args.profile == "dissertation":
     CASES += [(f"table_alpha0_Ca{ca}", 0.0, ca, "tank-treading", {"dissertation": 0.5}) for ca in (3.637, 5.456, 7.275)]
@@ -200,25 +203,30 @@ def analyse(res, W_um: float) -> dict:
 # ## Runs
 #
 # CPU time is measured per case (this process), since on a shared machine the wall time is not
-# the cost.
+# the cost. The cases are independent: under `mpiexec -n P` each rank runs every P-th case by
+# itself and the results are gathered (:func:`rbc_fem.runs.run_cases`; one 2D case gains nothing
+# from two ranks).
 
 # +
-results = {}
-for name, alpha, ca, expected, spans in CASES:
+def run_one(case, sub):
+    name, alpha, ca, expected, spans = case
     overrides = {"cell": {"alpha": alpha}, "flow": {"capillary_number": ca}}
     if args.profile in spans:
         overrides["time"] = {"t_end": spans[args.profile]}
     cpu0 = time.process_time()
     res = run_case(SCENE, out / name, profile=args.profile, overrides=overrides,
-                   steps=4 if args.smoke else None, comm=comm)
+                   steps=4 if args.smoke else None, comm=sub)
     cpu = time.process_time() - cpu0
-    W_um = res.scene["domain"]["size_um"][1]
-    m = comm.bcast(analyse(res, W_um) if comm.rank == 0 else None, root=0)
+    m = analyse(res, res.scene["domain"]["size_um"][1])
     m.update(name=name, alpha=alpha, ca=ca, expected=expected, cpu_s=cpu)
-    results[name] = m
-    if comm.rank == 0:
-        print(f"{name}: {json.dumps(m, default=str)}", flush=True)
-        (res.out / "poiseuille_measures.json").write_text(json.dumps(m, indent=2, default=str))
+    print(f"{name}: {json.dumps(m, default=str)}", flush=True)
+    (res.out / "poiseuille_measures.json").write_text(json.dumps(m, indent=2, default=str))
+    return m
+
+
+t_farm = time.perf_counter()
+results = {c[0]: m for c, m in zip(CASES, run_cases(run_one, CASES, comm))}
+farm_wall = time.perf_counter() - t_farm
 # -
 
 # ## The outcomes the dissertation reports
@@ -287,7 +295,7 @@ for name, alpha, ca, expected, spans in CASES:
                            f"{m['T_full_eta_ms']:.2f}", ", ".join(f"{p:.2f}" for p in m["circuit_periods_ms"]) or "—",
                            f"{m['window_ms'][0]:.0f}–{m['window_ms'][1]:.0f}"])
 r0 = results[CASES[0][0]]
-changed = {k: v for k, v in res.scene.changed.items() if k not in ("cell.alpha", "flow.capillary_number", "time.t_end")}
+changed = {k: v for k, v in load_scene(SCENE, profile=args.profile).changed.items() if k not in ("cell.alpha", "flow.capillary_number", "time.t_end")}
 spans = ", ".join(f"{results[c[0]]['t_end_ms']:.0f}" for c in CASES)
 text = "\n\n".join([
     f"# §3.5 Poiseuille flow in the narrow channel (profile `{args.profile}`"
@@ -299,7 +307,9 @@ text = "\n\n".join([
     "each run.",
     f"Profile `{args.profile}` sets {', '.join(f'{k} = {v}' for k, v in changed.items())}; spans {spans} ms "
     "(the dissertation scene: 80 × 10 µm, h = 1/8 µm, Δt = 1.25e-6 s, 0.5 s). N = 76, the stiffnesses, Ca, α, s*, "
-    "the confinement and the viscosity ratio are the dissertation's.",
+    "the confinement and the viscosity ratio are the dissertation's. "
+    f"CPU {sum(m['cpu_s'] for m in results.values()):.0f} s in all; the demo's wall time {farm_wall:.0f} s on "
+    f"{comm.size} rank(s) (`mpiexec -n {comm.size}`; each rank runs its share of the cases).",
     "## Outcomes",
     markdown_table(["case", "α", "Ca", "dissertation", "ours", "span (ms)", "Δψ run / window (°)", "TT sense",
                     "mirror asymmetry A", "offset d (µm)", "y_c range (µm)", "shape change (rms/R0)",
