@@ -238,6 +238,18 @@ farm_wall = time.perf_counter() - t_farm
 # as Ca rises (Table 3.1). The periods themselves are reported beside Table 3.1, not asserted.
 # Every outcome is checked first; the verdict goes into the results table, then it is asserted
 # (the message lists every mismatch).
+#
+# **Known mismatch (quick profile, 2026-12-15).** With the converged GMRES test (see
+# :mod:`rbc_fem.ib.implicit`) the quick profile reproduces α = 0 (a clockwise tank-treading
+# slipper below the centre line) but not α > 0: the α = 0.05 cell swings across the centre line
+# (y_c 4.3-6.0 µm) without a full tank-treading circuit in 58 ms, and the α = 0.5 cell keeps
+# turning. Trial runs, made still with the old GMRES test (so to be repeated), found the same α =
+# 0.5 outcome with a finer grid (h = 1/8 µm, 62 ms: θ flips at 9.2, 19.2, 28.6 and 52 ms), a
+# longer span (h = 1/4 µm, 150 ms: never steady) and a start 0.1 µm instead of 0.5 µm off the
+# centre line (it leaves the centre line and flips at 16 and 26 ms).
+# Untested: the dissertation's 80 µm periodic length with its 0.5 s spans (the dissertation
+# profile). The earlier quick result "α = 0.05 tank-treads" was an artefact of the old, loose
+# GMRES test.
 
 # +
 failures = []
