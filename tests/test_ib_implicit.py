@@ -176,3 +176,29 @@ def test_gmres_tolerance_resolves_the_change_of_the_node_velocity(tmp_path, monk
     err_old = np.abs(final_X("old") - X_ref).max() / R0
     assert err_default < 1e-3, err_default
     assert err_old > 10 * err_default, (err_old, err_default)
+
+
+def test_convergence_test_criteria_and_its_round_off_floor():
+    """The stopping tolerance is min(rtol ‖r₀‖, rtol_velocity ‖B(U₀ - Ū₀)‖), floored at
+    1e-10 ‖B U₀‖: a uniform U₀ (pure translation) must not demand a residual of zero."""
+    from rbc_fem._dolfinx import PETSc
+
+    s = _quiescent(0.5)
+    rest = get_rest_shape(Ring2DParameters(alpha=1.0), 0.481)
+    ib = SemiImplicitIB(LieSplitting(s, 1e-6, advection=False), rest.model(), rest.X)
+    ib._pc.inverse = np.eye(ib.n * ib.d)
+    it, ok = PETSc.KSP.ConvergedReason.ITERATING, PETSc.KSP.ConvergedReason.CONVERGED_RTOL
+    U = np.zeros((ib.n, ib.d))
+    U[:, 0] = 2.0                                   # uniform: ‖U₀ - Ū₀‖ = 0
+    ib._rhs.array[:] = U.reshape(-1)
+    assert ib._converged(None, 0, 1.0) == it
+    floor = 1e-10 * np.linalg.norm(U)
+    assert ib._ttol == pytest.approx(floor)
+    assert ib._converged(None, 1, 0.5 * floor) == ok
+    U[:, 1] = np.linspace(-1.0, 1.0, ib.n)          # a deviation: ‖U₀ - Ū₀‖ = ‖linspace‖
+    ib._rhs.array[:] = U.reshape(-1)
+    dev = np.linalg.norm(np.linspace(-1.0, 1.0, ib.n))
+    ib._converged(None, 0, 1.0)
+    assert ib._ttol == pytest.approx(min(1e-2 * 1.0, 1e-3 * dev))  # the change-relative criterion
+    ib._converged(None, 0, 1e3)
+    assert ib._ttol == pytest.approx(1e-3 * dev)                    # a poor start: the cap

@@ -142,7 +142,8 @@ class SemiImplicitIB:
             b = self._rhs.getArray(readonly=True).reshape(self.n, self.d)
             dev = (b - b.mean(axis=0)).reshape(-1)
             bnorm = float(np.linalg.norm(self._pc.inverse @ dev))
-            self._ttol = min(self.rtol * rnorm, self.rtol_velocity * bnorm)
+            floor = 1e-10 * float(np.linalg.norm(self._pc.inverse @ b.reshape(-1)))  # round-off: a uniform U₀
+            self._ttol = max(min(self.rtol * rnorm, self.rtol_velocity * bnorm), floor)
         if rnorm <= self._ttol:
             return PETSc.KSP.ConvergedReason.CONVERGED_RTOL
         return PETSc.KSP.ConvergedReason.ITERATING
