@@ -9,7 +9,10 @@ corresponding membrane points, relative to R0, against the finest semi-implicit 
 times, after removing position and orientation (so that it measures the shape, not the phase of
 the rotation, which the period and θ columns show). Prints a Markdown table; peak memory included.
 
-    python benchmarks/semi_implicit_tumbling.py --dt 2e-5 1e-5 5e-6
+    python benchmarks/semi_implicit_tumbling.py --dt 1e-5 5e-6 2.5e-6
+
+The "estimated shape error" column is each run's error against dt → 0, from its difference to the
+next finer run under first order in dt (the observed order is printed).
 """
 
 from __future__ import annotations
@@ -121,24 +124,38 @@ def main():
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"# 80×20 µm, h = 1/8 µm, γ̇ = {GAMMA:g} 1/s (Ca = 0.455), α = 1, N = 76; reference: semi-implicit "
           f"dt = {min(runs):g} s, tumbling period {T_ref * 1e3:.3f} ms; peak RSS {rss:.0f} MiB")
+    # The shape error of each run, estimated from the difference to the next finer run assuming
+    # first order in dt (checked by the observed order printed below): e(dt_k) = d_k dt_k / (dt_k - dt_{k-1});
+    # the finest run's from the difference of the two finest, e(dt_0) = d_1 dt_0 / (dt_1 - dt_0).
+    dts = sorted(runs)
+    diff = {dts[k]: shape_error(runs[dts[k]], runs[dts[k - 1]]) for k in range(1, len(dts))}
+    est = {dt: diff[dt] * dt / (dt - dts[k - 1]) for k, dt in enumerate(dts) if k >= 1}
+    if len(dts) >= 2:
+        est[dts[0]] = diff[dts[1]] * dts[0] / (dts[1] - dts[0])
+    if len(dts) >= 3:
+        order = np.log(diff[dts[2]] / diff[dts[1]]) / np.log((dts[2] - dts[1]) / (dts[1] - dts[0]))
+        print(f"# observed order of the shape difference in dt: {order:.2f}")
     print("| coupling | dt s | steps/period | fluid solves/step | ms/step | wall time per period | "
-          "period ms | period vs ref | max shape error / R0 | max θ difference deg | area change |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "period ms | period vs ref | max shape error / R0 vs ref | estimated shape error / R0 | "
+          "max θ difference deg | area change |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for dt, r in sorted(runs.items(), reverse=True):
         T = period_of(r["t"], r["theta"])
         n = min(len(r["t"]), len(finest["t"]))
         # compare at common record times (records are every 2e-4 s in both)
         shape = shape_error(r, finest)
         dth = np.degrees(np.abs(unwrap_axis_angle(r["theta"][:n]) - unwrap_axis_angle(finest["theta"][:n])).max())
+        e = f"{est[dt]:.2e}" if dt in est else "–"
         print(f"| semi-implicit | {dt:g} | {r['steps']} | {r['fluid_solves']:.1f} | {r['ms_per_step']:.0f} | "
-              f"{r['wall'] / 60:.1f} min | {T * 1e3:.3f} | {T / T_ref - 1:+.2%} | {shape:.2e} | {dth:.2f} | {r['area']:.1e} |")
+              f"{r['wall'] / 60:.1f} min | {T * 1e3:.3f} | {T / T_ref - 1:+.2%} | {shape:.2e} | {e} | {dth:.2f} | "
+              f"{r['area']:.1e} |")
     steps_period = T_ref / args.explicit_dt
     # explicit vs reference over the explicit window: interpolate the reference angle
     th_ref = np.interp(ex["t"], finest["t"], unwrap_axis_angle(finest["theta"]))
     dth = np.degrees(np.abs(unwrap_axis_angle(ex["theta"]) - th_ref).max())
     print(f"| explicit (window of {ex['steps']} steps, {ex['t'][-1] * 1e3:.3f} ms) | {args.explicit_dt:g} | "
           f"{steps_period:.3g} | 1 | {ex['ms_per_step']:.1f} | {steps_period * ex['ms_per_step'] / 6e4:.0f} min "
-          f"(extrapolated) | – | – | – | {dth:.2f} (window) | {ex['area']:.1e} |")
+          f"(extrapolated) | – | – | – | – | {dth:.2f} (window) | {ex['area']:.1e} |")
 
 
 if __name__ == "__main__":
