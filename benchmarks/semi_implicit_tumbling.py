@@ -10,6 +10,10 @@ times, after removing position and orientation (so that it measures the shape, n
 the rotation, which the period and θ columns show). Prints a Markdown table; peak memory included.
 
     python benchmarks/semi_implicit_tumbling.py --dt 1e-5 5e-6 2.5e-6
+    mpiexec -n 2 python benchmarks/semi_implicit_tumbling.py --fluid monolithic --dt 4e-5 2e-5 1e-5
+
+Under ``mpiexec -n P`` the semi-implicit runs (one per Δt, each on one process) are spread over the
+ranks (:func:`rbc_fem.runs.run_cases`); wall times are per run, so uncontended only for P ≤ cores.
 
 The "estimated shape error" column is each run's error against dt → 0, from its difference to the
 next finer run under first order in dt (the observed order is printed).
@@ -25,18 +29,21 @@ import numpy as np
 
 from rbc_fem.analysis import inclination_angle, unwrap_axis_angle
 from rbc_fem.domain import rectangle
+from rbc_fem._dolfinx import MPI
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
+from rbc_fem.fluid.monolithic import MonolithicStokes
 from rbc_fem.ib.explicit import ExplicitIB
 from rbc_fem.ib.implicit import SemiImplicitIB
 from rbc_fem.membrane import Ring2DParameters, get_rest_shape
+from rbc_fem.runs import run_cases
 from rbc_fem.params import FluidParameters
 
 GAMMA = 500.0
 R0 = 2.8e-6
 
 
-def setup():
-    dom = rectangle(80, 20, 0.125, origin_um=(-40, -10))
+def setup(comm=MPI.COMM_WORLD):
+    dom = rectangle(80, 20, 0.125, origin_um=(-40, -10), comm=comm)
     uw = GAMMA * 10e-6
     flow = FlowConditions(periodic=(0,), walls=[Wall(("ymax",), (uw, 0.0)), Wall(("ymin",), (-uw, 0.0))])
     system = FluidSystem(dom, FluidParameters(), flow)
@@ -45,8 +52,9 @@ def setup():
     return system, rest.model(), rest.X @ np.array([[c, s], [-s, c]])
 
 
-def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4):
-    ls = LieSplitting(system, dt, advection=False)  # Re = 0.04: advection is negligible here
+def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4, fluid="lie"):
+    # Re = 0.04: advection is negligible here
+    ls = (MonolithicStokes(system, dt) if fluid == "monolithic" else LieSplitting(system, dt, advection=False))
     ls.set_velocity(lambda x: np.vstack([GAMMA * x[1], 0 * x[0]]))
     ib = (SemiImplicitIB(ls, model, X0) if kind == "semi-implicit"
           else ExplicitIB(ls, model, X0, midpoint=True))
@@ -110,14 +118,25 @@ def main():
     ap.add_argument("--dt", type=float, nargs="+", default=[2e-5, 1e-5, 5e-6])
     ap.add_argument("--explicit-dt", type=float, default=2e-8)
     ap.add_argument("--explicit-steps", type=int, default=2000)
+    ap.add_argument("--fluid", choices=("lie", "monolithic"), default="lie",
+                    help="the fluid step of the semi-implicit runs: the Lie splitting (2.37)-(2.40) or "
+                         "the monolithic unsteady-Stokes solve (rbc_fem.fluid.monolithic)")
     args = ap.parse_args()
-    system, model, X0 = setup()
-    runs = {}
-    for dt in sorted(args.dt):
-        runs[dt] = run("semi-implicit", system, model, X0, dt)
-        r = runs[dt]
-        print(f"# semi-implicit dt = {dt:g}: period {period_of(r['t'], r['theta']) * 1e3:.3f} ms, "
+    comm = MPI.COMM_WORLD
+
+    def one(dt, case_comm):
+        """One semi-implicit period (under mpiexec -n P: the dts are spread over the ranks)."""
+        system, model, X0 = setup(case_comm)
+        r = run("semi-implicit", system, model, X0, dt, fluid=args.fluid)
+        print(f"# semi-implicit ({args.fluid}) dt = {dt:g}: period {period_of(r['t'], r['theta']) * 1e3:.3f} ms, "
               f"{r['steps']} steps, {r['wall']:.0f} s", flush=True)
+        return r
+
+    dts = sorted(args.dt)
+    runs = dict(zip(dts, run_cases(one, dts, comm)))
+    if comm.rank != 0:
+        return
+    system, model, X0 = setup(MPI.COMM_SELF)
     finest = runs[min(runs)]
     ex = run("explicit", system, model, X0, args.explicit_dt, steps=args.explicit_steps, record_every_s=2e-6)
     T_ref = period_of(finest["t"], finest["theta"])
@@ -135,6 +154,7 @@ def main():
     if len(dts) >= 3:
         order = np.log(diff[dts[2]] / diff[dts[1]]) / np.log((dts[2] - dts[1]) / (dts[1] - dts[0]))
         print(f"# observed order of the shape difference in dt: {order:.2f}")
+    print(f"# fluid step of the semi-implicit runs: {args.fluid}")
     print("| coupling | dt s | steps/period | fluid solves/step | ms/step | wall time per period | "
           "period ms | period vs ref | max shape error / R0 vs ref | estimated shape error / R0 | "
           "max θ difference deg | area change |")

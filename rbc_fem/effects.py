@@ -13,6 +13,10 @@ speed of a Poiseuille flow — and W the channel width), reaches ``numerics.reyn
 for the simple shear flows it vanishes identically on the imposed flow (u·∇u = 0 for Couette
 flow) and only acts on the disturbance of the cell, whose Reynolds number ρ γ̇ R0² / μ is smaller
 still. A fluid at rest has Re = 0 (advection off).
+
+Fluid step ``"auto"`` (effect ``monolithic``): under the semi-implicit coupling without advection,
+one unsteady-Stokes saddle-point solve per step (no splitting error at the large Δt that coupling
+allows); otherwise the dissertation's Lie splitting. See :func:`_fluid_step` for the measurement.
 """
 
 from __future__ import annotations
@@ -107,6 +111,7 @@ def plan_effects(scene: Scene) -> dict[str, Effect]:
     else:
         on, why = bool(adv), f"numerics.advection = {str(adv).lower()} (Re = {flow.reynolds:.3g})"
     plan.append(Effect("advection", on, why))
+    plan.append(_fluid_step(num, c, on))
     plan.append(Effect("dlm", bool(obstacles),
                        f"{len(obstacles)} obstacle(s): Lagrange-multiplier point constraints" if obstacles
                        else "no [[obstacles]]"))
@@ -126,6 +131,29 @@ def plan_effects(scene: Scene) -> dict[str, Effect]:
     plan.append(Effect("guard", g["enabled"], "run-time checks every "
                        f"{g['every']} step(s)" if g["enabled"] else "guard.enabled = false"))
     return {e.name: e for e in plan}
+
+
+def _fluid_step(num: dict, cell: dict | None, advection: bool) -> Effect:
+    """Effect ``monolithic``: the fluid advanced by one unsteady-Stokes saddle-point solve per step
+    (:mod:`rbc_fem.fluid.monolithic`) instead of the Lie splitting (2.37)-(2.40).
+
+    ``numerics.fluid_step = "auto"`` chooses it for a cell under the semi-implicit coupling when
+    advection is off: at the semi-implicit Δt (νΔt/h² ~ 10²-10³) the splitting error of the Lie
+    scheme is of order one and does not converge in Δt (a cell in shear, h = 1/4 µm, 1 ms: node
+    positions 3.5 % of R0 from the explicit Δt = 2e-8 s reference at Δt = 2.5e-6 s, against 0.09 %
+    with the monolithic step, which converges at first order). The explicit coupling keeps the
+    dissertation's Lie scheme: its Δt ~ 1e-8 s is of the order of ρh²/μ."""
+    choice = num["fluid_step"]
+    semi = cell is not None and cell["coupling"] == "semi-implicit"
+    if choice == "auto":
+        on = semi and not advection
+        why = ("auto: semi-implicit coupling in Stokes flow: one saddle-point solve per step, no splitting error"
+               if on else "auto: the Lie splitting (2.37)-(2.40) (" + (
+                   "advection is on" if advection else "explicit coupling" if cell is not None else "no cell") + ")")
+    else:
+        on = choice == "monolithic"
+        why = f"numerics.fluid_step = {choice!r}"
+    return Effect("monolithic", on, why)
 
 
 def format_effects(plan: dict[str, Effect]) -> str:

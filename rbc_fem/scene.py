@@ -105,6 +105,10 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "t_end": ((_num,), None, lambda v: v > 0, "a positive end time in s"),
     },
     "numerics": {
+        "fluid_step": ((str,), "auto", lambda v: v in ("auto", "lie", "monolithic"),
+                       "'lie' (the dissertation's splitting (2.37)-(2.40)), 'monolithic' (backward-Euler "
+                       "unsteady Stokes in one saddle-point solve, no splitting error; Stokes flow only) or "
+                       "'auto' (monolithic under the semi-implicit coupling without advection, else lie)"),
         "projection": ((str,), "schur", lambda v: v in ("schur", "uzawa"), "'schur' or 'uzawa'"),
         "advection": ((bool, str), "auto", lambda v: v == "auto" if isinstance(v, str) else True,
                       "true, false or 'auto' (on when the Reynolds number >= numerics.reynolds_threshold)"),
@@ -293,6 +297,11 @@ def _check_consistency(name: str, values: dict) -> None:
         if isinstance(c["marked"], int) and c["marked"] >= c["n_particles"]:
             raise SceneError(f"{name}: cell.marked = {c['marked']!r}; accepted: 'dimple' or an index in "
                              f"[0, {c['n_particles'] - 1}]")
+    num = values["numerics"]
+    if num["fluid_step"] == "monolithic" and num["advection"] is True:
+        raise SceneError(f"{name}: numerics.fluid_step = 'monolithic' has no advection step, but numerics.advection "
+                         "= true; accepted: advection false or 'auto' (off at Stokes Reynolds numbers), or "
+                         "fluid_step 'lie'")
     for i, o in enumerate(values["obstacles"]):
         want = {"disc": 2, "ball": 3}[o["kind"]]
         if want != n or len(o["center_um"]) != n:

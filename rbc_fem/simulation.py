@@ -96,9 +96,7 @@ class Simulation:
         self.constraints = self._obstacles() if self.effects["dlm"].on else None
         self.membrane, self.X0, self.marked = self._membrane() if c is not None else (None, None, None)
         self.dt, self.dt_reason = self._time_step()
-        self.fluid = LieSplitting(self.system, self.dt, projection=num["projection"],
-                                  advection=self.effects["advection"].on, uzawa_eps=num["uzawa_eps"],
-                                  diffusion_rtol=num["diffusion_rtol"], constraints=self.constraints)
+        self.fluid = self._fluid_step()
         if scene["flow"]["initial"] == "steady" and self.flow.kind != "rest":
             self.fluid.set_velocity(steady_velocity(self.flow, dim))
         self.cell = self._coupling() if c is not None else None
@@ -128,6 +126,22 @@ class Simulation:
         a = math.radians(c["angle_deg"])
         rot = np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])
         return model, X @ rot + np.asarray(c["center_um"], dtype=float) * UM, marked
+
+    def _fluid_step(self):
+        """The Lie splitting (2.37)-(2.40), or the monolithic unsteady-Stokes step (:mod:`.fluid.monolithic`)."""
+        num = self.scene["numerics"]
+        adv = self.effects["advection"]
+        if self.effects["monolithic"].on:
+            from .fluid.monolithic import MonolithicStokes
+
+            if adv.on:
+                raise SceneError(f"{self.scene.name}: numerics.fluid_step = 'monolithic' has no advection step, but "
+                                 f"advection is on ({adv.reason}); accepted: numerics.advection = false, or "
+                                 "fluid_step = 'lie'")
+            return MonolithicStokes(self.system, self.dt, constraints=self.constraints)
+        return LieSplitting(self.system, self.dt, projection=num["projection"], advection=adv.on,
+                            uzawa_eps=num["uzawa_eps"], diffusion_rtol=num["diffusion_rtol"],
+                            constraints=self.constraints)
 
     def _time_step(self) -> tuple[float, str]:
         """Δt of the scene, or its a-priori estimate for ``dt = "auto"`` (:mod:`rbc_fem.ib.stability`)."""
@@ -167,7 +181,7 @@ class Simulation:
              "u": self.fluid.u.getArray(readonly=True).copy(), "p": self.fluid.p.getArray(readonly=True).copy()}
         if self.constraints is not None:
             s["lam"] = np.array(self.constraints.lam, copy=True)
-            if getattr(self.fluid.diffusion, "_lam", None) is not None:
+            if getattr(getattr(self.fluid, "diffusion", None), "_lam", None) is not None:
                 s["lam_warm"] = np.array(self.fluid.diffusion._lam, copy=True)
         if self.cell is not None:
             cl = self.cell

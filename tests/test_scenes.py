@@ -138,6 +138,42 @@ def test_disabled_effects_are_never_built_nor_run(monkeypatch):
         Simulation(scene(obstacles=[{"center_um": [4.0, 2.0], "radius_um": 1.0}]))
 
 
+def test_fluid_step_auto_and_the_scheme_not_chosen_is_never_built(monkeypatch):
+    """auto: monolithic under the semi-implicit coupling in Stokes flow, Lie otherwise; the
+    other scheme's solvers are never constructed; monolithic with advection is refused."""
+    import rbc_fem.fluid.monolithic as monolithic
+    import rbc_fem.fluid.splitting as splitting
+    from rbc_fem.scene import SceneError
+    from rbc_fem.simulation import Simulation
+
+    cell = {"center_um": [4.0, 2.0]}
+    semi = plan_effects(scene(flow={"kind": "shear", "shear_rate": 500.0}, cell=cell))
+    assert semi["monolithic"].on and "semi-implicit" in semi["monolithic"].reason
+    expl = plan_effects(scene(flow={"kind": "shear", "shear_rate": 500.0}, cell={**cell, "coupling": "explicit"}))
+    assert not expl["monolithic"].on and "explicit coupling" in expl["monolithic"].reason
+    fast = plan_effects(scene(flow={"kind": "shear", "wall_speed": 1.0}, cell=cell))
+    assert not fast["monolithic"].on and "advection is on" in fast["monolithic"].reason
+    assert not plan_effects(scene(cell=cell, numerics={"fluid_step": "lie"}))["monolithic"].on
+
+    with monkeypatch.context() as mp:
+        mp.setattr(splitting, "ProjectionStep", _Forbidden)
+        mp.setattr(splitting, "DiffusionStep", _Forbidden)
+        sim = Simulation(scene(flow={"kind": "shear", "shear_rate": 500.0}, cell=cell,
+                               time={"dt": 1e-5, "t_end": 1e-4}))
+        assert isinstance(sim.fluid, monolithic.MonolithicStokes)
+        sim.step()
+        assert np.all(np.isfinite(sim.cell.X))
+    with monkeypatch.context() as mp:
+        mp.setattr(monolithic, "StokesSolver", _Forbidden)
+        sim = Simulation(scene(flow={"kind": "shear", "shear_rate": 500.0}, cell={**cell, "coupling": "explicit"},
+                               time={"dt": 1e-8, "t_end": 1e-7}))
+        assert isinstance(sim.fluid, splitting.LieSplitting)
+    with pytest.raises(SceneError, match="numerics.fluid_step = 'monolithic' has no advection"):
+        scene(numerics={"fluid_step": "monolithic", "advection": True})
+    with pytest.raises(SceneError, match="advection is on"):
+        Simulation(scene(flow={"kind": "shear", "wall_speed": 1.0}, numerics={"fluid_step": "monolithic"}))
+
+
 def test_poiseuille_builds_a_body_force_and_still_walls():
     from rbc_fem.simulation import Simulation
 
@@ -156,7 +192,8 @@ from rbc_fem.scene import validate
 from rbc_fem.simulation import run_scene
 doc = {"domain": {"size_um": [12.0, 8.0], "h_um": 0.5}, "flow": {"kind": "shear", "shear_rate": 500.0},
        "cell": {"center_um": [6.0, 4.0], "angle_deg": 30.0, "coupling": sys.argv[1]},
-       "time": {"dt": float(sys.argv[2]), "t_end": 1.0}, "output": {"every": 2, "plots": False}}
+       "time": {"dt": float(sys.argv[2]), "t_end": 1.0}, "output": {"every": 2, "plots": False},
+       "numerics": {"fluid_step": sys.argv[6] if len(sys.argv) > 6 else "auto"}}
 steps = int(sys.argv[3])
 restart = Path(sys.argv[4]) if sys.argv[4] else None
 s = run_scene(validate(doc, "cell"), Path(sys.argv[5] if len(sys.argv) > 5 else "out"), steps=steps,
@@ -165,21 +202,30 @@ print("OUTPUT", s["output"])
 """
 
 
-@pytest.mark.parametrize("coupling,dt,ranks", [("semi-implicit", 2e-5, 1), ("explicit", 2e-8, 1),
-                                               ("semi-implicit", 2e-5, 2)])
-def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks):
-    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(coupling, str(dt), "8", "", "straight"))
-    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(coupling, str(dt), "3", "", "first"))
-    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(coupling, str(dt), "5", "first/checkpoint.npz", "second"))
+@pytest.mark.parametrize("coupling,dt,ranks,fluid", [("semi-implicit", 2e-5, 1, "auto"), ("explicit", 2e-8, 1, "auto"),
+                                                     ("semi-implicit", 2e-5, 2, "lie"),
+                                                     ("semi-implicit", 2e-5, 2, "monolithic")])
+def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks, fluid):
+    """A run restarted from a checkpoint equals the straight run bit for bit — except the
+    monolithic step on several ranks, whose parallel MUMPS factorisation is not reproducible from
+    run to run (two straight runs differ by ~1e-14 relative in u and X, 1e-10 in p): there to round-off."""
+    args = (coupling, str(dt))
+    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "8", "", "straight", fluid))
+    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "3", "", "first", fluid))
+    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "5", "first/checkpoint.npz", "second", fluid))
     a, b = np.load(tmp_path / "straight" / "checkpoint.npz"), np.load(tmp_path / "second" / "checkpoint.npz")
     assert sorted(a.files) == sorted(b.files) and int(a["ranks"]) == ranks
+    exact = not (ranks > 1 and fluid == "monolithic")
     for k in a.files:
-        assert np.array_equal(a[k], b[k]), k
+        if exact:
+            assert np.array_equal(a[k], b[k]), k
+        else:
+            assert np.abs(a[k] - b[k]).max() <= 1e-8 * max(np.abs(a[k]).max(), 1e-300), k  # p: 1e-10 seen
     assert int(b["r0/n"]) == 8
-    with pytest.raises(AssertionError):  # a different run is not bit-identical (the check can fail)
-        run_script(CELL_RUN, tmp_path, ranks=ranks, args=(coupling, str(dt), "4", "", "short"))
+    with pytest.raises(AssertionError):  # a different run is not equal (the check can fail)
+        run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "4", "", "short", fluid))
         c = np.load(tmp_path / "short" / "checkpoint.npz")
-        assert np.array_equal(a["r0/X"], c["r0/X"])
+        assert np.abs(a["r0/X"] - c["r0/X"]).max() <= 1e-10 * np.abs(a["r0/X"]).max()
 
 
 def test_guard_stops_an_unstable_explicit_run_and_keeps_the_outputs(tmp_path):

@@ -24,6 +24,8 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 
+import numpy as np
+
 from .._dolfinx import PETSc
 from .advection import AdvectionStep
 from .diffusion import DiffusionStep
@@ -35,6 +37,10 @@ __all__ = ["LieSplitting"]
 
 class LieSplitting:
     """Time stepper of the fluid: ``step()`` advances (u, p) by one Δt."""
+
+    scheme = "lie"
+    #: cost of one column of :meth:`homogeneous_responses` relative to one :meth:`homogeneous_response`
+    batched_cost = 1.0
 
     def __init__(self, system: FluidSystem, dt: float, *, projection: str = "schur",
                  advection: bool = True, courant: float = 0.5, uzawa_eps: float = 1e-16,
@@ -96,3 +102,55 @@ class LieSplitting:
         if project:
             self.projection(out, None, homogeneous=True)
         return out
+
+    # -- the hooks of the semi-implicit coupling (:mod:`rbc_fem.ib.implicit`) ---------------------
+    def begin_step(self, t1: float) -> PETSc.Vec:
+        """Projection (2.38) and advection (2.39) of the step ending at t1: u^{n+2/3}."""
+        self.projection(self.u, t1)
+        if self.advection is not None:
+            self.advection(self.u, t1)
+        return self.u
+
+    def explicit_step(self, load: PETSc.Vec, t1: float) -> PETSc.Vec:
+        """Diffusion (2.40) with ``load`` (u_D, kept in ``u``: obstacles held) and the projection
+        of its result, u₀ = P u_D: the field the next step's projection starts from, from which the
+        membrane's U₀ is interpolated."""
+        self.diffusion(self.u, t1, load)
+        if not hasattr(self, "_u0"):
+            self._u0, self._density = self.u.duplicate(), self.u.duplicate()
+        self.u.copy(self._u0)
+        self.projection(self._u0, t1)
+        return self._u0
+
+    def correct(self, response: PETSc.Vec, scale: float) -> None:
+        """u_D += scale · response (a :meth:`homogeneous_response` with ``final=True``)."""
+        self.u.axpy(scale, response)
+
+    def homogeneous_response(self, load: PETSc.Vec, out: PETSc.Vec, final: bool = False) -> PETSc.Vec:
+        """P A⁻¹ P load: the divergence-free velocity a load alone produces (``final=True``:
+        A⁻¹ P load, the diffusion step's part, which the next projection makes P A⁻¹ P load).
+
+        The force density is projected before the homogeneous step (diffusion, projection): its
+        gradient part, which in Stokes flow only raises the pressure, then drives no flow, and
+        the map is symmetric on the free velocity dofs (P is self-adjoint for the lumped mass,
+        A⁻¹ is symmetric) — the split step without it is not (measured 8 % asymmetry)."""
+        s = self.sys
+        if not hasattr(self, "_density"):
+            self._u0, self._density = self.u.duplicate(), self.u.duplicate()
+        f = self._density
+        f.pointwiseDivide(load, s.m)  # force density at the nodes
+        self.projection(f, None, homogeneous=True)
+        f.pointwiseMult(f, s.m)
+        return self.force_response(f, out, project=not final)
+
+    def homogeneous_responses(self, loads: np.ndarray) -> np.ndarray:
+        """:meth:`homogeneous_response` of every column of ``loads`` (local reduced velocity x m)."""
+        load, resp = self.sys.new_velocity(), self.sys.new_velocity()
+        out = np.empty_like(loads)
+        for j in range(loads.shape[1]):
+            load.array[:] = loads[:, j]
+            out[:, j] = self.homogeneous_response(load, resp).getArray(readonly=True)
+        return out
+
+    def end_step(self, t1: float) -> None:
+        self.t, self.n = t1, self.n + 1

@@ -98,6 +98,8 @@ class StokesSolver:
         self.ksp = make_ksp(s.comm, K, prefix, opts)
         self.x, self.b, self.xg = K.createVecRight(), K.createVecLeft(), K.createVecRight()
         self._lo = self.x.getOwnershipRange()[0]
+        self._iu = self.isu.getIndices() - self._lo  # local positions of the velocity block
+        self._fixed_local = self._fixed - self._lo
 
     def _obstacle_pressure_regularisation(self, constraints, delta: float) -> PETSc.Vec:
         """-(δ/μ) m_p on the diagonal of the pressure block at coarse nodes inside ω (φ < 0)."""
@@ -111,15 +113,20 @@ class StokesSolver:
         self.n_regularised_pressure = s.comm.allreduce(int(inside.sum()))
         return reg
 
-    def solve(self, F: PETSc.Vec | None, t: float = 0.0, u_old: PETSc.Vec | None = None):
-        """Solve for (u, p) with load F (reduced), data g(t) and, if unsteady, the old velocity."""
+    def solve(self, F: PETSc.Vec | None, t: float = 0.0, u_old: PETSc.Vec | None = None,
+              out: tuple[PETSc.Vec, PETSc.Vec] | None = None):
+        """Solve for (u, p) with load F (reduced), data g(t) and, if unsteady, the old velocity
+        (``out``: reduced (u, p) to write into; ``u_old`` may be ``out[0]``)."""
         s = self.sys
-        bu = s.new_velocity()
+        if not hasattr(self, "_bu"):
+            self._bu, self._w, self._lift = s.new_velocity(), s.new_velocity(), self.b.duplicate()
+        bu = self._bu
+        bu.zeroEntries()
         if F is not None:
             F.copy(bu)
         s.body_force(t, bu)
         if self.alpha and u_old is not None:
-            w = s.new_velocity()
+            w = self._w
             if s.M is not None:
                 s.M.mult(u_old, w)
             else:
@@ -132,7 +139,7 @@ class StokesSolver:
         self.xg.array[iu] = g.getArray(readonly=True)
         self.b.zeroEntries()
         self.b.array[iu] = bu.getArray(readonly=True)
-        lift = self.b.duplicate()
+        lift = self._lift
         self.K0.mult(self.xg, lift)
         self.b.axpy(-1.0, lift)
         fixed_local = self._fixed - self._lo
@@ -140,7 +147,7 @@ class StokesSolver:
         self.ksp.solve(self.b, self.x)
         if self.ksp.getConvergedReason() < 0:
             raise RuntimeError(f"Stokes KSP failed (reason {self.ksp.getConvergedReason()})")
-        u, p = s.new_velocity(), s.new_pressure()
+        u, p = out if out is not None else (s.new_velocity(), s.new_pressure())
         u.array[:] = self.x.getArray(readonly=True)[iu]
         p.array[:] = self.x.getArray(readonly=True)[ip]
         if self.constraints is not None:
@@ -148,3 +155,43 @@ class StokesSolver:
             self.constraints.lam[:] = self.x.getArray(readonly=True)[il].reshape(-1, s.d)
         s.remove_pressure_mean(p)
         return u, p
+
+    # -- the linear map load -> velocity (the mobility's black box) ------------------------------
+    def homogeneous(self, load: PETSc.Vec, out: PETSc.Vec) -> PETSc.Vec:
+        """The velocity block of the saddle inverse applied to a load: u solving (2.33)-(2.34)
+        with F = ``load``, no body force, homogeneous data and zero old velocity (symmetric
+        positive semi-definite in ``load``). Obstacles' multipliers (``constraints.lam``) are
+        left untouched."""
+        iu = self._iu
+        self.b.zeroEntries()
+        self.b.array[iu] = load.getArray(readonly=True)
+        self.b.array[self._fixed_local] = 0.0
+        self.ksp.solve(self.b, self.x)
+        out.array[:] = self.x.getArray(readonly=True)[iu]
+        return out
+
+    def homogeneous_many(self, loads: np.ndarray, max_bytes: float = 128e6) -> np.ndarray:
+        """:meth:`homogeneous` for the columns of ``loads`` (local reduced velocity x m), by one
+        MUMPS solve with many right-hand sides per chunk of columns (``max_bytes`` for the dense
+        right-hand side): 12 ms per column with 152 columns against 71 ms for one (2D
+        dissertation grid, 232 k unknowns)."""
+        iu, fixed = self._iu, self._fixed_local
+        n_loc, n_glob = self.b.getLocalSize(), self.b.getSize()
+        m = loads.shape[1]
+        chunk = max(1, min(m, int(max_bytes // (8 * n_glob))))
+        out = np.empty_like(loads)
+        for c0 in range(0, m, chunk):
+            k = min(chunk, m - c0)
+            Bm = PETSc.Mat().createDense([(n_loc, n_glob), (PETSc.DECIDE, k)], comm=self.sys.comm)
+            Bm.setUp()
+            arr = Bm.getDenseArray()
+            arr[:] = 0.0
+            arr[iu, :] = loads[:, c0:c0 + k]
+            arr[fixed, :] = 0.0
+            Bm.assemble()
+            Xm = Bm.duplicate()
+            self.ksp.matSolve(Bm, Xm)
+            out[:, c0:c0 + k] = Xm.getDenseArray(readonly=True)[iu, :]
+            Bm.destroy()
+            Xm.destroy()
+        return out

@@ -109,3 +109,25 @@ class LatticeCoupling:
         for c in range(self.d):
             oa[:, c] += np.bincount(nodes, weights=contrib[:, c], minlength=self.n_local_nodes)
         return out
+
+    def spread_columns(self, st: Stencil, dofs: np.ndarray) -> np.ndarray:
+        """The loads of unit point forces, one column per membrane dof ``k·d + c`` in ``dofs``:
+        the columns of Wᵀ as a dense (local reduced velocity x len(dofs)) array."""
+        dofs = np.asarray(dofs, dtype=np.int64)
+        k, c = np.divmod(dofs, self.d)
+        out = np.zeros((self.n_local_nodes * self.d, dofs.size))
+        node, w = st.node[k], st.w[k]  # (m, 4^d)
+        col = np.broadcast_to(np.arange(dofs.size)[:, None], node.shape)
+        mask = node >= 0
+        out[(node * self.d + c[:, None])[mask], col[mask]] = w[mask]
+        return out
+
+    def interpolate_columns(self, u_cols: np.ndarray, st: Stencil) -> np.ndarray:
+        """:meth:`interpolate` of every column of ``u_cols`` (local reduced velocity x m): (n·d, m)."""
+        m = u_cols.shape[1]
+        ua = u_cols.reshape(self.n_local_nodes, self.d, m)
+        vals = ua[np.maximum(st.node, 0)]  # (n, 4^d, d, m)
+        local = np.einsum("kj,kjcm->kcm", st.w, vals).reshape(-1, m)
+        out = np.empty_like(local)
+        self.comm.Allreduce(local, out, op=MPI.SUM)
+        return out

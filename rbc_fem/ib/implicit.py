@@ -9,23 +9,38 @@ discrete interpolated velocity is not exactly area preserving, and with Γ_s exp
 shear (γ̇ = 500 1/s, h = 1/4 µm) lost 1.5 % of its area in 4 steps at Δt = 3e-6 s; with it
 implicit the same cell is stable up to Δt = 3e-5 s (1000× the explicit limit).
 
-1. projection, advection and diffusion with the explicit force F(Xⁿ) spread at the predicted
-   midpoint X̃ = Xⁿ + (Δt/2) U^{n-1}, then the projection of the result: the fluid velocity u₀;
+The fluid step is a black box with four hooks (:class:`.fluid.monolithic.MonolithicStokes`, the
+default under the semi-implicit coupling in Stokes flow, or :class:`.fluid.splitting.LieSplitting`):
+
+1. ``begin_step`` and ``explicit_step``: the fluid step with the explicit force F(Xⁿ) spread at
+   the predicted midpoint X̃ = Xⁿ + (Δt/2) U^{n-1}, giving the divergence-free velocity u₀
+   (monolithic: one saddle-point solve; Lie: projection, advection, diffusion to u_D, then the
+   projection of u_D);
 2. U₀ = J u₀ (interpolation at X̃);
 3. (I + Δt M K) U = U₀ by GMRES, where M = J A⁻¹ Jᵀ is the *mobility*: one application is one
-   homogeneous fluid step (:meth:`LieSplitting.force_response`: diffusion then projection, all
-   factorisations reused, applied to the projected force density) between spreading and
-   interpolation at the same weights;
-4. the fluid is corrected, uⁿ⁺¹ = u_D - Δt A⁻¹ P Jᵀ K U (u_D the diffusion step's output: like
-   the Lie scheme, the step ends after diffusion, with obstacles' constraints satisfied, and
-   the next projection yields exactly the field whose interpolation is U), and the nodes move,
-   Xⁿ⁺¹ = Xⁿ + Δt U.
+   ``homogeneous_response`` (the velocity a load alone produces in one step, factorisations
+   reused: monolithic, the velocity block of the saddle-point inverse; Lie, diffusion then
+   projection of the projected force density) between spreading and interpolation at the same
+   weights;
+4. ``correct``: uⁿ⁺¹ = u₀ - Δt A⁻¹ Jᵀ K U (Lie: on u_D, so that the next projection yields exactly
+   the field whose interpolation is U), and the nodes move, Xⁿ⁺¹ = Xⁿ + Δt U.
+
+Why the monolithic step: at the Δt this coupling allows (νΔt/h² ~ 10²-10³) the Lie splitting's
+error is of order one and does not decrease with Δt. Measured (cell in shear, γ̇ = 500 1/s,
+h = 1/4 µm, 1 ms, node positions, ``tests/test_monolithic.py``): semi-implicit on the monolithic
+step converges at first order (errors 5.6e-4, 2.6e-4, 1.1e-4 R0 at Δt = 4e-5, 2e-5, 1e-5 s
+against Δt = 2.5e-6 s) and its Δt = 2.5e-6 s run lies 9.1e-4 and 4.6e-4 R0 from the explicit
+scheme at Δt = 2e-8 and 1e-8 s (the explicit run converging onto it at first order); on the Lie
+step the errors against its own Δt = 2.5e-6 s run are 3.5e-2, 6.7e-3, 8.0e-3 R0 at Δt = 2e-5, 1e-5,
+5e-6 s, and that run lies 3.5e-2 R0 from the explicit reference.
 
 GMRES (a PETSc shell matrix, options prefix ``rbc_implicit_``) is
 preconditioned by the dense (I + Δt M_lag K)⁻¹, where M_lag is assembled from one homogeneous
-solve per membrane degree of freedom (d·n products) and rebuilt when it has paid for itself: once
-the GMRES iterations spent beyond those of the first step after the last rebuild add up to d·n
-(or after ``precondition_every`` steps, if given). M is symmetric positive
+solve per membrane degree of freedom (d·n columns, batched where the fluid step solves many
+right-hand sides at once) and rebuilt when it has paid for itself: once the GMRES iterations spent
+beyond those of the first step after the last rebuild add up to its cost, d·n times the fluid
+step's ``batched_cost`` (Lie 1; monolithic 1/4: MUMPS with many right-hand sides, 12 against 71 ms
+per column on the dissertation grid), or after ``precondition_every`` steps, if given. M is symmetric positive
 semi-definite because spreading is the exact transpose of interpolation, so the operator is a
 well-conditioned perturbation of the identity.
 
@@ -42,7 +57,7 @@ of ‖U₀‖) left the converged trajectory within 10 ms (y_c off by 0.35 µm, 
 a different motion; the default here stays within 5e-4 µm of a rtol = 1e-6 run over 29 ms. On
 the dissertation grid in shear (80 × 20 µm, h = 1/8 µm, γ̇ = 500 1/s, Δt = 1e-5 s, 150 steps),
 the node positions against a 1e-8 run and the mobility products per step (GMRES iterations
-plus the amortised d·n-product preconditioner rebuilds):
+plus the amortised d·n-product preconditioner rebuilds), measured on the Lie step:
 
 ======================================  ==================  ====================
 start, tolerance                        max |X - X_ref|/R0  products per step
@@ -63,6 +78,7 @@ import numpy as np
 
 from .._dolfinx import MPI, PETSc
 from ..fluid.linalg import make_ksp
+from ..fluid.monolithic import MonolithicStokes
 from ..fluid.splitting import LieSplitting
 from .coupling import LatticeCoupling
 
@@ -90,9 +106,9 @@ class _DensePC:
 
 
 class SemiImplicitIB:
-    """A fluid (Lie splitting) and a membrane advanced with linearised implicit membrane forces."""
+    """A fluid step (monolithic or Lie) and a membrane advanced with linearised implicit membrane forces."""
 
-    def __init__(self, fluid: LieSplitting, membrane, X0: np.ndarray, *, rtol: float = 1e-2,
+    def __init__(self, fluid: MonolithicStokes | LieSplitting, membrane, X0: np.ndarray, *, rtol: float = 1e-2,
                  rtol_velocity: float = 1e-3,
                  precondition_every: int | None = None,
                  hessian_terms=("stretch", "bend", "area"), coupling: LatticeCoupling | None = None,
@@ -153,40 +169,35 @@ class SemiImplicitIB:
         return self.fluid.t
 
     # -- the mobility M = J A⁻¹ Jᵀ -----------------------------------------------------------
-    def _response(self, V: np.ndarray, project: bool = True) -> PETSc.Vec:
-        """P A⁻¹ P Jᵀ V: the divergence-free fluid velocity that node forces V produce
-        (``project=False``: A⁻¹ P Jᵀ V, the diffusion step's part of it).
-
-        The force density is projected before the homogeneous step (diffusion, projection): its
-        gradient part, which in Stokes flow only raises the pressure, then drives no flow, and
-        the operator is symmetric on the free velocity dofs (P is self-adjoint for the lumped
-        mass, A⁻¹ is symmetric) — the split step without it is not (measured 8 % asymmetry)."""
-        s = self.fluid.sys
+    def _response(self, V: np.ndarray, final: bool = False) -> PETSc.Vec:
+        """The fluid velocity that node forces V (n, d) alone produce in one step (the fluid
+        scheme's ``homogeneous_response``: divergence free, or with ``final=True`` the part that
+        the step's velocity is corrected by)."""
         self._load.zeroEntries()
         self.coupling.spread(V, None, self._load, self._st)
-        self._load.pointwiseDivide(self._load, s.m)  # force density at the nodes
-        self.fluid.projection(self._load, None, homogeneous=True)
-        self._load.pointwiseMult(self._load, s.m)
-        self.fluid.force_response(self._load, self._resp, project=project)
+        self.fluid.homogeneous_response(self._load, self._resp, final=final)
         self.mobility_products += 1
         return self._resp
 
     def mobility(self, V: np.ndarray) -> np.ndarray:
-        """M V = J P A⁻¹ P Jᵀ V: node velocities from node forces V (n, d) in one homogeneous step."""
+        """M V = J A⁻¹ Jᵀ V: node velocities from node forces V (n, d) in one homogeneous step."""
         return self.coupling.interpolate(self._response(V), None, self._st)
 
     def apply_operator(self, x: np.ndarray) -> np.ndarray:
         KU = (self._K @ x).reshape(self.n, self.d)
         return x + self.fluid.dt * self.mobility(KU).reshape(-1)
 
-    def _rebuild_preconditioner(self) -> None:
+    def _rebuild_preconditioner(self, chunk: int = 64) -> None:
+        """M_lag = J A⁻¹ Jᵀ column by column (one homogeneous response per membrane dof, batched
+        where the fluid scheme solves many right-hand sides at once) and its dense inverse."""
         t0 = time.perf_counter()
         size = self.n * self.d
         M = np.empty((size, size))
-        for j in range(size):
-            e = np.zeros(size)
-            e[j] = 1.0
-            M[:, j] = self.mobility(e.reshape(self.n, self.d)).reshape(-1)
+        for c0 in range(0, size, chunk):
+            dofs = np.arange(c0, min(c0 + chunk, size))
+            loads = self.coupling.spread_columns(self._st, dofs)
+            M[:, dofs] = self.coupling.interpolate_columns(self.fluid.homogeneous_responses(loads), self._st)
+        self.mobility_products += size
         self.M_lag = M
         self._pc.inverse = np.linalg.inv(np.eye(size) + self.fluid.dt * M @ self._K.toarray())
         self._since_rebuild = 0
@@ -198,24 +209,18 @@ class SemiImplicitIB:
         ls, dt = self.fluid, self.fluid.dt
         t1 = ls.t + dt
         c0 = time.perf_counter()
-        ls.projection(ls.u, t1)  # u^{n+1/3}
+        ls.begin_step(t1)  # Lie: projection and advection, u^{n+2/3}; monolithic: nothing
         Xm = self.X + 0.5 * dt * self.U  # predicted midpoint: kernel weights
         self._st = self.coupling.stencil(Xm)
-        if ls.advection is not None:
-            ls.advection(ls.u, t1)
         self.F = self.membrane.forces(self.X)
         self._load.zeroEntries()
         self.coupling.spread(self.F, None, self._load, self._st)
-        ls.diffusion(ls.u, t1, self._load)  # u_D = u^{n+1} of the explicit force (obstacles held)
-        if not hasattr(self, "_u0"):
-            self._u0 = ls.u.duplicate()
-        ls.u.copy(self._u0)
-        ls.projection(self._u0, t1)  # u₀ = P u_D: what the next step's projection will start from
-        U0 = self.coupling.interpolate(self._u0, None, self._st)
+        u0 = ls.explicit_step(self._load, t1)  # the step with the explicit force (obstacles held)
+        U0 = self.coupling.interpolate(u0, None, self._st)
         self.timings["fluid"] += time.perf_counter() - c0
 
         self._K = self.membrane.hessian(self.X, terms=self.hessian_terms, psd=True).tocsr()
-        if (self._since_rebuild is None or self._excess >= self.n * self.d
+        if (self._since_rebuild is None or self._excess >= ls.batched_cost * self.n * self.d
                 or (self.precondition_every is not None and self._since_rebuild >= self.precondition_every)):
             self._rebuild_preconditioner()
         c1 = time.perf_counter()
@@ -232,15 +237,15 @@ class SemiImplicitIB:
         U = self._sol.getArray(readonly=True).reshape(self.n, self.d).copy()
         self.timings["gmres"] += time.perf_counter() - c1
 
-        c2 = time.perf_counter()  # u^{n+1} = u_D - Δt A⁻¹ P Jᵀ K U, so that P u^{n+1} = u₀ - Δt M-part
+        c2 = time.perf_counter()  # u^{n+1} = u₀ - Δt A⁻¹ Jᵀ K U (Lie: on u_D, before its projection)
         KU = (self._K @ U.reshape(-1)).reshape(self.n, self.d)
-        ls.u.axpy(-dt, self._response(KU, project=False))
+        ls.correct(self._response(KU, final=True), -dt)
         self.timings["correction"] += time.perf_counter() - c2
 
         self.F = self.F - dt * KU  # the linearised implicit force that acted
         self.X = self.X + dt * U
         self.U = U
-        ls.t, ls.n = t1, ls.n + 1
+        ls.end_step(t1)
         self._since_rebuild += 1
         if self._fresh_iterations is None:
             self._fresh_iterations = self.iterations

@@ -1,0 +1,164 @@
+"""The monolithic unsteady-Stokes step: exact flows, first order in Δt at any νΔt/h², the
+symmetric mobility, and the semi-implicit coupling that converges in Δt on top of it."""
+
+import numpy as np
+import pytest
+
+from rbc_fem.domain import rectangle
+from rbc_fem.fluid import BodyForce, FlowConditions, FluidSystem, LieSplitting, Wall
+from rbc_fem.fluid.exact import poiseuille_startup
+from rbc_fem.fluid.monolithic import MonolithicStokes
+from rbc_fem.ib.coupling import LatticeCoupling
+from rbc_fem.ib.implicit import SemiImplicitIB
+from rbc_fem.membrane import Ring2DParameters, get_rest_shape
+from rbc_fem.params import FluidParameters
+
+from conftest import rates, serial_and_two_ranks
+
+FLUID = FluidParameters()
+R0 = 2.8e-6
+G = 2e4  # Pa/m
+
+
+def _channel(h=0.25, W=4.0):
+    return FluidSystem(rectangle(4, W, h), FLUID,
+                       FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))], body_forces=[BodyForce((G, 0.0))]))
+
+
+def _ux_at_nodes(s, u):
+    y = s.from_callable(lambda x: np.vstack([x[1], x[1]])).getArray(readonly=True)[0::2]
+    return y, u.getArray(readonly=True)[0::2]
+
+
+def test_steady_poiseuille_is_reproduced_at_the_nodes():
+    """Backward Euler at Δt = 1 s (νΔt/h² ≈ 2e7) reaches the steady state in one step; the
+    P1 nodal values of a profile that depends on y only are exact (1D nodal superconvergence)."""
+    s = _channel()
+    st = MonolithicStokes(s, 1.0)
+    for _ in range(2):
+        st.step()
+    y, ux = _ux_at_nodes(s, st.u)
+    exact = G * y * (4e-6 - y) / (2 * FLUID.mu)
+    err = np.abs(ux - exact).max() / exact.max()
+    print("steady Poiseuille, max nodal error / u_max", err)
+    assert err < 1e-9
+    assert np.abs(st.u.getArray()[1::2]).max() < 1e-9 * exact.max()
+
+
+def test_start_up_flow_first_order_in_time_at_large_nu_dt_over_h2():
+    """The start-up of Poiseuille flow at t = W²/(20ν) with Δt from T/4 to T/32 (νΔt/h² from 20
+    to 2.5, where the Lie splitting's error is of order one): first order against a Δt = T/512
+    run on the same mesh (the time error alone), and that run within 1 % of the series solution."""
+    W = 4e-6
+    s = _channel()
+    T = W**2 / (20 * FLUID.nu)
+
+    def run(n):
+        st = MonolithicStokes(s, T / n)
+        for _ in range(n):
+            st.step()
+        return _ux_at_nodes(s, st.u)
+
+    y, ref = run(512)
+    exact = poiseuille_startup(y, T, 0.0, W, G, FLUID.mu, FLUID.rho)
+    assert np.abs(ref - exact).max() < 0.01 * np.abs(exact).max()
+    ns = [4, 8, 16, 32]
+    errs = [np.abs(run(n)[1] - ref).max() / np.abs(ref).max() for n in ns]
+    r = rates(1 / np.array(ns) - 1 / 512, errs)
+    print("start-up errors", errs, "rates", r, "vs series", np.abs(ref - exact).max() / np.abs(exact).max())
+    assert min(r) > 0.9 and errs[-1] < 0.02
+
+
+def _shear_cell(h=0.25, gamma=500.0):
+    dom = rectangle(24, 10, h, origin_um=(-12, -5))
+    uw = gamma * 5e-6
+    s = FluidSystem(dom, FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymax",), (uw, 0)), Wall(("ymin",), (-uw, 0))]))
+    rest = get_rest_shape(Ring2DParameters(alpha=1.0), 0.481)
+    c, sn = np.cos(np.pi / 4), np.sin(np.pi / 4)
+    return s, rest.model(), rest.X @ np.array([[c, sn], [-sn, c]])
+
+
+def test_homogeneous_response_is_symmetric_and_batched_equals_single():
+    """The mobility's black box: ⟨a, S b⟩ = ⟨b, S a⟩, ⟨a, S a⟩ > 0 for loads spread from
+    membrane forces, and the many-right-hand-side solve equals the single one."""
+    s, _, X0 = _shear_cell()
+    st = MonolithicStokes(s, 1e-5)
+    cpl = LatticeCoupling(s)
+    stencil = cpl.stencil(X0)
+    rng = np.random.default_rng(1)
+    loads = cpl.spread_columns(stencil, np.arange(0, X0.size, 7))
+    mix = loads @ rng.standard_normal((loads.shape[1], 2))
+    a, b, Sa, Sb = (s.new_velocity() for _ in range(4))
+    a.array[:], b.array[:] = mix[:, 0], mix[:, 1]
+    st.homogeneous_response(a, Sa)
+    st.homogeneous_response(b, Sb)
+    asym = abs(a.dot(Sb) - b.dot(Sa)) / abs(a.dot(Sa))
+    print("asymmetry", asym)
+    assert asym < 1e-10 and a.dot(Sa) > 0 and b.dot(Sb) > 0
+    many = st.homogeneous_responses(mix)
+    assert np.abs(many[:, 0] - Sa.getArray()).max() < 1e-12 * np.abs(Sa.getArray()).max()
+    # the interpolated mobility of the batched route equals the column-by-column one
+    M = cpl.interpolate_columns(st.homogeneous_responses(loads), stencil)
+    one = s.new_velocity()
+    one.array[:] = loads[:, 3]
+    st.homogeneous_response(one, Sa)
+    assert np.abs(M[:, 3] - cpl.interpolate(Sa, None, stencil).reshape(-1)).max() < 1e-12 * np.abs(M).max()
+
+
+def _semi_implicit_positions(fluid_step, dt, T, rtol=1e-8):
+    s, m, X0 = _shear_cell()
+    g = 500.0
+    fl = MonolithicStokes(s, dt) if fluid_step == "monolithic" else LieSplitting(s, dt, advection=False)
+    fl.set_velocity(lambda x: np.vstack([g * x[1], 0 * x[0]]))
+    ib = SemiImplicitIB(fl, m, X0, rtol=rtol, rtol_velocity=rtol)
+    for _ in range(int(round(T / dt))):
+        ib.step()
+    return ib.X
+
+
+def test_semi_implicit_on_the_monolithic_step_converges_at_first_order_in_dt():
+    """The cell in shear (γ̇ = 500 1/s, Ca = 0.455, α = 1, h = 1/4 µm) over 1 ms, Δt = 4e-5 ...
+    1e-5 s (νΔt/h² = 640 ... 160) against Δt = 2.5e-6 s: node positions converge at first order
+    (the split step at these Δt does not: its observed order on the dissertation grid was 0.11)."""
+    T, ref_dt = 1e-3, 2.5e-6
+    ref = _semi_implicit_positions("monolithic", ref_dt, T)
+    dts = [4e-5, 2e-5, 1e-5]
+    errs = [np.abs(_semi_implicit_positions("monolithic", dt, T) - ref).max() / R0 for dt in dts]
+    # first-order extrapolation removes the reference's own error from the rates
+    r = rates(np.array(dts) - ref_dt, errs)
+    print("monolithic: errors / R0", errs, "rates", r)
+    assert min(r) > 0.8 and errs[-1] < 2e-3
+
+
+SCRIPT = r'''
+import json, numpy as np
+from rbc_fem._dolfinx import MPI
+from rbc_fem.domain import rectangle
+from rbc_fem.fluid import FlowConditions, FluidSystem, Wall
+from rbc_fem.fluid.monolithic import MonolithicStokes
+from rbc_fem.ib.implicit import SemiImplicitIB
+from rbc_fem.membrane import Ring2DParameters, get_rest_shape
+from rbc_fem.params import FluidParameters
+s = FluidSystem(rectangle(16, 12, 0.25, origin_um=(-8, -6)), FluidParameters(),
+                FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-3e-3, 0)), Wall(("ymax",), (3e-3, 0))]))
+rest = get_rest_shape(Ring2DParameters(alpha=0.5), 0.481)
+ib = SemiImplicitIB(MonolithicStokes(s, 2e-5), rest.model(), rest.X * np.array([1.02, 0.98]), rtol=1e-10,
+                    rtol_velocity=1e-10)
+for _ in range(5):
+    ib.step()
+if MPI.COMM_WORLD.rank == 0:
+    json.dump(ib.X.tolist(), open(f"X_{MPI.COMM_WORLD.size}.json", "w"))
+'''
+
+
+@pytest.mark.mpi
+def test_semi_implicit_monolithic_serial_equals_two_ranks(tmp_path):
+    a, b = serial_and_two_ranks(SCRIPT, tmp_path)
+    d = np.abs(a - b).max() / R0
+    print("max position difference / R0", d)
+    assert d < 1e-9
+
+
+def test_monolithic_refuses_advection():
+    with pytest.raises(ValueError, match="no advection"):
+        MonolithicStokes(_channel(h=0.5), 1e-5, advection=True)
