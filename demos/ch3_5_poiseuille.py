@@ -239,17 +239,17 @@ farm_wall = time.perf_counter() - t_farm
 # Every outcome is checked first; the verdict goes into the results table, then it is asserted
 # (the message lists every mismatch).
 #
-# **Known mismatch (quick profile, 2026-12-15).** With the converged GMRES test (see
-# :mod:`rbc_fem.ib.implicit`) the quick profile reproduces α = 0 (a clockwise tank-treading
-# slipper below the centre line) but not α > 0: the α = 0.05 cell swings across the centre line
-# (y_c 4.3-6.0 µm) without a full tank-treading circuit in 58 ms, and the α = 0.5 cell keeps
-# turning. Trial runs, made still with the old GMRES test (so to be repeated), found the same α =
-# 0.5 outcome with a finer grid (h = 1/8 µm, 62 ms: θ flips at 9.2, 19.2, 28.6 and 52 ms), a
-# longer span (h = 1/4 µm, 150 ms: never steady) and a start 0.1 µm instead of 0.5 µm off the
-# centre line (it leaves the centre line and flips at 16 and 26 ms).
-# Untested: the dissertation's 80 µm periodic length with its 0.5 s spans (the dissertation
-# profile). The earlier quick result "α = 0.05 tank-treads" was an artefact of the old, loose
-# GMRES test.
+# **Known mismatch (quick profile, 2026-12-15).** Since the semi-implicit coupling runs on the
+# monolithic unsteady-Stokes step (`numerics.fluid_step = "auto"`, see :mod:`rbc_fem.fluid.monolithic`)
+# none of the three quick cases shows the dissertation's outcome within its span: the cell
+# oscillates across the centre line (y_c 4.3-5.9 µm) as an unsteady slipper, α = 0 with a partial
+# clockwise circuit (Δψ = -221° in 70 ms), α = 0.05 without tank-treading in 58 ms, α = 0.5 not
+# steady in 30 ms. The α = 0 "tank-treading slipper with a 47.5 ms period" of the earlier record
+# was made on the Lie step, whose splitting error at this Δt is of order one: in this scene
+# (α = 0, 2 ms from the start, GMRES rtol 1e-6) the Lie step's cell is 0.047 µm (y_c) and 2.5 % of
+# R0 (shape) away from the explicit scheme at Δt = 2e-8 s, the monolithic step's 0.001 µm and
+# 0.29 %. Untested: spans of the dissertation's length (0.5 s; the quick spans are 30-70 ms, the
+# lateral oscillation's period ~16 ms) and its 80 µm periodic length.
 
 # +
 failures = []
