@@ -90,6 +90,7 @@ def run_cases(run_one, cases, comm=MPI.COMM_WORLD) -> list:
             local[i] = ("error", f"case {i} ({case!r:.80s}) failed on rank {comm.rank}: "
                                  f"{type(exc).__name__}: {exc}")
             break
+    _idle_wait(comm)
     gathered = {}
     for part in comm.allgather(local):
         gathered.update(part)
@@ -97,6 +98,19 @@ def run_cases(run_one, cases, comm=MPI.COMM_WORLD) -> list:
     if errors:
         raise RuntimeError("; ".join(errors))
     return [gathered[i][1] for i in range(len(cases))]
+
+
+def _idle_wait(comm, poll_s: float = 0.05) -> None:
+    """Wait for every rank to finish its share while sleeping: MPICH's blocking collectives
+    busy-poll, so a rank that finished early would take a core from a rank still computing (seen:
+    a benchmark rank spun for 30 min of CPU in the final gather while the other computed)."""
+    if comm.size == 1:
+        return
+    import time
+
+    req = comm.Ibarrier()
+    while not req.Test():
+        time.sleep(poll_s)
 
 
 def demo_arguments(description: str, default_out: str) -> argparse.Namespace:

@@ -51,3 +51,38 @@ def test_run_cases_serial_keeps_the_original_exception(tmp_path):
     res = run_script(FARM.replace("except RuntimeError", "except KeyError"), tmp_path, ranks=1,
                      args=("fail",), check=False)
     assert res.returncode != 0 and "ValueError: case three is bad" in res.stderr
+
+
+IDLE = """
+import json, time
+from rbc_fem._dolfinx import MPI
+from rbc_fem.runs import run_cases
+
+comm = MPI.COMM_WORLD
+
+def run_one(case, sub):
+    t0 = time.process_time()
+    if case == 0:                       # rank 0: 2 s of computing; rank 1's case is instant
+        while time.process_time() - t0 < 2.0:
+            pass
+    return case
+
+c0 = time.process_time()
+run_cases(run_one, [0, 1], comm)
+json.dump({"cpu": time.process_time() - c0}, open(f"idle_{comm.rank}.json", "w"))
+"""
+
+
+def test_run_cases_a_rank_that_finished_early_waits_without_spinning(tmp_path):
+    """MPICH's blocking collectives busy-poll: a rank waiting in them for the others would take a
+    core from them. The rank with the instant case spends well under the 2 s of the other's."""
+    def cpu(script):
+        run_script(script, tmp_path, ranks=2)
+        return [json.loads((tmp_path / f"idle_{r}.json").read_text())["cpu"] for r in (0, 1)]
+
+    busy, idle = cpu(IDLE)
+    # negative control: without the sleeping wait the idle rank spins in the gather
+    _, spinning = cpu(IDLE.replace("comm = MPI.COMM_WORLD", "comm = MPI.COMM_WORLD\n"
+                                   "import rbc_fem.runs as R\nR._idle_wait = lambda comm: None"))
+    print("CPU s: computing rank", busy, "waiting rank", idle, "waiting rank without the sleeping wait", spinning)
+    assert busy >= 2.0 and idle < 0.5 and spinning > 1.0
