@@ -26,8 +26,8 @@
 # h = 0.125 µm, explicit coupling, Δt = 1e-8 s).
 #
 # `[mpiexec -n 2] python demos/ch3_2_motions.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
-# (quick: eight cases, ≈ 9 min CPU in all; with `mpiexec -n 2` on this 2-core machine each rank
-# runs every other case, ≈ 5 min wall)
+# (quick: eight cases, ≈ 16 min CPU in all; with `mpiexec -n 2` on this 2-core machine each rank
+# runs every other case, ≈ 8 min wall; 12.7 min measured with a third job on the machine)
 
 # +
 import time
@@ -55,38 +55,39 @@ DT_MAX = base["time"]["dt"]                 # the profile's largest stable step 
 #
 # Per case: the channel width, the shear rate, α, the time span (a factor on the profile's span
 # at γ̇ = 500 1/s, scaled by 500/γ̇), the dissertation's outcome and the motion kinds that count
-# as that outcome. The quick spans end 1-2 strain units after the second jump of θ (TB) or φ
-# (TT): two jumps after the transient are what the classifier needs for a motion and a period
-# (the first comes 12-24 ms after the start at γ̇ = 500 1/s, the cell starting along the flow
-# with its marked particle in the dimple), about two periods in all. Figure 3.7 sorts the α sweep into TT and TB only; in the narrow channel §3.3
+# as that outcome. The quick spans end a little after the second jump of θ (TB) or φ (TT) that
+# follows the transient: two jumps after it are what the classifier needs for a motion and a
+# period (the first comes 13-31 ms after the start at γ̇ = 500 1/s, the cell starting along the
+# flow with its marked particle in the dimple). Figure 3.7 sorts the α sweep into TT and TB only; in the narrow channel §3.3
 # (Figure 3.10) shows the cell *swinging* with tank-treading already at (α, Ca) = (0.1, 0.364)
 # and (0.05, 0.182), so "TT" at α = 0.05 and 0.1 (Ca = 0.455) is the tank-treading membrane with
 # or without a θ oscillation: both kinds are accepted there, and the θ amplitude is reported.
 # α = 0 has no memory to swing against: it must tank-tread with a steady θ.
 #
-# The quick profile runs all eight cases (≈ 9 min of CPU; ≈ 5 min with `mpiexec -n 2`).
+# The quick profile runs all eight cases (≈ 16 min of CPU; ≈ 8 min with `mpiexec -n 2`).
 #
-# The time step: Δt = min(profile Δt, 0.02/γ̇). The profile's Δt is the stability limit (quick:
-# 1e-5 s, see the scene file) or the dissertation's 1e-8 s; 0.02/γ̇ keeps γ̇Δt ≤ 0.02 at the
-# higher shear rates. At γ̇ = 500 1/s the quick step (γ̇Δt = 0.005) is not converged in time in
-# the narrow channel: there (α = 1, 24 µm long) the first flip of the tumbling cell comes at
-# 14.3 ms with Δt = 1e-5 s and at 15.6 ms with 5e-6 s (with 2e-5 s the guard stops the run at
-# the flip); first order in Δt, that is some 15 % early. In the wider channel the first flip
-# moves by 0.2 ms from 2e-5 to 1e-5 s. The motion types are what is asserted; the dissertation
-# gives no periods for these cases.
+# The time step: Δt = min(profile Δt, 0.02/γ̇). The profile's Δt (quick: 1e-5 s, see the scene
+# file) or the dissertation's 1e-8 s; 0.02/γ̇ keeps γ̇Δt ≤ 0.02 at the higher shear rates. The
+# semi-implicit coupling runs on the monolithic unsteady-Stokes step (`numerics.fluid_step =
+# "auto"`), which converges in Δt: on the dissertation grid (80 × 20 µm, α = 1, Ca = 0.455) the
+# tumbling period is 26.030 / 25.968 / 25.951 ms at Δt = 4e-5 / 2e-5 / 1e-5 s
+# (`benchmarks/semi_implicit_tumbling.py --fluid monolithic`). The spans were set on that step;
+# the Lie step, on which the earlier records were made, tumbled the narrow-channel cell twice as
+# fast (first flip at 14.3 instead of 28 ms, α = 1) through its splitting error. The motion types
+# are what is asserted; the dissertation gives no periods for these cases.
 
 # +
 TB, SW, TT = ("tumbling",), ("swinging",), ("tank-treading",)
 # name, width (µm), γ̇ (1/s), α, span factor, dissertation, accepted kinds
 CASES = [
-    ("a_Ca0.455", 20.0, 500.0, 1.0, 0.9, "TB", TB),
+    ("a_Ca0.455", 20.0, 500.0, 1.0, 1.25, "TB", TB),
     ("a_Ca9.093", 20.0, 1e4, 1.0, 1.3, "SW (with TT)", SW),
     ("a_Ca90.93", 20.0, 1e5, 1.0, 1.4, "TT", TT),
-    ("b_alpha0", 10.0, 500.0, 0.0, 1.125, "TT", TT),
-    ("b_alpha0.05", 10.0, 500.0, 0.05, 1.3, "TT", TT + SW),
-    ("b_alpha0.1", 10.0, 500.0, 0.1, 1.56, "TT", TT + SW),
-    ("b_alpha0.5", 10.0, 500.0, 0.5, 1.13, "TB", TB),
-    ("b_alpha1", 10.0, 500.0, 1.0, 1.08, "TB", TB),
+    ("b_alpha0", 10.0, 500.0, 0.0, 2.0, "TT", TT),
+    ("b_alpha0.05", 10.0, 500.0, 0.05, 2.2, "TT", TT + SW),
+    ("b_alpha0.1", 10.0, 500.0, 0.1, 2.6, "TT", TT + SW),
+    ("b_alpha0.5", 10.0, 500.0, 0.5, 2.4, "TB", TB),
+    ("b_alpha1", 10.0, 500.0, 1.0, 2.1, "TB", TB),
 ]
 TRANSIENT = 0.2        # the share of each run left out of the classification (as the run summary's)
 
