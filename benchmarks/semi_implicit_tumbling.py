@@ -9,8 +9,8 @@ corresponding membrane points, relative to R0, against the finest semi-implicit 
 times, after removing position and orientation (so that it measures the shape, not the phase of
 the rotation, which the period and θ columns show). Prints a Markdown table; peak memory included.
 
-    python benchmarks/semi_implicit_tumbling.py --dt 1e-5 5e-6 2.5e-6
-    mpiexec -n 2 python benchmarks/semi_implicit_tumbling.py --fluid monolithic --dt 4e-5 2e-5 1e-5
+    python benchmarks/semi_implicit_tumbling.py --dt 4e-5 2e-5 1e-5
+    mpiexec -n 2 python benchmarks/semi_implicit_tumbling.py --fluid lie --dt 2e-5 1e-5 5e-6
 
 Under ``mpiexec -n P`` the semi-implicit runs (one per Δt, each on one process) are spread over the
 ranks (:func:`rbc_fem.runs.run_cases`); wall times are per run, so uncontended only for P ≤ cores.
@@ -118,9 +118,10 @@ def main():
     ap.add_argument("--dt", type=float, nargs="+", default=[2e-5, 1e-5, 5e-6])
     ap.add_argument("--explicit-dt", type=float, default=2e-8)
     ap.add_argument("--explicit-steps", type=int, default=2000)
-    ap.add_argument("--fluid", choices=("lie", "monolithic"), default="lie",
-                    help="the fluid step of the semi-implicit runs: the Lie splitting (2.37)-(2.40) or "
-                         "the monolithic unsteady-Stokes solve (rbc_fem.fluid.monolithic)")
+    ap.add_argument("--fluid", choices=("lie", "monolithic"), default="monolithic",
+                    help="the fluid step of the semi-implicit runs: the monolithic unsteady-Stokes solve "
+                         "(rbc_fem.fluid.monolithic, the default of scenes) or the Lie splitting (2.37)-(2.40), "
+                         "whose splitting error at these dt does not converge")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
 
