@@ -90,18 +90,20 @@ def test_cell_in_shear_stable_far_beyond_the_explicit_limit(factor):
 
 
 SCRIPT = r'''
-import json, numpy as np
+import json, sys, numpy as np
 from rbc_fem._dolfinx import MPI, PETSc
 PETSc.Options()["rbc_diffusion_ksp_rtol"] = 1e-14
 from rbc_fem.domain import rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
+from rbc_fem.fluid.monolithic import MonolithicStokes
 from rbc_fem.ib.implicit import SemiImplicitIB
 from rbc_fem.membrane import Ring2DParameters, get_rest_shape
 from rbc_fem.params import FluidParameters
 s = FluidSystem(rectangle(16, 12, 0.25, origin_um=(-8, -6)), FluidParameters(),
                 FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-3e-3, 0)), Wall(("ymax",), (3e-3, 0))]))
 rest = get_rest_shape(Ring2DParameters(alpha=0.5), 0.481)
-ib = SemiImplicitIB(LieSplitting(s, 2e-6), rest.model(), rest.X * np.array([1.02, 0.98]), rtol=1e-10)
+fluid = LieSplitting(s, 2e-6) if sys.argv[1] == "lie" else MonolithicStokes(s, 2e-5)
+ib = SemiImplicitIB(fluid, rest.model(), rest.X * np.array([1.02, 0.98]), rtol=1e-10, rtol_velocity=1e-10)
 for _ in range(5):
     ib.step()
 if MPI.COMM_WORLD.rank == 0:
@@ -110,8 +112,9 @@ if MPI.COMM_WORLD.rank == 0:
 
 
 @pytest.mark.mpi
-def test_semi_implicit_serial_equals_two_ranks(tmp_path):
-    a, b = serial_and_two_ranks(SCRIPT, tmp_path)
+@pytest.mark.parametrize("fluid", ["lie", "monolithic"])
+def test_semi_implicit_serial_equals_two_ranks(tmp_path, fluid):
+    a, b = serial_and_two_ranks(SCRIPT, tmp_path, args=(fluid,))
     d = np.abs(a - b).max() / R0
     print("max position difference / R0", d)
     assert d < 1e-9

@@ -1,5 +1,6 @@
 """The monolithic unsteady-Stokes step: exact flows, first order in Δt at any νΔt/h², the
-symmetric mobility, and the semi-implicit coupling that converges in Δt on top of it."""
+symmetric mobility, and the semi-implicit coupling that converges in Δt on top of it (serial ≡ 2
+ranks: ``tests/test_ib_implicit.py``)."""
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from rbc_fem.ib.implicit import SemiImplicitIB
 from rbc_fem.membrane import Ring2DParameters, get_rest_shape
 from rbc_fem.params import FluidParameters
 
-from conftest import rates, serial_and_two_ranks
+from conftest import rates
 
 FLUID = FluidParameters()
 R0 = 2.8e-6
@@ -128,35 +129,6 @@ def test_semi_implicit_on_the_monolithic_step_converges_at_first_order_in_dt():
     r = rates(np.array(dts) - ref_dt, errs)
     print("monolithic: errors / R0", errs, "rates", r)
     assert min(r) > 0.8 and errs[-1] < 2e-3
-
-
-SCRIPT = r'''
-import json, numpy as np
-from rbc_fem._dolfinx import MPI
-from rbc_fem.domain import rectangle
-from rbc_fem.fluid import FlowConditions, FluidSystem, Wall
-from rbc_fem.fluid.monolithic import MonolithicStokes
-from rbc_fem.ib.implicit import SemiImplicitIB
-from rbc_fem.membrane import Ring2DParameters, get_rest_shape
-from rbc_fem.params import FluidParameters
-s = FluidSystem(rectangle(16, 12, 0.25, origin_um=(-8, -6)), FluidParameters(),
-                FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-3e-3, 0)), Wall(("ymax",), (3e-3, 0))]))
-rest = get_rest_shape(Ring2DParameters(alpha=0.5), 0.481)
-ib = SemiImplicitIB(MonolithicStokes(s, 2e-5), rest.model(), rest.X * np.array([1.02, 0.98]), rtol=1e-10,
-                    rtol_velocity=1e-10)
-for _ in range(5):
-    ib.step()
-if MPI.COMM_WORLD.rank == 0:
-    json.dump(ib.X.tolist(), open(f"X_{MPI.COMM_WORLD.size}.json", "w"))
-'''
-
-
-@pytest.mark.mpi
-def test_semi_implicit_monolithic_serial_equals_two_ranks(tmp_path):
-    a, b = serial_and_two_ranks(SCRIPT, tmp_path)
-    d = np.abs(a - b).max() / R0
-    print("max position difference / R0", d)
-    assert d < 1e-9
 
 
 def test_monolithic_refuses_advection():
