@@ -131,6 +131,28 @@ def test_semi_implicit_on_the_monolithic_step_converges_at_first_order_in_dt():
     assert min(r) > 0.8 and errs[-1] < 2e-3
 
 
+def test_correction_from_gmres_products_equals_a_fresh_solve():
+    """The monolithic step's correction A⁻¹ Jᵀ K U is combined from the fluid responses of
+    GMRES's own products (U lies in the span of their inputs): the same step as one more solve,
+    to round-off, in every step."""
+    s, m, X0 = _shear_cell()
+    runs = {}
+    for reuse in (True, False):
+        fl = MonolithicStokes(s, 2e-5)
+        fl.set_velocity(lambda x: np.vstack([500.0 * x[1], 0 * x[0]]))
+        ib = SemiImplicitIB(fl, m, X0)
+        if not reuse:
+            ib._record = None
+        for _ in range(30):
+            ib.step()
+        runs[reuse] = (ib.X.copy(), fl.u.getArray().copy(), ib.corrections_reused, ib.mobility_products)
+    (Xa, ua, na, pa), (Xb, ub, nb, pb) = runs[True], runs[False]
+    print("dX/R0", np.abs(Xa - Xb).max() / R0, "du/|u|", np.abs(ua - ub).max() / np.abs(ub).max())
+    assert na == 30 and nb == 0 and pb - pa == 30  # one solve fewer per step
+    assert np.abs(Xa - Xb).max() < 1e-11 * R0
+    assert np.abs(ua - ub).max() < 1e-9 * np.abs(ub).max()
+
+
 def test_monolithic_refuses_advection():
     with pytest.raises(ValueError, match="no advection"):
         MonolithicStokes(_channel(h=0.5), 1e-5, advection=True)

@@ -49,6 +49,9 @@ class MonolithicStokes:
     #: cost of one column of :meth:`homogeneous_responses` relative to one :meth:`homogeneous_response`
     #: (MUMPS with many right-hand sides; measured 12 vs 71 ms on the 2D dissertation grid, rounded up)
     batched_cost = 0.25
+    #: ``homogeneous_response(final=True)`` is the mobility's response itself: the semi-implicit
+    #: coupling may build the correction from GMRES's products instead of one more solve
+    final_response_is_homogeneous = True
 
     def __init__(self, system: FluidSystem, dt: float, *, t0: float = 0.0, constraints=None,
                  advection: bool = False, prefix: str = "rbc_stokes_"):

@@ -23,7 +23,10 @@ default under the semi-implicit coupling in Stokes flow, or :class:`.fluid.split
    projection of the projected force density) between spreading and interpolation at the same
    weights;
 4. ``correct``: uⁿ⁺¹ = u₀ - Δt A⁻¹ Jᵀ K U (Lie: on u_D, so that the next projection yields exactly
-   the field whose interpolation is U), and the nodes move, Xⁿ⁺¹ = Xⁿ + Δt U.
+   the field whose interpolation is U), and the nodes move, Xⁿ⁺¹ = Xⁿ + Δt U. On the monolithic
+   step A⁻¹ Jᵀ K U costs no solve: it is combined from the fluid responses of GMRES's own
+   products (:class:`_ResponseRecord`; equal to a fresh solve to round-off, 7e-14 R0 in X and
+   8e-12 relative in u over 30 steps, ``tests/test_monolithic.py``).
 
 Why the monolithic step: at the Δt this coupling allows (νΔt/h² ~ 10²-10³) the Lie splitting's
 error is of order one and does not decrease with Δt. Measured (cell in shear, γ̇ = 500 1/s,
@@ -95,6 +98,62 @@ class _Operator:
         y.array[:] = self.o.apply_operator(x.getArray(readonly=True))
 
 
+class _ResponseRecord:
+    """The mobility products of one GMRES solve, kept so that the correction needs no solve.
+
+    The correction's fluid velocity A⁻¹ Jᵀ K U is linear in U, and GMRES's solution U lies in the
+    span of the vectors z_j its products were taken of (the start Uⁿ and the Krylov directions),
+    whose responses r_j = A⁻¹ Jᵀ K z_j the products computed already. So U = Σ a_j z_j (least
+    squares on the d·n membrane dofs, checked) gives the correction Σ a_j r_j exactly up to
+    round-off. Used where the fluid step's final response is the mobility's
+    (``final_response_is_homogeneous``, the monolithic step); ``limit`` caps the memory (one
+    fluid velocity per product)."""
+
+    def __init__(self, limit: int = 40):
+        self.limit = limit
+        self.z: list[np.ndarray] = []
+        self.r: list[np.ndarray] = []
+        self.active = False
+
+    def start(self) -> None:
+        self.z.clear()
+        self.r.clear()
+        self.active = True
+
+    def add(self, z: np.ndarray, r: PETSc.Vec) -> None:
+        if not self.active:
+            return
+        if len(self.z) >= self.limit:
+            self.active = False
+            self.z.clear()
+            self.r.clear()
+            return
+        self.z.append(np.array(z, copy=True))
+        self.r.append(r.getArray(readonly=True).copy())
+
+    def combine(self, U: np.ndarray, out: PETSc.Vec, tol: float = 1e-10) -> bool:
+        """out = Σ a_j r_j with U = Σ a_j z_j; False (out untouched) if U is not in the span
+        to ``tol`` or the combination would lose more than ~1e-6 to cancellation."""
+        was_active, self.active = self.active, False
+        unorm = float(np.linalg.norm(U))
+        if not was_active or not self.z or unorm == 0.0:
+            if was_active and unorm == 0.0:
+                out.zeroEntries()
+                return True
+            return False
+        Z = np.stack(self.z, axis=1)
+        a = np.linalg.lstsq(Z, U, rcond=None)[0]
+        if np.linalg.norm(Z @ a - U) > tol * unorm:
+            return False
+        if float(np.abs(a) @ np.linalg.norm(Z, axis=0)) > 1e6 * unorm:
+            return False
+        arr = out.array
+        arr[:] = 0.0
+        for aj, rj in zip(a, self.r):
+            arr += aj * rj
+        return True
+
+
 class _DensePC:
     """Python PC applying a dense inverse (the lagged preconditioner)."""
 
@@ -131,6 +190,8 @@ class SemiImplicitIB:
         self._fresh_iterations = None
         self._load = fluid.sys.new_velocity()
         self._resp = fluid.sys.new_velocity()
+        self._record = _ResponseRecord() if getattr(fluid, "final_response_is_homogeneous", False) else None
+        self.corrections_reused = 0
         self._st = None
         self._K = None
         self._since_rebuild = None
@@ -185,7 +246,10 @@ class SemiImplicitIB:
 
     def apply_operator(self, x: np.ndarray) -> np.ndarray:
         KU = (self._K @ x).reshape(self.n, self.d)
-        return x + self.fluid.dt * self.mobility(KU).reshape(-1)
+        resp = self._response(KU)
+        if self._record is not None:
+            self._record.add(x, resp)
+        return x + self.fluid.dt * self.coupling.interpolate(resp, None, self._st).reshape(-1)
 
     def _rebuild_preconditioner(self, chunk: int = 64) -> None:
         """M_lag = J A⁻¹ Jᵀ column by column (one homogeneous response per membrane dof, batched
@@ -230,6 +294,8 @@ class SemiImplicitIB:
         if previous:  # start from U^n; rtol is relative to this start's residual
             self._sol.array[:] = self.U.reshape(-1)
         self.ksp.setOperators(self._mat)
+        if self._record is not None:
+            self._record.start()
         self.ksp.solve(self._rhs, self._sol)
         if self.ksp.getConvergedReason() < 0:
             raise RuntimeError(f"semi-implicit GMRES diverged (reason {self.ksp.getConvergedReason()})")
@@ -239,7 +305,11 @@ class SemiImplicitIB:
 
         c2 = time.perf_counter()  # u^{n+1} = u₀ - Δt A⁻¹ Jᵀ K U (Lie: on u_D, before its projection)
         KU = (self._K @ U.reshape(-1)).reshape(self.n, self.d)
-        ls.correct(self._response(KU, final=True), -dt)
+        if self._record is not None and self._record.combine(U.reshape(-1), self._resp):
+            self.corrections_reused += 1  # from GMRES's own products: no solve
+            ls.correct(self._resp, -dt)
+        else:
+            ls.correct(self._response(KU, final=True), -dt)
         self.timings["correction"] += time.perf_counter() - c2
 
         self.F = self.F - dt * KU  # the linearised implicit force that acted
