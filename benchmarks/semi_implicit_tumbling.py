@@ -14,6 +14,10 @@ the rotation, which the period and θ columns show). Prints a Markdown table; pe
 
 Under ``mpiexec -n P`` the semi-implicit runs (one per Δt, each on one process) are spread over the
 ranks (:func:`rbc_fem.runs.run_cases`); wall times are per run, so uncontended only for P ≤ cores.
+With ``--together`` every run (the explicit window too) uses all P ranks, one after the other: the
+time to solution of one period on the whole machine.
+
+    mpiexec -n 2 python benchmarks/semi_implicit_tumbling.py --together --dt 3e-5 1.5e-5
 
 The "estimated shape error" column is each run's error against dt → 0, from its difference to the
 next finer run under first order in dt (the observed order is printed).
@@ -122,6 +126,8 @@ def main():
                     help="the fluid step of the semi-implicit runs: the monolithic unsteady-Stokes solve "
                          "(rbc_fem.fluid.monolithic, the default of scenes) or the Lie splitting (2.37)-(2.40), "
                          "whose splitting error at these dt does not converge")
+    ap.add_argument("--together", action="store_true",
+                    help="run each dt on all ranks in turn (default: one dt per rank)")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
 
@@ -134,16 +140,26 @@ def main():
         return r
 
     dts = sorted(args.dt)
-    runs = dict(zip(dts, run_cases(one, dts, comm)))
-    if comm.rank != 0:
+    if args.together:
+        runs = {dt: one(dt, comm) for dt in dts}
+        ex_comm = comm
+    else:
+        runs = dict(zip(dts, run_cases(one, dts, comm)))
+        ex_comm = MPI.COMM_SELF
+    if comm.rank != 0 and not args.together:
         return
-    system, model, X0 = setup(MPI.COMM_SELF)
+    system, model, X0 = setup(ex_comm)
     finest = runs[min(runs)]
     ex = run("explicit", system, model, X0, args.explicit_dt, steps=args.explicit_steps, record_every_s=2e-6)
     T_ref = period_of(finest["t"], finest["theta"])
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    if args.together:  # every rank is here; farmed, only rank 0 is (its runs and the explicit window)
+        rss = comm.allreduce(rss, op=MPI.MAX)
+        if comm.rank != 0:
+            return
     print(f"# 80×20 µm, h = 1/8 µm, γ̇ = {GAMMA:g} 1/s (Ca = 0.455), α = 1, N = 76; reference: semi-implicit "
-          f"dt = {min(runs):g} s, tumbling period {T_ref * 1e3:.3f} ms; peak RSS {rss:.0f} MiB")
+          f"dt = {min(runs):g} s, tumbling period {T_ref * 1e3:.3f} ms; peak RSS {rss:.0f} MiB per process; "
+          f"{comm.size} rank(s), {'each run on all of them' if args.together else 'one run per rank'}")
     # The shape error of each run, estimated from the difference to the next finer run assuming
     # first order in dt (checked by the observed order printed below): e(dt_k) = d_k dt_k / (dt_k - dt_{k-1});
     # the finest run's from the difference of the two finest, e(dt_0) = d_1 dt_0 / (dt_1 - dt_0).

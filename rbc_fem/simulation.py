@@ -190,6 +190,7 @@ class Simulation:
                 s["pc_inverse"] = np.zeros((0, 0)) if cl._pc.inverse is None else cl._pc.inverse.copy()
                 s["pc_counters"] = np.array([-1 if cl._since_rebuild is None else cl._since_rebuild, cl._excess,
                                              -1 if cl._fresh_iterations is None else cl._fresh_iterations])
+                s["pc_cost"] = np.array(-1.0 if cl._rebuild_cost is None else cl._rebuild_cost)
         return s
 
     def set_state(self, s: dict[str, np.ndarray], strict: bool = True) -> None:
@@ -223,6 +224,8 @@ class Simulation:
                 cl._since_rebuild = None if a < 0 else a
                 cl._excess = b
                 cl._fresh_iterations = None if c < 0 else c
+                cost = float(s["pc_cost"]) if "pc_cost" in s else -1.0
+                cl._rebuild_cost = None if cost < 0 else cost
 
     def checkpoint(self, path: Path) -> Path:
         """Write the state to ``path`` (one .npz with every rank's part; written by rank 0,

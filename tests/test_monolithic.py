@@ -106,6 +106,27 @@ def test_homogeneous_response_is_symmetric_and_batched_equals_single():
     assert np.abs(M[:, 3] - cpl.interpolate(Sa, None, stencil).reshape(-1)).max() < 1e-12 * np.abs(M).max()
 
 
+@pytest.mark.parametrize("shift_um", [0.0, 2.9])  # 2.9 µm up: the kernels reach the wall's Dirichlet nodes
+def test_mobility_from_selected_inverse_entries_equals_the_solves(shift_um):
+    """M = Lᵀ A⁻¹[S, S] L from MUMPS's selected inverse entries on the kernels' footprint S is
+    the mobility of one homogeneous solve per membrane dof (J A⁻¹ Jᵀ e_k), Dirichlet dofs included."""
+    s, _, X0 = _shear_cell()
+    st = MonolithicStokes(s, 1e-5)
+    cpl = LatticeCoupling(s)
+    stencil = cpl.stencil(X0 + np.array([0.0, shift_um * 1e-6]))
+    dofs, L = cpl.footprint(stencil)
+    fixed = np.isin(dofs, s.dirichlet_local).sum()
+    block = st.homogeneous_block(dofs)
+    assert block is not None, "the selected-inverse route is not available"
+    M_block = L.T @ block @ L
+    M_solves = cpl.interpolate_columns(st.homogeneous_responses(cpl.spread_columns(stencil, np.arange(X0.size))), stencil)
+    err = np.abs(M_block - M_solves).max() / np.abs(M_solves).max()
+    print("footprint", dofs.size, "Dirichlet dofs in it", fixed, "rel. difference", err)
+    assert err < 1e-12
+    assert (fixed > 0) == (shift_um > 0)
+    assert st.block_cost(dofs.size) >= 1.0
+
+
 def _semi_implicit_positions(fluid_step, dt, T, rtol=1e-8):
     s, m, X0 = _shear_cell()
     g = 500.0
@@ -149,6 +170,7 @@ def test_correction_from_gmres_products_equals_a_fresh_solve():
     (Xa, ua, na, pa), (Xb, ub, nb, pb) = runs[True], runs[False]
     print("dX/R0", np.abs(Xa - Xb).max() / R0, "du/|u|", np.abs(ua - ub).max() / np.abs(ub).max())
     assert na == 30 and nb == 0 and pb - pa == 30  # one solve fewer per step
+    assert ib.inverse_blocks > 0  # serial: the preconditioner from selected inverse entries
     assert np.abs(Xa - Xb).max() < 1e-11 * R0
     assert np.abs(ua - ub).max() < 1e-9 * np.abs(ub).max()
 

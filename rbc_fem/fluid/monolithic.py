@@ -49,6 +49,16 @@ class MonolithicStokes:
     #: cost of one column of :meth:`homogeneous_responses` relative to one :meth:`homogeneous_response`
     #: (MUMPS with many right-hand sides; measured 12 vs 71 ms on the 2D dissertation grid, rounded up)
     batched_cost = 0.25
+    #: cost model of :meth:`homogeneous_block` in single solves: BLOCK_COST·|S|²/nnz(factors). A
+    #: triangular solve streams the factors (≈ 1.3 ns per entry here); the selected inverse costs
+    #: ≈ 0.3 µs per entry of the |S|² block. Measured (this machine, quiet core; |S| = footprint dofs):
+    #:
+    #:   grid               unknowns  factor entries  |S|   one solve  block   ratio  model
+    #:   24 × 10, h = 1/4     8.9 k      1.4 M        612    1.3 ms    42 ms   32     62
+    #:   80 × 20, h = 1/4    58 k       11.9 M        612   17 ms     115 ms    6.8    7.5
+    #:   40 × 20, h = 1/8   116 k       27.7 M       1216   34 ms     437 ms   12.8   12.8
+    #:   80 × 20, h = 1/8   232 k       56.5 M       1216   74 ms     463 ms    6.2    6.3
+    BLOCK_COST = 240.0
     #: ``homogeneous_response(final=True)`` is the mobility's response itself: the semi-implicit
     #: coupling may build the correction from GMRES's products instead of one more solve
     final_response_is_homogeneous = True
@@ -121,6 +131,21 @@ class MonolithicStokes:
         out = self.stokes.homogeneous_many(loads)
         self.timings["stokes_homogeneous"] += time.perf_counter() - c0
         return out
+
+    def homogeneous_block(self, dofs: np.ndarray) -> np.ndarray | None:
+        """The homogeneous map restricted to the velocity ``dofs`` (MUMPS selected inverse entries,
+        one rank), or None: then the coupling uses :meth:`homogeneous_responses`."""
+        c0 = time.perf_counter()
+        out = self.stokes.homogeneous_block(dofs)
+        self.timings["stokes_homogeneous"] += time.perf_counter() - c0
+        return out
+
+    def block_cost(self, n_dofs: int) -> float:
+        """Cost of :meth:`homogeneous_block` on ``n_dofs`` dofs in single solves (the model above;
+        deterministic, so that the rebuild schedule, and with it the run, is reproducible)."""
+        nnz = self.stokes.ksp.getPC().getFactorMatrix().getMumpsInfog(29)
+        nnz = nnz if nnz > 0 else -1e6 * nnz  # MUMPS reports large counts in millions, negated
+        return max(1.0, self.BLOCK_COST * n_dofs ** 2 / nnz)
 
     def end_step(self, t1: float) -> None:
         self.t, self.n = t1, self.n + 1

@@ -31,6 +31,7 @@ import numpy as np
 
 from .._dolfinx import PETSc
 from .linalg import make_ksp
+from .mumps_inverse import selected_inverse
 from .projection import DIRECT
 from .system import FluidSystem
 
@@ -169,6 +170,20 @@ class StokesSolver:
         self.ksp.solve(self.b, self.x)
         out.array[:] = self.x.getArray(readonly=True)[iu]
         return out
+
+    def homogeneous_block(self, dofs: np.ndarray) -> np.ndarray | None:
+        """The map of :meth:`homogeneous` restricted to the local reduced velocity ``dofs``
+        (load on them, velocity read at them): the block (A⁻¹)[dofs, dofs] of the saddle inverse,
+        zero at Dirichlet dofs, from MUMPS's selected inverse entries
+        (:func:`.mumps_inverse.selected_inverse`); None where that route is not available."""
+        dofs = np.asarray(dofs, dtype=np.int64)
+        block = selected_inverse(self.ksp, self.isu.getIndices()[dofs])
+        if block is None:
+            return None
+        fixed = np.isin(dofs, self.sys.dirichlet_local)
+        block[fixed, :] = 0.0
+        block[:, fixed] = 0.0
+        return block
 
     def homogeneous_many(self, loads: np.ndarray, max_bytes: float = 128e6) -> np.ndarray:
         """:meth:`homogeneous` for the columns of ``loads`` (local reduced velocity x m), by one

@@ -122,6 +122,23 @@ class LatticeCoupling:
         out[(node * self.d + c[:, None])[mask], col[mask]] = w[mask]
         return out
 
+    def footprint(self, st: Stencil) -> tuple[np.ndarray, np.ndarray]:
+        """The local reduced velocity dofs under the kernels, sorted, and the spreading matrix
+        restricted to them, L (len(dofs), n·d): the columns of :meth:`spread_columns` on their
+        support, so that J A⁻¹ Jᵀ = Lᵀ A⁻¹[dofs, dofs] L on one rank (interpolation is the
+        transpose of spreading)."""
+        n = st.node.shape[0]
+        mask = st.node >= 0
+        k = np.broadcast_to(np.arange(n)[:, None], st.node.shape)[mask]
+        node, w = st.node[mask], st.w[mask]
+        rows = (node[:, None] * self.d + np.arange(self.d)).reshape(-1)
+        cols = (k[:, None] * self.d + np.arange(self.d)).reshape(-1)
+        vals = np.repeat(w, self.d)
+        dofs, pos = np.unique(rows, return_inverse=True)
+        L = np.zeros((dofs.size, n * self.d))
+        np.add.at(L, (pos, cols), vals)
+        return dofs, L
+
     def interpolate_columns(self, u_cols: np.ndarray, st: Stencil) -> np.ndarray:
         """:meth:`interpolate` of every column of ``u_cols`` (local reduced velocity x m): (n·d, m)."""
         m = u_cols.shape[1]

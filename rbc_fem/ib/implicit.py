@@ -38,14 +38,21 @@ step the errors against its own Δt = 2.5e-6 s run are 3.5e-2, 6.7e-3, 8.0e-3 R0
 5e-6 s, and that run lies 3.5e-2 R0 from the explicit reference.
 
 GMRES (a PETSc shell matrix, options prefix ``rbc_implicit_``) is
-preconditioned by the dense (I + Δt M_lag K)⁻¹, where M_lag is assembled from one homogeneous
-solve per membrane degree of freedom (d·n columns, batched where the fluid step solves many
-right-hand sides at once) and rebuilt when it has paid for itself: once the GMRES iterations spent
-beyond those of the first step after the last rebuild add up to its cost, d·n times the fluid
-step's ``batched_cost`` (Lie 1; monolithic 1/4: MUMPS with many right-hand sides, 12 against 71 ms
-per column on the dissertation grid), or after ``precondition_every`` steps, if given. M is symmetric positive
-semi-definite because spreading is the exact transpose of interpolation, so the operator is a
-well-conditioned perturbation of the identity.
+preconditioned by the dense (I + Δt M_lag K)⁻¹, where M_lag is the mobility at the stencil of
+the step it was built in, and rebuilt when it has paid for itself: once the GMRES iterations spent
+beyond those of the first step after the last rebuild add up to its cost in single solves, or after
+``precondition_every`` steps, if given. Two routes build it:
+
+* on one rank with the monolithic step, M_lag = Lᵀ A⁻¹[S, S] L, the block of the saddle inverse
+  on the footprint S of the kernels (≈ 1200 velocity dofs for N = 76 at h = 1/8 µm) from MUMPS's
+  selected inverse entries (:func:`rbc_fem.fluid.mumps_inverse.selected_inverse`; cost
+  ``MonolithicStokes.block_cost``: 6 solves on the 2D dissertation grid, 0.46 s);
+* otherwise one homogeneous solve per membrane degree of freedom (d·n columns, batched where
+  the fluid step solves many right-hand sides at once; cost d·n times ``batched_cost``: Lie 1,
+  monolithic 1/4, MUMPS with many right-hand sides, 12 against 71 ms per column there).
+
+M is symmetric positive semi-definite because spreading is the exact transpose of interpolation,
+so the operator is a well-conditioned perturbation of the identity.
 
 GMRES starts from the previous step's node velocity Uⁿ and stops when the (preconditioned)
 residual is below both ``rtol`` (1e-2) times the start's residual and ``rtol_velocity`` (1e-3)
@@ -188,6 +195,7 @@ class SemiImplicitIB:
         self.precondition_every = precondition_every
         self._excess = 0  # GMRES iterations beyond the fresh preconditioner's, since the rebuild
         self._fresh_iterations = None
+        self._rebuild_cost = None  # of the last rebuild, in mobility products
         self._load = fluid.sys.new_velocity()
         self._resp = fluid.sys.new_velocity()
         self._record = _ResponseRecord() if getattr(fluid, "final_response_is_homogeneous", False) else None
@@ -196,7 +204,8 @@ class SemiImplicitIB:
         self._K = None
         self._since_rebuild = None
         self.iterations = 0
-        self.mobility_products = 0
+        self.mobility_products = 0  # fluid solves (columns) for the mobility, besides the explicit step's
+        self.inverse_blocks = 0  # preconditioner rebuilds by selected inverse entries (no solves)
         self.timings: dict[str, float] = {"fluid": 0.0, "gmres": 0.0, "preconditioner": 0.0, "correction": 0.0}
         size = n * d
         self._mat = PETSc.Mat().createPython([size, size], context=_Operator(self), comm=MPI.COMM_SELF)
@@ -256,12 +265,23 @@ class SemiImplicitIB:
         where the fluid scheme solves many right-hand sides at once) and its dense inverse."""
         t0 = time.perf_counter()
         size = self.n * self.d
-        M = np.empty((size, size))
-        for c0 in range(0, size, chunk):
-            dofs = np.arange(c0, min(c0 + chunk, size))
-            loads = self.coupling.spread_columns(self._st, dofs)
-            M[:, dofs] = self.coupling.interpolate_columns(self.fluid.homogeneous_responses(loads), self._st)
-        self.mobility_products += size
+        block = None
+        if self.coupling.comm.size == 1 and hasattr(self.fluid, "homogeneous_block"):
+            dofs, L = self.coupling.footprint(self._st)
+            block = self.fluid.homogeneous_block(dofs)
+        if block is not None:  # M = Lᵀ A⁻¹[S, S] L from MUMPS's selected inverse entries
+            M = L.T @ block @ L
+            M = 0.5 * (M + M.T)
+            self.inverse_blocks += 1
+        else:
+            M = np.empty((size, size))
+            for c0 in range(0, size, chunk):
+                dofs = np.arange(c0, min(c0 + chunk, size))
+                loads = self.coupling.spread_columns(self._st, dofs)
+                M[:, dofs] = self.coupling.interpolate_columns(self.fluid.homogeneous_responses(loads), self._st)
+            self.mobility_products += size
+        self._rebuild_cost = (self.fluid.block_cost(dofs.size) if block is not None
+                              else self.fluid.batched_cost * size)
         self.M_lag = M
         self._pc.inverse = np.linalg.inv(np.eye(size) + self.fluid.dt * M @ self._K.toarray())
         self._since_rebuild = 0
@@ -284,7 +304,7 @@ class SemiImplicitIB:
         self.timings["fluid"] += time.perf_counter() - c0
 
         self._K = self.membrane.hessian(self.X, terms=self.hessian_terms, psd=True).tocsr()
-        if (self._since_rebuild is None or self._excess >= ls.batched_cost * self.n * self.d
+        if (self._since_rebuild is None or self._rebuild_cost is None or self._excess >= self._rebuild_cost
                 or (self.precondition_every is not None and self._since_rebuild >= self.precondition_every)):
             self._rebuild_preconditioner()
         c1 = time.perf_counter()
