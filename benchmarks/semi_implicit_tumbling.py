@@ -26,6 +26,7 @@ next finer run under first order in dt (the observed order is printed).
 from __future__ import annotations
 
 import argparse
+import math
 import resource
 import time
 
@@ -108,6 +109,7 @@ def shape_error(r, ref):
     """Largest distance between the aligned shapes (orientation and position removed) over the
     common record times, relative to R0: the shape, not the phase of the rotation."""
     n = min(len(r["t"]), len(ref["t"]))
+    assert np.allclose(r["t"][:n], ref["t"][:n], rtol=0, atol=1e-12), "records at different times"
     return max(polygon_distance(aligned(r["X"][k], r["theta"][k]), aligned(ref["X"][k], ref["theta"][k]))
                for k in range(n)) / R0
 
@@ -131,10 +133,18 @@ def main():
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
 
+    # every run records at the same times: a common multiple of all the dts, near 2e-4 s (the
+    # shape and θ comparisons are made record by record)
+    ns = [int(round(dt * 1e9)) for dt in args.dt]
+    if any(abs(n - dt * 1e9) > 1e-6 * n for n, dt in zip(ns, args.dt)):
+        raise SystemExit(f"--dt {args.dt}: each dt must be a whole number of nanoseconds")
+    common = math.lcm(*ns) * 1e-9
+    record_every = common * max(1, round(2e-4 / common))
+
     def one(dt, case_comm):
         """One semi-implicit period (under mpiexec -n P: the dts are spread over the ranks)."""
         system, model, X0 = setup(case_comm)
-        r = run("semi-implicit", system, model, X0, dt, fluid=args.fluid)
+        r = run("semi-implicit", system, model, X0, dt, fluid=args.fluid, record_every_s=record_every)
         print(f"# semi-implicit ({args.fluid}) dt = {dt:g}: period {period_of(r['t'], r['theta']) * 1e3:.3f} ms, "
               f"{r['steps']} steps, {r['wall']:.0f} s", flush=True)
         return r
@@ -179,7 +189,7 @@ def main():
     for dt, r in sorted(runs.items(), reverse=True):
         T = period_of(r["t"], r["theta"])
         n = min(len(r["t"]), len(finest["t"]))
-        # compare at common record times (records are every 2e-4 s in both)
+        # compare at common record times (every run records at the same times, see record_every)
         shape = shape_error(r, finest)
         dth = np.degrees(np.abs(unwrap_axis_angle(r["theta"][:n]) - unwrap_axis_angle(finest["theta"][:n])).max())
         e = f"{est[dt]:.2e}" if dt in est else "–"

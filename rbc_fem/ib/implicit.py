@@ -261,8 +261,10 @@ class SemiImplicitIB:
         return x + self.fluid.dt * self.coupling.interpolate(resp, None, self._st).reshape(-1)
 
     def _rebuild_preconditioner(self, chunk: int = 64) -> None:
-        """M_lag = J A⁻¹ Jᵀ column by column (one homogeneous response per membrane dof, batched
-        where the fluid scheme solves many right-hand sides at once) and its dense inverse."""
+        """M_lag = J A⁻¹ Jᵀ at the current stencil and the dense inverse of I + Δt M_lag K: from the
+        fluid step's ``homogeneous_block`` on the kernels' footprint where it has one (one rank,
+        monolithic), else column by column (one homogeneous response per membrane dof, batched
+        where the fluid scheme solves many right-hand sides at once)."""
         t0 = time.perf_counter()
         size = self.n * self.d
         block = None
