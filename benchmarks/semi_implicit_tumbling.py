@@ -114,6 +114,22 @@ def shape_error(r, ref):
                for k in range(n)) / R0
 
 
+def observed_order(dts, d1, d2, lo=0.05, hi=6.0):
+    """p with (dt₂ᵖ - dt₁ᵖ) / (dt₁ᵖ - dt₀ᵖ) = d2 / d1 for errors C dtᵖ (d_k = |X(dt_k) - X(dt_{k-1})|),
+    by bisection (any spacing of the three dts); nan outside [lo, hi]."""
+    a, b, c = dts
+
+    def g(p):
+        return (c ** p - b ** p) / (b ** p - a ** p) - d2 / d1
+
+    if not (d1 > 0 and d2 > 0) or g(lo) * g(hi) > 0:
+        return float("nan")
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if g(lo) * g(mid) > 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def period_of(t, theta):
     u = np.abs(unwrap_axis_angle(theta) - theta[0])
     return float(np.interp(np.pi, u, t)) if u.max() >= np.pi else float("nan")
@@ -179,7 +195,7 @@ def main():
     if len(dts) >= 2:
         est[dts[0]] = diff[dts[1]] * dts[0] / (dts[1] - dts[0])
     if len(dts) >= 3:
-        order = np.log(diff[dts[2]] / diff[dts[1]]) / np.log((dts[2] - dts[1]) / (dts[1] - dts[0]))
+        order = observed_order(dts[:3], diff[dts[1]], diff[dts[2]])
         print(f"# observed order of the shape difference in dt: {order:.2f}")
     print(f"# fluid step of the semi-implicit runs: {args.fluid}")
     print("| coupling | dt s | steps/period | fluid solves/step | ms/step | wall time per period | "
