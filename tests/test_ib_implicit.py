@@ -159,7 +159,7 @@ def test_gmres_tolerance_resolves_the_change_of_the_node_velocity(tmp_path, monk
     from rbc_fem.runs import run_case
 
     def final_X(tag, **cell):
-        ov = {"cell": {"alpha": 0.05, **cell}, "domain": {"h_um": 0.5},
+        ov = {"cell": {"alpha": 0.05, **cell}, "domain": {"h_um": 0.5}, "time": {"dt": 2.5e-6},
               "output": {"every": 600, "xdmf": False, "plots": False}}
         r = run_case("ch3_5_poiseuille", tmp_path / tag, profile="quick", overrides=ov, steps=600)
         assert r.summary["status"] == "completed", r.summary["status"]
