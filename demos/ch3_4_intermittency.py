@@ -257,6 +257,12 @@ text = (f"# §3.4 intermittency (profile {args.profile}{', smoke' if args.smoke 
 #    (Dissertation profile: the narrow channel's window and its α = 0.05 case, Ca = 0.1627,
 #    intermittent as in Figure 3.21: 0.1627 / 3.237 = 0.0503 ≈ α.)
 
+# **Known mismatch (2026-12-15, monolithic fluid step).** The quick spans (65 strain units)
+# were chosen on the Lie step; on the monolithic step the motions near the window are slower and
+# Ca = 4.41 (events BBBT) and 4.7 (BTT) hold too few events to classify, so check 3 fails; at
+# α = 0.5, 2.205 is intermittent and 2.35 swinging. See docs/results/ch3_4_intermittency.md; the
+# window has to be re-derived with longer spans.
+
 # +
 RANK = {"tumbling": 0, "intermittent": 1, "swinging": 2, "tank-treading": 2}
 TOL_CA = 0.15 if quick else 0.01
