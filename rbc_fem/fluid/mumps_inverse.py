@@ -73,15 +73,15 @@ def selected_inverse(ksp: PETSc.KSP, rows: np.ndarray, max_entries: float = 2.5e
     spRHS = PETSc.Mat().createTranspose(Bt)
     try:
         ierr = fn(ctypes.c_void_p(F.handle), ctypes.c_void_p(spRHS.handle))
+        if ierr != 0:
+            return None
+        vals = Bt.getValuesCSR()[2].reshape(ni, ni).T  # Bt holds the transpose of the requested entries
+        inv = np.empty((ni, ni))
+        inv[np.ix_(order, order)] = vals
+        return inv
     finally:
         # the interface leaves these set; the next ordinary solve would fail (INFOG(1) = -47)
         F.setMumpsIcntl(30, 0)
         F.setMumpsIcntl(20, 0)
-    if ierr != 0:
-        return None
-    vals = Bt.getValuesCSR()[2].reshape(ni, ni).T  # Bt holds the transpose of the requested entries
-    inv = np.empty((ni, ni))
-    inv[np.ix_(order, order)] = vals
-    spRHS.destroy()
-    Bt.destroy()
-    return inv
+        spRHS.destroy()
+        Bt.destroy()

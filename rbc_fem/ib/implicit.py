@@ -249,11 +249,9 @@ class SemiImplicitIB:
         self.mobility_products += 1
         return self._resp
 
-    def mobility(self, V: np.ndarray) -> np.ndarray:
-        """M V = J A⁻¹ Jᵀ V: node velocities from node forces V (n, d) in one homogeneous step."""
-        return self.coupling.interpolate(self._response(V), None, self._st)
-
     def apply_operator(self, x: np.ndarray) -> np.ndarray:
+        """(I + Δt M K) x, M = J A⁻¹ Jᵀ the mobility (one homogeneous fluid step); the monolithic
+        step's response is kept for the correction."""
         KU = (self._K @ x).reshape(self.n, self.d)
         resp = self._response(KU)
         if self._record is not None:
