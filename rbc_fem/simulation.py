@@ -160,7 +160,8 @@ class Simulation:
         c = self.scene["cell"]
         if c["coupling"] == "explicit":
             return ExplicitIB(self.fluid, self.membrane, self.X0, midpoint=c["midpoint"])
-        return SemiImplicitIB(self.fluid, self.membrane, self.X0, rtol=c["rtol"])
+        return SemiImplicitIB(self.fluid, self.membrane, self.X0, rtol=c["rtol"], solve=c["implicit_solve"],
+                              margin=c["block_margin"])
 
     # -- time stepping ---------------------------------------------------------------------------
     @property
@@ -191,6 +192,8 @@ class Simulation:
                 s["pc_counters"] = np.array([-1 if cl._since_rebuild is None else cl._since_rebuild, cl._excess,
                                              -1 if cl._fresh_iterations is None else cl._fresh_iterations])
                 s["pc_cost"] = np.array(-1.0 if cl._rebuild_cost is None else cl._rebuild_cost)
+                if getattr(cl, "_held_dofs", None) is not None:  # the direct solve's block
+                    s["held_dofs"], s["held_block"] = cl._held_dofs.copy(), cl._held_block.copy()
         return s
 
     def set_state(self, s: dict[str, np.ndarray], strict: bool = True) -> None:
@@ -226,6 +229,8 @@ class Simulation:
                 cl._fresh_iterations = None if c < 0 else c
                 cost = float(s["pc_cost"]) if "pc_cost" in s else -1.0
                 cl._rebuild_cost = None if cost < 0 else cost
+                if "held_dofs" in s:
+                    cl._held_dofs, cl._held_block = s["held_dofs"].copy(), s["held_block"].copy()
 
     def checkpoint(self, path: Path) -> Path:
         """Write the state to ``path`` (one .npz with every rank's part; written by rank 0,
@@ -455,6 +460,11 @@ def _cell_summary(sim, rows, classify_motion) -> dict:
          "max_area_error": float(np.max(np.abs([r["area_error"] for r in rows]))),
          "max_perimeter_error": float(np.max(np.abs([r["perimeter_error"] for r in rows]))),
          "marked_particle": sim.marked, "reference_X": sim.X0.tolist()}
+    cl = sim.cell
+    if hasattr(cl, "solve"):  # the semi-implicit coupling: its route and costs
+        s["implicit"] = {"solve": cl.solve, "route": cl.solve_note, "mobility_products": cl.mobility_products,
+                         "inverse_blocks": cl.inverse_blocks, "blocks_held": cl.blocks_held,
+                         "timings_s": dict(cl.timings)}
     if len(t) >= 3:
         s["motion"] = _jsonable(classify_motion(t, th, ph, transient=0.2 * (t[-1] - t[0])))
     return s

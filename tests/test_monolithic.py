@@ -178,3 +178,39 @@ def test_correction_from_gmres_products_equals_a_fresh_solve():
 def test_monolithic_refuses_advection():
     with pytest.raises(ValueError, match="no advection"):
         MonolithicStokes(_channel(h=0.5), 1e-5, advection=True)
+
+
+@pytest.mark.parametrize("margin", [1.0, 0.05])
+def test_direct_solve_with_the_held_block_equals_converged_gmres(margin):
+    """``solve="direct"``: the mobility Lᵀ A⁻¹[S, S] L from the block held on the dilated
+    footprint S⁺ is the exact J A⁻¹ Jᵀ, so the step equals GMRES converged to 1e-12, in every
+    step, with the block held again whenever the footprint leaves S⁺ (a thin margin forces it)."""
+    s, m, X0 = _shear_cell()
+    runs = {}
+    for solve in ("direct", "krylov"):
+        fl = MonolithicStokes(s, 4e-5)
+        fl.set_velocity(lambda x: np.vstack([500.0 * x[1], 0 * x[0]]))
+        ib = SemiImplicitIB(fl, m, X0, solve=solve, margin=margin, rtol=1e-12, rtol_velocity=1e-12)
+        for _ in range(25):
+            ib.step()
+        runs[solve] = (ib.X.copy(), fl.u.getArray().copy(), ib)
+    (Xa, ua, ia), (Xb, ub, _) = runs["direct"], runs["krylov"]
+    print("margin", margin, "blocks held", ia.blocks_held, "products", ia.mobility_products,
+          "dX/R0", np.abs(Xa - Xb).max() / R0, "du/|u|", np.abs(ua - ub).max() / np.abs(ub).max())
+    assert ia.solve == "direct" and ia.iterations == 0
+    assert ia.mobility_products == 25  # the correction's solve only
+    assert (ia.blocks_held <= 2) if margin == 1.0 else (ia.blocks_held >= 10)  # measured: 2 and 14
+    assert np.abs(Xa - Xb).max() < 1e-10 * R0
+    # u carries Δt A⁻¹Jᵀ K U: K's stiffness magnifies GMRES's 1e-12 (measured 2e-8)
+    assert np.abs(ua - ub).max() < 2e-7 * np.abs(ub).max()
+
+
+def test_direct_solve_falls_back_to_krylov_where_no_block_exists():
+    """On the split step (no saddle inverse to take a block of) ``solve="direct"`` runs GMRES and says why."""
+    s, m, X0 = _shear_cell()
+    ib = SemiImplicitIB(LieSplitting(s, 2e-5, advection=False), m, X0, solve="direct")
+    assert ib.solve == "krylov" and "not available" in ib.solve_note
+    ib.step()
+    assert ib.iterations > 0
+    with pytest.raises(ValueError, match="accepted: 'krylov', 'direct'"):
+        SemiImplicitIB(MonolithicStokes(s, 2e-5), m, X0, solve="dense")

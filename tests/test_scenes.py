@@ -191,7 +191,8 @@ from pathlib import Path
 from rbc_fem.scene import validate
 from rbc_fem.simulation import run_scene
 doc = {"domain": {"size_um": [12.0, 8.0], "h_um": 0.5}, "flow": {"kind": "shear", "shear_rate": 500.0},
-       "cell": {"center_um": [6.0, 4.0], "angle_deg": 30.0, "coupling": sys.argv[1]},
+       "cell": {"center_um": [6.0, 4.0], "angle_deg": 30.0, "coupling": sys.argv[1],
+                "implicit_solve": sys.argv[7] if len(sys.argv) > 7 else "krylov"},
        "time": {"dt": float(sys.argv[2]), "t_end": 1.0}, "output": {"every": 2, "plots": False},
        "numerics": {"fluid_step": sys.argv[6] if len(sys.argv) > 6 else "auto"}}
 steps = int(sys.argv[3])
@@ -202,17 +203,19 @@ print("OUTPUT", s["output"])
 """
 
 
-@pytest.mark.parametrize("coupling,dt,ranks,fluid", [("semi-implicit", 2e-5, 1, "auto"), ("explicit", 2e-8, 1, "auto"),
-                                                     ("semi-implicit", 2e-5, 2, "lie"),
-                                                     ("semi-implicit", 2e-5, 2, "monolithic")])
-def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks, fluid):
+@pytest.mark.parametrize("coupling,dt,ranks,fluid,solve", [("semi-implicit", 2e-5, 1, "auto", "krylov"),
+                                                           ("semi-implicit", 2e-5, 1, "auto", "direct"),
+                                                           ("explicit", 2e-8, 1, "auto", "krylov"),
+                                                           ("semi-implicit", 2e-5, 2, "lie", "krylov"),
+                                                           ("semi-implicit", 2e-5, 2, "monolithic", "krylov")])
+def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks, fluid, solve):
     """A run restarted from a checkpoint equals the straight run bit for bit — except the
     monolithic step on several ranks, whose parallel MUMPS factorisation is not reproducible from
     run to run (two straight runs differ by ~1e-14 relative in u and X, 1e-10 in p): there to round-off."""
     args = (coupling, str(dt))
-    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "8", "", "straight", fluid))
-    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "3", "", "first", fluid))
-    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "5", "first/checkpoint.npz", "second", fluid))
+    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "8", "", "straight", fluid, solve))
+    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "3", "", "first", fluid, solve))
+    run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "5", "first/checkpoint.npz", "second", fluid, solve))
     a, b = np.load(tmp_path / "straight" / "checkpoint.npz"), np.load(tmp_path / "second" / "checkpoint.npz")
     assert sorted(a.files) == sorted(b.files) and int(a["ranks"]) == ranks
     exact = not (ranks > 1 and fluid == "monolithic")
@@ -222,8 +225,9 @@ def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks, fluid):
         else:
             assert np.abs(a[k] - b[k]).max() <= 1e-8 * max(np.abs(a[k]).max(), 1e-300), k  # p: 1e-10 seen
     assert int(b["r0/n"]) == 8
+    assert ("r0/held_block" in a.files) == (solve == "direct")  # the direct solve's block is restart state
     with pytest.raises(AssertionError):  # a different run is not equal (the check can fail)
-        run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "4", "", "short", fluid))
+        run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "4", "", "short", fluid, solve))
         c = np.load(tmp_path / "short" / "checkpoint.npz")
         assert np.abs(a["r0/X"] - c["r0/X"]).max() <= 1e-10 * np.abs(a["r0/X"]).max()
 

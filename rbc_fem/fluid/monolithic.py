@@ -132,11 +132,12 @@ class MonolithicStokes:
         self.timings["stokes_homogeneous"] += time.perf_counter() - c0
         return out
 
-    def homogeneous_block(self, dofs: np.ndarray) -> np.ndarray | None:
-        """The homogeneous map restricted to the velocity ``dofs`` (MUMPS selected inverse entries,
-        one rank), or None: then the coupling uses :meth:`homogeneous_responses`."""
+    def homogeneous_block(self, dofs: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray | None:
+        """The homogeneous map restricted to the velocity ``dofs`` (rows) and ``cols`` (default
+        ``dofs``; MUMPS selected inverse entries, one rank), or None: then the coupling uses
+        :meth:`homogeneous_responses`."""
         c0 = time.perf_counter()
-        out = self.stokes.homogeneous_block(dofs)
+        out = self.stokes.homogeneous_block(dofs, cols)
         self.timings["stokes_homogeneous"] += time.perf_counter() - c0
         return out
 

@@ -47,12 +47,15 @@ def _get_inverse():
     return None
 
 
-def selected_inverse(ksp: PETSc.KSP, rows: np.ndarray, max_entries: float = 2.5e7) -> np.ndarray | None:
-    """(A⁻¹)[rows, rows] (dense, rows in the given order) for the matrix factored by ``ksp``
-    (preonly + MUMPS LU), on one rank; None where not available or ``len(rows)²`` exceeds
-    ``max_entries`` (the dense block's memory)."""
+def selected_inverse(ksp: PETSc.KSP, rows: np.ndarray, cols: np.ndarray | None = None,
+                     max_entries: float = 2.5e7) -> np.ndarray | None:
+    """(A⁻¹)[rows, cols] (dense, in the given orders; ``cols`` defaults to ``rows``) for the
+    matrix factored by ``ksp`` (preonly + MUMPS LU), on one rank; None where not available or
+    ``len(rows)·len(cols)`` exceeds ``max_entries`` (the dense block's memory). MUMPS's cost
+    grows with the number of columns (one pruned pair of triangular solves each)."""
     rows = np.asarray(rows, dtype=np.int64)
-    if ksp.getComm().size != 1 or rows.size == 0 or rows.size ** 2 > max_entries:
+    cols = rows if cols is None else np.asarray(cols, dtype=np.int64)
+    if ksp.getComm().size != 1 or rows.size == 0 or cols.size == 0 or rows.size * cols.size > max_entries:
         return None
     fn = _get_inverse()
     if fn is None:
@@ -61,13 +64,12 @@ def selected_inverse(ksp: PETSc.KSP, rows: np.ndarray, max_entries: float = 2.5e
     if F.getType() != "mumps":
         return None
     N = F.getSize()[0]
-    order = np.argsort(rows)
-    gs = rows[order]
-    ni = gs.size
+    order_r, order_c = np.argsort(rows), np.argsort(cols)
+    gr, gc = rows[order_r], cols[order_c]
     counts = np.zeros(N, dtype=PETSc.IntType)
-    counts[gs] = ni
+    counts[gc] = gr.size  # row c of Bt: the requested entries of column c of A⁻¹
     indptr = np.concatenate([[0], np.cumsum(counts)]).astype(PETSc.IntType)
-    indices = np.tile(gs, ni).astype(PETSc.IntType)
+    indices = np.tile(gr, gc.size).astype(PETSc.IntType)
     Bt = PETSc.Mat().createAIJ([N, N], csr=(indptr, indices, np.zeros(indices.size)), comm=PETSc.COMM_SELF)
     Bt.assemble()
     spRHS = PETSc.Mat().createTranspose(Bt)
@@ -75,9 +77,9 @@ def selected_inverse(ksp: PETSc.KSP, rows: np.ndarray, max_entries: float = 2.5e
         ierr = fn(ctypes.c_void_p(F.handle), ctypes.c_void_p(spRHS.handle))
         if ierr != 0:
             return None
-        vals = Bt.getValuesCSR()[2].reshape(ni, ni).T  # Bt holds the transpose of the requested entries
-        inv = np.empty((ni, ni))
-        inv[np.ix_(order, order)] = vals
+        vals = Bt.getValuesCSR()[2].reshape(gc.size, gr.size).T  # Bt holds the transpose of the entries
+        inv = np.empty((rows.size, cols.size))
+        inv[np.ix_(order_r, order_c)] = vals
         return inv
     finally:
         # the interface leaves these set; the next ordinary solve would fail (INFOG(1) = -47)

@@ -171,18 +171,20 @@ class StokesSolver:
         out.array[:] = self.x.getArray(readonly=True)[iu]
         return out
 
-    def homogeneous_block(self, dofs: np.ndarray) -> np.ndarray | None:
+    def homogeneous_block(self, dofs: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray | None:
         """The map of :meth:`homogeneous` restricted to the local reduced velocity ``dofs``
-        (load on them, velocity read at them): the block (A⁻¹)[dofs, dofs] of the saddle inverse,
-        zero at Dirichlet dofs, from MUMPS's selected inverse entries
-        (:func:`.mumps_inverse.selected_inverse`); None where that route is not available."""
+        (velocity read at them) and ``cols`` (load on them; default ``dofs``): the block
+        (A⁻¹)[dofs, cols] of the saddle inverse, zero at Dirichlet dofs, from MUMPS's selected
+        inverse entries (:func:`.mumps_inverse.selected_inverse`); None where that route is not
+        available."""
         dofs = np.asarray(dofs, dtype=np.int64)
-        block = selected_inverse(self.ksp, self.isu.getIndices()[dofs])
+        cols = dofs if cols is None else np.asarray(cols, dtype=np.int64)
+        idx = self.isu.getIndices()
+        block = selected_inverse(self.ksp, idx[dofs], None if cols is dofs else idx[cols])
         if block is None:
             return None
-        fixed = np.isin(dofs, self.sys.dirichlet_local)
-        block[fixed, :] = 0.0
-        block[:, fixed] = 0.0
+        block[np.isin(dofs, self.sys.dirichlet_local), :] = 0.0
+        block[:, np.isin(cols, self.sys.dirichlet_local)] = 0.0
         return block
 
     def homogeneous_many(self, loads: np.ndarray, max_bytes: float = 128e6) -> np.ndarray:

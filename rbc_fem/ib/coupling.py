@@ -122,11 +122,11 @@ class LatticeCoupling:
         out[(node * self.d + c[:, None])[mask], col[mask]] = w[mask]
         return out
 
-    def footprint(self, st: Stencil) -> tuple[np.ndarray, np.ndarray]:
+    def footprint(self, st: Stencil, sparse: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The local reduced velocity dofs under the kernels, sorted, and the spreading matrix
         restricted to them, L (len(dofs), n·d): the columns of :meth:`spread_columns` on their
         support, so that J A⁻¹ Jᵀ = Lᵀ A⁻¹[dofs, dofs] L on one rank (interpolation is the
-        transpose of spreading)."""
+        transpose of spreading). ``sparse``: L as a scipy CSR matrix (4^d entries per column)."""
         n = st.node.shape[0]
         mask = st.node >= 0
         k = np.broadcast_to(np.arange(n)[:, None], st.node.shape)[mask]
@@ -135,6 +135,10 @@ class LatticeCoupling:
         cols = (k[:, None] * self.d + np.arange(self.d)).reshape(-1)
         vals = np.repeat(w, self.d)
         dofs, pos = np.unique(rows, return_inverse=True)
+        if sparse:
+            from scipy.sparse import csr_matrix
+
+            return dofs, csr_matrix((vals, (pos, cols)), shape=(dofs.size, n * self.d))  # duplicates summed
         L = np.zeros((dofs.size, n * self.d))
         np.add.at(L, (pos, cols), vals)
         return dofs, L

@@ -54,6 +54,20 @@ beyond those of the first step after the last rebuild add up to its cost in sing
 M is symmetric positive semi-definite because spreading is the exact transpose of interpolation,
 so the operator is a well-conditioned perturbation of the identity.
 
+**The direct solve** (``solve="direct"``, scene key ``cell.implicit_solve``): on one rank with the
+monolithic step, the mobility is known *exactly* from a block of the saddle inverse,
+M = J A⁻¹ Jᵀ = Lᵀ A⁻¹[S, S] L on the current footprint S. The block is held on a dilated
+footprint S⁺ ⊇ S (the footprints of the midpoint positions shifted by ±``margin``·h per axis:
+S⁺ holds the footprint of every position within margin·h of them) and taken again only when a
+step's footprint leaves S⁺; then (I + Δt M K) U = U₀ is solved by dense LU on the d·n membrane
+dofs, and the correction costs one solve. Two solves per step in all, against 1 + (GMRES
+products) for the Krylov route, and no tolerance: equal to GMRES converged to 1e-12 within
+8e-11 R0 (``tests/test_monolithic.py``). Measured in the §3.4 quick scene (24 × 20 µm,
+h = 1/4 µm, γ̇ = 4850 1/s, γ̇Δt = 0.02, 300 steps, idle machine): 14.5 ms per step against 29.1 ms
+(margin 0.5 / 1 / 2 h: 3 / 1 / 1 blocks, 15.9 / 14.5 / 14.7 ms; a block on S⁺ of ≈ 1000 dofs
+takes ≈ 0.1 s). Elsewhere (several ranks, the split step, a footprint beyond ``max_block``
+dofs, as 3D membranes have) it falls back to the Krylov route and says so in ``solve_note``.
+
 GMRES starts from the previous step's node velocity Uⁿ and stops when the (preconditioned)
 residual is below both ``rtol`` (1e-2) times the start's residual and ``rtol_velocity`` (1e-3)
 times the right-hand side's deviation from its mean, ‖U₀ - Ū₀‖ (:meth:`_converged`). The first
@@ -178,8 +192,19 @@ class SemiImplicitIB:
                  rtol_velocity: float = 1e-3,
                  precondition_every: int | None = None,
                  hessian_terms=("stretch", "bend", "area"), coupling: LatticeCoupling | None = None,
-                 prefix: str = "rbc_implicit_", initial_guess: str = "previous"):
+                 prefix: str = "rbc_implicit_", initial_guess: str = "previous", solve: str = "krylov",
+                 margin: float = 1.0, max_block: int = 6000):
         self.fluid, self.membrane = fluid, membrane
+        if solve not in ("krylov", "direct"):
+            raise ValueError(f"solve = {solve!r}; accepted: 'krylov', 'direct'")
+        if not 0 < margin <= 4:
+            raise ValueError(f"margin = {margin!r}; accepted: a number of lattice spacings in (0, 4]")
+        self.solve, self.margin, self.max_block = solve, float(margin), int(max_block)
+        self.solve_note = "GMRES on mobility products" if solve == "krylov" else ""
+        self._held_dofs = None  # direct solve: the held footprint S⁺ and the block A⁻¹[S⁺, S⁺]
+        self._held_block = None
+        self.blocks_held = 0
+        self.blocks_extended = 0  # of blocks_held: from the previous block and the new dofs' columns
         if initial_guess not in ("previous", "zero"):
             raise ValueError(f"initial_guess = {initial_guess!r}; accepted: 'previous', 'zero'")
         self.initial_guess = initial_guess
@@ -218,6 +243,12 @@ class SemiImplicitIB:
         self.rtol, self.rtol_velocity = self.ksp.getTolerances()[0], rtol_velocity
         self.ksp.setConvergenceTest(self._converged)
         self._rhs, self._sol = self._mat.createVecs()
+        if solve == "direct" and not (self.coupling.comm.size == 1 and hasattr(fluid, "homogeneous_block")):
+            self._fall_back("it needs one rank and a fluid step with homogeneous_block (monolithic)")
+
+    def _fall_back(self, why: str) -> None:
+        self.solve = "krylov"
+        self.solve_note = f"direct solve not available ({why}): GMRES on mobility products"
 
     def _converged(self, ksp, its, rnorm):
         """Stop when the (preconditioned) residual is below rtol times the start's residual *and*
@@ -288,22 +319,97 @@ class SemiImplicitIB:
         self._excess, self._fresh_iterations = 0, None
         self.timings["preconditioner"] += time.perf_counter() - t0
 
-    # -- one step -------------------------------------------------------------------------------
-    def step(self) -> None:
-        ls, dt = self.fluid, self.fluid.dt
-        t1 = ls.t + dt
-        c0 = time.perf_counter()
-        ls.begin_step(t1)  # Lie: projection and advection, u^{n+2/3}; monolithic: nothing
-        Xm = self.X + 0.5 * dt * self.U  # predicted midpoint: kernel weights
-        self._st = self.coupling.stencil(Xm)
-        self.F = self.membrane.forces(self.X)
-        self._load.zeroEntries()
-        self.coupling.spread(self.F, None, self._load, self._st)
-        u0 = ls.explicit_step(self._load, t1)  # the step with the explicit force (obstacles held)
-        U0 = self.coupling.interpolate(u0, None, self._st)
-        self.timings["fluid"] += time.perf_counter() - c0
+    # -- the direct solve: the exact mobility from a held block -----------------------------
+    def _dilated_footprint(self, Xm: np.ndarray) -> np.ndarray:
+        """S⁺: the sorted velocity dofs under the kernels of every point of Xm moved by
+        s·margin·h, s ∈ {-1, 0, 1}^d. Since a kernel's support is 4h wide and margin ≤ 4h, this
+        holds the footprint of every set of positions within margin·h (per axis) of Xm."""
+        h, d = np.asarray(self.coupling.h, dtype=float), self.d
+        shifts = np.stack(np.meshgrid(*([np.array([-1.0, 0.0, 1.0])] * d), indexing="ij"), axis=-1).reshape(-1, d)
+        rows = []
+        for s in shifts:
+            st = self.coupling.stencil(Xm + s * self.margin * h)
+            node = st.node[st.node >= 0]
+            rows.append((node[:, None] * d + np.arange(d)).reshape(-1))
+        return np.unique(np.concatenate(rows))
 
-        self._K = self.membrane.hessian(self.X, terms=self.hessian_terms, psd=True).tocsr()
+    def _hold_block(self, Xm: np.ndarray) -> bool:
+        """Hold A⁻¹[S⁺, S⁺] on the dilated footprint (MUMPS's selected inverse entries); False
+        (and the Krylov route from then on) where the block is unavailable or too large."""
+        t0 = time.perf_counter()
+        dofs = self._dilated_footprint(Xm)
+        if dofs.size > self.max_block:
+            self._fall_back(f"the footprint has {dofs.size} dofs, more than max_block = {self.max_block}")
+            return False
+        block = self._extended_block(dofs)
+        if block is None:
+            block = self.fluid.homogeneous_block(dofs)
+        if block is None:
+            self._fall_back("the fluid solver has no selected inverse entries (MUMPS)")
+            return False
+        self._held_dofs, self._held_block = dofs, block
+        self._rebuild_cost = self.fluid.block_cost(dofs.size)
+        self.blocks_held += 1
+        self.inverse_blocks += 1
+        self.timings["preconditioner"] += time.perf_counter() - t0
+        return True
+
+    def _extended_block(self, dofs: np.ndarray) -> np.ndarray | None:
+        """A⁻¹[dofs, dofs] from the held block and the columns of the dofs it lacks only (A⁻¹ is
+        symmetric: the new rows are those columns' transpose), or None where more than half the
+        dofs are new (then the whole block is cheaper to take afresh)."""
+        held = self._held_dofs
+        if held is None:
+            return None
+        new = np.setdiff1d(dofs, held, assume_unique=True)
+        if new.size == 0 or new.size > dofs.size // 2:
+            return None
+        cols = self.fluid.homogeneous_block(dofs, new)
+        if cols is None:
+            return None
+        old = np.intersect1d(dofs, held, assume_unique=True)
+        i_old, j_old = np.searchsorted(dofs, old), np.searchsorted(held, old)
+        i_new = np.searchsorted(dofs, new)
+        block = np.empty((dofs.size, dofs.size))
+        block[np.ix_(i_old, i_old)] = self._held_block[np.ix_(j_old, j_old)]
+        block[:, i_new] = cols
+        block[i_new, :] = cols.T
+        self.blocks_extended += 1
+        return block
+
+    def _direct_mobility(self, Xm: np.ndarray) -> np.ndarray | None:
+        """M = J A⁻¹ Jᵀ = Lᵀ A⁻¹[S, S] L exactly (S the current footprint, taken from the held
+        block; a new block when S leaves S⁺), or None when the route has fallen back."""
+        dofs, L = self.coupling.footprint(self._st, sparse=True)
+        held = self._held_dofs
+        if held is not None:
+            idx = np.minimum(np.searchsorted(held, dofs), held.size - 1)
+            inside = bool(np.all(held[idx] == dofs))
+        if held is None or not inside:
+            if not self._hold_block(Xm):
+                return None
+            held = self._held_dofs
+            idx = np.searchsorted(held, dofs)
+        T = (L.T @ self._held_block[np.ix_(idx, idx)]).T  # sparse x dense: 4^d entries per column
+        M = np.asarray(L.T @ T)
+        return 0.5 * (M + M.T)
+
+    # -- one step -------------------------------------------------------------------------------
+    def _direct_solve(self, U0: np.ndarray, Xm: np.ndarray) -> np.ndarray | None:
+        """U = (I + Δt M K)⁻¹ U₀ with the exact mobility (dense LU on the d·n membrane dofs), or
+        None when the direct route has fallen back to Krylov."""
+        c1 = time.perf_counter()
+        M = self._direct_mobility(Xm)
+        if M is None:
+            return None
+        U = np.linalg.solve(np.eye(self.n * self.d) + self.fluid.dt * M @ self._K.toarray(), U0.reshape(-1))
+        self.iterations = 0
+        self.timings["gmres"] += time.perf_counter() - c1
+        return U.reshape(self.n, self.d)
+
+    def _krylov_solve(self, U0: np.ndarray) -> np.ndarray:
+        """U by GMRES from Uⁿ on the mobility products, with the lagged dense preconditioner
+        (rebuilt when it has paid for itself)."""
         if (self._since_rebuild is None or self._rebuild_cost is None or self._excess >= self._rebuild_cost
                 or (self.precondition_every is not None and self._since_rebuild >= self.precondition_every)):
             self._rebuild_preconditioner()
@@ -320,12 +426,32 @@ class SemiImplicitIB:
         if self.ksp.getConvergedReason() < 0:
             raise RuntimeError(f"semi-implicit GMRES diverged (reason {self.ksp.getConvergedReason()})")
         self.iterations = self.ksp.getIterationNumber()
-        U = self._sol.getArray(readonly=True).reshape(self.n, self.d).copy()
         self.timings["gmres"] += time.perf_counter() - c1
+        return self._sol.getArray(readonly=True).reshape(self.n, self.d).copy()
+
+    def step(self) -> None:
+        ls, dt = self.fluid, self.fluid.dt
+        t1 = ls.t + dt
+        c0 = time.perf_counter()
+        ls.begin_step(t1)  # Lie: projection and advection, u^{n+2/3}; monolithic: nothing
+        Xm = self.X + 0.5 * dt * self.U  # predicted midpoint: kernel weights
+        self._st = self.coupling.stencil(Xm)
+        self.F = self.membrane.forces(self.X)
+        self._load.zeroEntries()
+        self.coupling.spread(self.F, None, self._load, self._st)
+        u0 = ls.explicit_step(self._load, t1)  # the step with the explicit force (obstacles held)
+        U0 = self.coupling.interpolate(u0, None, self._st)
+        self.timings["fluid"] += time.perf_counter() - c0
+
+        self._K = self.membrane.hessian(self.X, terms=self.hessian_terms, psd=True).tocsr()
+        U = self._direct_solve(U0, Xm) if self.solve == "direct" else None
+        krylov = U is None
+        if krylov:
+            U = self._krylov_solve(U0)
 
         c2 = time.perf_counter()  # u^{n+1} = u₀ - Δt A⁻¹ Jᵀ K U (Lie: on u_D, before its projection)
         KU = (self._K @ U.reshape(-1)).reshape(self.n, self.d)
-        if self._record is not None and self._record.combine(U.reshape(-1), self._resp):
+        if krylov and self._record is not None and self._record.combine(U.reshape(-1), self._resp):
             self.corrections_reused += 1  # from GMRES's own products: no solve
             ls.correct(self._resp, -dt)
         else:
@@ -336,7 +462,8 @@ class SemiImplicitIB:
         self.X = self.X + dt * U
         self.U = U
         ls.end_step(t1)
-        self._since_rebuild += 1
-        if self._fresh_iterations is None:
-            self._fresh_iterations = self.iterations
-        self._excess += max(self.iterations - self._fresh_iterations, 0)
+        if krylov:
+            self._since_rebuild += 1
+            if self._fresh_iterations is None:
+                self._fresh_iterations = self.iterations
+            self._excess += max(self.iterations - self._fresh_iterations, 0)
