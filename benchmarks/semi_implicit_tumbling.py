@@ -19,6 +19,10 @@ time to solution of one period on the whole machine.
 
     mpiexec -n 2 python benchmarks/semi_implicit_tumbling.py --together --dt 3e-5 1.5e-5
 
+``--solve`` picks the semi-implicit solve: ``direct`` (default; the exact mobility from a held
+block of the saddle inverse, one rank per run, monolithic step) or ``krylov`` (GMRES on mobility
+products, the route before 2026-12-15 and the one of runs on several ranks).
+
 The "estimated shape error" column is each run's error against dt → 0, from its difference to the
 next finer run under first order in dt (the observed order is printed).
 """
@@ -57,11 +61,11 @@ def setup(comm=MPI.COMM_WORLD):
     return system, rest.model(), rest.X @ np.array([[c, s], [-s, c]])
 
 
-def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4, fluid="lie"):
+def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4, fluid="lie", solve="krylov"):
     # Re = 0.04: advection is negligible here
     ls = (MonolithicStokes(system, dt) if fluid == "monolithic" else LieSplitting(system, dt, advection=False))
     ls.set_velocity(lambda x: np.vstack([GAMMA * x[1], 0 * x[0]]))
-    ib = (SemiImplicitIB(ls, model, X0) if kind == "semi-implicit"
+    ib = (SemiImplicitIB(ls, model, X0, solve=solve) if kind == "semi-implicit"
           else ExplicitIB(ls, model, X0, midpoint=True))
     rec = max(1, int(round(record_every_s / dt)))
     t, th, Xs = [0.0], [inclination_angle(X0)], [X0 - X0.mean(axis=0)]
@@ -86,6 +90,8 @@ def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4
     wall = time.perf_counter() - t0
     fluid_solves = getattr(ib, "mobility_products", 0) / n + 1
     return dict(t=np.array(t), theta=np.array(th), X=np.array(Xs), wall=wall, steps=n,
+                solve=getattr(ib, "solve", "-"), blocks=getattr(ib, "blocks_held", 0),
+                extended=getattr(ib, "blocks_extended", 0),
                 ms_per_step=1e3 * wall / n, fluid_solves=fluid_solves, area=model.area(ib.X) / model.area(X0) - 1)
 
 
@@ -144,6 +150,9 @@ def main():
                     help="the fluid step of the semi-implicit runs: the monolithic unsteady-Stokes solve "
                          "(rbc_fem.fluid.monolithic, the default of scenes) or the Lie splitting (2.37)-(2.40), "
                          "whose splitting error at these dt does not converge")
+    ap.add_argument("--solve", choices=("krylov", "direct"), default="direct",
+                    help="the semi-implicit solve (rbc_fem.ib.implicit): the exact mobility from a held block "
+                         "of the saddle inverse (one rank per run, monolithic step) or GMRES on mobility products")
     ap.add_argument("--together", action="store_true",
                     help="run each dt on all ranks in turn (default: one dt per rank)")
     args = ap.parse_args()
@@ -160,9 +169,11 @@ def main():
     def one(dt, case_comm):
         """One semi-implicit period (under mpiexec -n P: the dts are spread over the ranks)."""
         system, model, X0 = setup(case_comm)
-        r = run("semi-implicit", system, model, X0, dt, fluid=args.fluid, record_every_s=record_every)
-        print(f"# semi-implicit ({args.fluid}) dt = {dt:g}: period {period_of(r['t'], r['theta']) * 1e3:.3f} ms, "
-              f"{r['steps']} steps, {r['wall']:.0f} s", flush=True)
+        r = run("semi-implicit", system, model, X0, dt, fluid=args.fluid, record_every_s=record_every,
+                solve=args.solve)
+        print(f"# semi-implicit ({args.fluid}, {r['solve']} solve) dt = {dt:g}: period "
+              f"{period_of(r['t'], r['theta']) * 1e3:.3f} ms, {r['steps']} steps, {r['wall']:.0f} s, "
+              f"blocks held {r['blocks']} ({r['extended']} extended)", flush=True)
         return r
 
     dts = sorted(args.dt)
@@ -197,7 +208,7 @@ def main():
     if len(dts) >= 3:
         order = observed_order(dts[:3], diff[dts[1]], diff[dts[2]])
         print(f"# observed order of the shape difference in dt: {order:.2f}")
-    print(f"# fluid step of the semi-implicit runs: {args.fluid}")
+    print(f"# fluid step of the semi-implicit runs: {args.fluid}; solve: {finest['solve']} (asked: {args.solve})")
     print("| coupling | dt s | steps/period | fluid solves/step | ms/step | wall time per period | "
           "period ms | period vs ref | max shape error / R0 vs ref | estimated shape error / R0 | "
           "max θ difference deg | area change |")

@@ -23,11 +23,13 @@
 # **Quick profile** (what it changes, see the scene's `[profiles.quick]`): h = 0.25 µm instead of
 # 0.125 µm, a periodic length of 24 µm instead of 80 µm (the width 20 µm, i.e. the confinement
 # 2R0/W = 0.28, is kept), the semi-implicit coupling with γ̇Δt = 0.02 instead of the explicit one
-# at Δt = 1e-8 s, the advection term only where the channel Reynolds number ρUW/μ ≥ 1 (rbc_fem's
-# default "auto": γ̇ ≥ 6000 1/s, the highest Ca only; the particle Reynolds number ργ̇R0²/μ is
-# ≤ 0.05 throughout, the dissertation keeps the term everywhere), and a time span of
-# 65 strain units γ̇t per case (≥ 4 rotation events) instead of several intermittent cycles. The
-# membrane (N = 76, k_l, k_b, k_s), Ca, α, s* and the viscosity ratio are the dissertation's.
+# at Δt = 1e-8 s (its direct solve: the exact mobility from a held block of the saddle inverse,
+# two fluid solves per step, :mod:`rbc_fem.ib.implicit`), no advection term (rbc_fem's default
+# "auto" switches it on where the channel Reynolds number ρUW/μ ≥ 1, γ̇ ≥ 6000 1/s, beyond the
+# sweep; the particle Reynolds number ργ̇R0²/μ is ≤ 0.04 throughout, the dissertation keeps the
+# term everywhere), and a time span of 130 strain units γ̇t per case (two cycles of the slowest
+# intermittency found, 3 TB : 1 TT at Ca = 4.41) instead of several hundred. The membrane
+# (N = 76, k_l, k_b, k_s), Ca, α, s* and the viscosity ratio are the dissertation's.
 # The coarser lattice widens the immersed-boundary kernel (support 4h = 1 µm against 0.5 µm, on a
 # cell of radius 2.8 µm), which changes the hydrodynamic size of the cell, and the shorter period
 # brings the periodic images closer: the Ca of the transitions moves, and a window as narrow as
@@ -38,8 +40,8 @@
 # about 2·10⁶ steps per 100 strain units) and asserts only what the dissertation reports.
 #
 # `[mpiexec -n 2] python demos/ch3_4_intermittency.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
-# (quick: eight cases, 70-135 s CPU each; serially ≈ 15 min, with `mpiexec -n 2` on this 2-core
-# machine ≈ 7.5 min: each rank runs four of the cases, see "The runs")
+# (quick: nine cases, 85-120 s CPU each; serially ≈ 16 min, with `mpiexec -n 2` on this 2-core
+# machine ≈ 8.5 min: each rank runs four or five of the cases, see "The runs")
 
 # +
 import time
@@ -80,24 +82,29 @@ def case(ca, alpha=1.0, width=20.0, group="wide"):
 
 
 if quick:
-    # α = 1, wide channel: clearly TB (3.5), the dissertation's intermittent case (4.410), just
-    # above the dissertation's window (4.7), clearly SW (6.0).
-    CASES = [case(ca) for ca in (3.5, 4.41, 4.7, 6.0)]
-    # α = 0.5: two runs at half the Ca of the two α = 1 runs that bracket the quick profile's
-    # transition out of TB (4.410: TB, 4.7: not TB, as trial runs found): Ca_c(0.5) = Ca_c(1)/2
-    # predicts that they fall on the same sides of it.
-    CASES += [case(ca, 0.5, group="alpha 0.5") for ca in (2.205, 2.35)]
+    # α = 1, wide channel: clearly TB (3.5), just below the dissertation's window (4.2), its
+    # intermittent case (4.410), inside it (4.55) and just above it (4.7). Trial runs of the quick
+    # profile (130 strain units) found TB at 3.5, 4.0 and 4.2, intermittent at 4.41 (3 TB : 1 TT)
+    # and 4.55 (1 : 1), swinging at 4.7 after one tumble from the start.
+    CASES = [case(ca) for ca in (3.5, 4.2, 4.41, 4.55, 4.7)]
+    # α = 0.5: two runs at half the Ca of the two α = 1 runs that bracket the transition out of TB
+    # (4.2: TB, 4.41: not TB): Ca_c(0.5) = Ca_c(1)/2 predicts that they fall on the same sides of
+    # it (trial runs: 2.0 and 2.1 TB, 2.205 intermittent 1 : 1).
+    CASES += [case(ca, 0.5, group="alpha 0.5") for ca in (2.1, 2.205)]
     # α = 1, narrow channel (W = 10 µm): one run on either side of the dissertation's window
     # 3.237-3.242 widened by the quick tolerance TOL_CA below (2.9: TB, 3.7: SW, as trial runs found)
     CASES += [case(ca, width=10.0, group="narrow") for ca in (2.9, 3.7)]
-    TRANSIENT = 5.0            # strain units left out of the classification (before the first event)
+    # strain units left out of the classification: the first rotation event (at 10-13 strain units
+    # in the wide channel, 22 in the narrow one) is the turn from the start at θ = 0 — at Ca = 4.7
+    # a tumble before the swinging sets in
+    TRANSIENT = 15.0
 else:
     CASES = [case(ca) for ca in (4.20, 4.274, 4.410, 4.456, 4.50)]
     CASES += [case(ca, width=10.0, group="narrow") for ca in (3.230, 3.237, 3.240, 3.242, 3.250)]
     CASES += [case(0.1627, 0.05, width=10.0, group="narrow alpha 0.05")]
     TRANSIENT = 50.0
-# strain units per case: the scene's t_end at 4850 1/s (quick: 65, ≥ 4 rotation events at one per
-# 13-17 strain units after the first at 10-13; dissertation: 485, several intermittent cycles)
+# strain units per case: the scene's t_end at 4850 1/s (quick: 130, two cycles of 3 TB : 1 TT at
+# one event per 14-17 strain units; dissertation: 485, several intermittent cycles)
 BASE = load_scene(SCENE, profile=args.profile)
 STRAIN = BASE["time"]["t_end"] * GAMMA_BASE
 # -
@@ -256,12 +263,6 @@ text = (f"# §3.4 intermittency (profile {args.profile}{', smoke' if args.smoke 
 #    (1 - α) of (2.7) also resists deformation, so exact proportionality is not expected.
 #    (Dissertation profile: the narrow channel's window and its α = 0.05 case, Ca = 0.1627,
 #    intermittent as in Figure 3.21: 0.1627 / 3.237 = 0.0503 ≈ α.)
-
-# **Known mismatch (2026-12-15, monolithic fluid step).** The quick spans (65 strain units)
-# were chosen on the Lie step; on the monolithic step the motions near the window are slower and
-# Ca = 4.41 (events BBBT) and 4.7 (BTT) hold too few events to classify, so check 3 fails; at
-# α = 0.5, 2.205 is intermittent and 2.35 swinging. See docs/results/ch3_4_intermittency.md; the
-# window has to be re-derived with longer spans.
 
 # +
 RANK = {"tumbling": 0, "intermittent": 1, "swinging": 2, "tank-treading": 2}
