@@ -14,7 +14,7 @@ from rbc_fem.ib.implicit import SemiImplicitIB
 from rbc_fem.membrane import Ring2DParameters, get_rest_shape
 from rbc_fem.params import FluidParameters
 
-from conftest import rates
+from conftest import rates, run_script
 
 FLUID = FluidParameters()
 R0 = 2.8e-6
@@ -214,3 +214,37 @@ def test_direct_solve_falls_back_to_krylov_where_no_block_exists():
     assert ib.iterations > 0
     with pytest.raises(ValueError, match="accepted: 'krylov', 'direct'"):
         SemiImplicitIB(MonolithicStokes(s, 2e-5), m, X0, solve="dense")
+
+
+TWO_RANKS_DIRECT = r'''
+import numpy as np
+from rbc_fem._dolfinx import MPI
+from test_monolithic import _shear_cell
+from rbc_fem.fluid.monolithic import MonolithicStokes
+from rbc_fem.ib.implicit import SemiImplicitIB
+s, m, X0 = _shear_cell()
+runs = {}
+for solve in ("direct", "krylov"):
+    fl = MonolithicStokes(s, 2e-5)
+    fl.set_velocity(lambda x: np.vstack([500.0 * x[1], 0 * x[0]]))
+    ib = SemiImplicitIB(fl, m, X0, solve=solve)
+    for _ in range(3):
+        ib.step()
+    runs[solve] = (ib.solve, ib.solve_note, ib.X.copy())
+if MPI.COMM_WORLD.rank == 0:
+    print("ROUTE", runs["direct"][0], "|", runs["direct"][1], "|", float(np.abs(runs["direct"][2] - runs["krylov"][2]).max()))
+'''
+
+
+def test_direct_solve_falls_back_to_krylov_on_two_ranks(tmp_path):
+    """Under mpiexec -n 2 (the block lives on one rank only) ``solve="direct"`` is the Krylov route."""
+    import shutil
+    from pathlib import Path
+
+    shutil.copy(Path(__file__), tmp_path / "test_monolithic.py")
+    shutil.copy(Path(__file__).parent / "conftest.py", tmp_path / "conftest.py")
+    out = run_script(TWO_RANKS_DIRECT, tmp_path, ranks=2).stdout
+    line = next(x for x in out.splitlines() if x.startswith("ROUTE"))
+    route, note, diff = (p.strip() for p in line[len("ROUTE"):].split("|"))
+    # the same route: equal up to parallel MUMPS's run-to-run round-off (see test_scenes' restart test)
+    assert route == "krylov" and "one rank" in note and float(diff) < 1e-12 * R0, line
