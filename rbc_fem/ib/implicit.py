@@ -398,13 +398,13 @@ class SemiImplicitIB:
     def _direct_solve(self, U0: np.ndarray, Xm: np.ndarray) -> np.ndarray | None:
         """U = (I + Δt M K)⁻¹ U₀ with the exact mobility (dense LU on the d·n membrane dofs), or
         None when the direct route has fallen back to Krylov."""
-        c1 = time.perf_counter()
+        c1, blocks = time.perf_counter(), self.timings["preconditioner"]
         M = self._direct_mobility(Xm)
         if M is None:
             return None
         U = np.linalg.solve(np.eye(self.n * self.d) + self.fluid.dt * M @ self._K.toarray(), U0.reshape(-1))
-        self.iterations = 0
-        self.timings["gmres"] += time.perf_counter() - c1
+        self.iterations = 0  # the block's time is booked under "preconditioner", the rest here
+        self.timings["gmres"] += time.perf_counter() - c1 - (self.timings["preconditioner"] - blocks)
         return U.reshape(self.n, self.d)
 
     def _krylov_solve(self, U0: np.ndarray) -> np.ndarray:
