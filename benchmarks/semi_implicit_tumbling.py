@@ -3,8 +3,11 @@
 The 2D dissertation grid (80 × 20 µm, h = 1/8 µm, periodic in x), shear flow at γ̇ = 500 1/s
 (Ca = 0.455, §3.2), the biconcave cell (s* = 0.481, N = 76, dissertation k_l, k_b, k_s) with α = 1,
 starting at 45°. The semi-implicit runs cover one tumbling period (the long axis turns by 180°)
-at each Δt; the explicit run (Δt below its stability limit) covers ``--explicit-steps`` steps, and
-its wall time for a whole period is extrapolated. Shape error: the largest distance between
+at each Δt; the explicit run (Δt below its stability limit: 1e-8 s, the dissertation's; 2e-8 s,
+the a-priori estimate without its safety factor, grows unstable on this grid and was stopped by
+the guard at step 4243) covers ``--explicit-steps`` steps, and its wall time for a whole period is
+extrapolated (a window of a few thousand steps cannot show stability: the whole explicit period
+is ``benchmarks/explicit_period_2d.toml``, run in legs). Shape error: the largest distance between
 corresponding membrane points, relative to R0, against the finest semi-implicit run at the same
 times, after removing position and orientation (so that it measures the shape, not the phase of
 the rotation, which the period and θ columns show). Prints a Markdown table; peak memory included.
@@ -144,7 +147,8 @@ def period_of(t, theta):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dt", type=float, nargs="+", default=[2e-5, 1e-5, 5e-6])
-    ap.add_argument("--explicit-dt", type=float, default=2e-8)
+    ap.add_argument("--explicit-dt", type=float, default=1e-8,
+                    help="the explicit run's dt (1e-8 s, the dissertation's; 2e-8 s blows up on this grid after 4243 steps)")
     ap.add_argument("--explicit-steps", type=int, default=2000)
     ap.add_argument("--fluid", choices=("lie", "monolithic"), default="monolithic",
                     help="the fluid step of the semi-implicit runs: the monolithic unsteady-Stokes solve "
