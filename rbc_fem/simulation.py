@@ -194,6 +194,7 @@ class Simulation:
                 s["pc_cost"] = np.array(-1.0 if cl._rebuild_cost is None else cl._rebuild_cost)
                 if getattr(cl, "_held_dofs", None) is not None:  # the direct solve's block
                     s["held_dofs"], s["held_block"] = cl._held_dofs.copy(), cl._held_block.copy()
+                    s["held_shift"], s["held_centroid"] = cl._held_shift.copy(), cl._held_centroid.copy()
         return s
 
     def set_state(self, s: dict[str, np.ndarray], strict: bool = True) -> None:
@@ -231,6 +232,7 @@ class Simulation:
                 cl._rebuild_cost = None if cost < 0 else cost
                 if "held_dofs" in s:
                     cl._held_dofs, cl._held_block = s["held_dofs"].copy(), s["held_block"].copy()
+                    cl._held_shift, cl._held_centroid = s["held_shift"].copy(), s["held_centroid"].copy()
 
     def checkpoint(self, path: Path) -> Path:
         """Write the state to ``path`` (one .npz with every rank's part; written by rank 0,
@@ -464,6 +466,7 @@ def _cell_summary(sim, rows, classify_motion) -> dict:
     if hasattr(cl, "solve"):  # the semi-implicit coupling: its route and costs
         s["implicit"] = {"solve": cl.solve, "route": cl.solve_note, "mobility_products": cl.mobility_products,
                          "inverse_blocks": cl.inverse_blocks, "blocks_held": cl.blocks_held,
+                         "blocks_extended": cl.blocks_extended, "blocks_shifted": cl.blocks_shifted,
                          "timings_s": dict(cl.timings)}
     if len(t) >= 3:
         s["motion"] = _jsonable(classify_motion(t, th, ph, transient=0.2 * (t[-1] - t[0])))

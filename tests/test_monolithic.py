@@ -205,6 +205,34 @@ def test_direct_solve_with_the_held_block_equals_converged_gmres(margin):
     assert np.abs(ua - ub).max() < 2e-7 * np.abs(ub).max()
 
 
+def test_direct_solve_follows_a_translating_cell_by_shifting_the_block():
+    """A cell above the centre line of a shear flow (γ̇ = 2000 1/s, γ̇Δt = 0.08) drifts along the
+    periodic axis by ≈ 0.2 µm per step; the lattice repeats every two nodes, so the held block
+    serves the moved footprint by a translation: the same run as with a fresh block whenever the
+    footprint moves (to round-off), and as GMRES converged to 1e-8 (which at its default
+    tolerance loses this cell: the lagged preconditioner ages too fast)."""
+    s, m, X0 = _shear_cell(gamma=2000.0)
+    X0 = X0 + np.array([0.0, 1.5e-6])
+    runs = {}
+    for name, kw in (("shifted", dict(solve="direct")), ("fresh", dict(solve="direct", translate=False)),
+                     ("krylov", dict(solve="krylov", rtol=1e-8, rtol_velocity=1e-8))):
+        fl = MonolithicStokes(s, 4e-5)
+        fl.set_velocity(lambda x: np.vstack([2000.0 * x[1], 0 * x[0]]))
+        ib = SemiImplicitIB(fl, m, X0, **kw)
+        for _ in range(25):
+            ib.step()
+        runs[name] = (ib.X.copy(), ib)
+    (Xa, ia), (Xf, iff), (Xk, _) = runs["shifted"], runs["fresh"], runs["krylov"]
+    drift = (Xa.mean(axis=0) - X0.mean(axis=0))[0]
+    print("drift µm", drift * 1e6, "blocks held", ia.blocks_held, "shifted", ia.blocks_shifted,
+          "without translation", iff.blocks_held, "dX/R0 vs fresh", np.abs(Xa - Xf).max() / R0,
+          "vs GMRES 1e-8", np.abs(Xa - Xk).max() / R0)
+    assert drift > 16 * 0.25e-6  # more than sixteen lattice nodes
+    assert ia.blocks_shifted >= 3 and ia.blocks_held < iff.blocks_held  # measured: 7 shifts, 6 vs 13 blocks
+    assert np.abs(Xa - Xf).max() < 1e-10 * R0
+    assert np.abs(Xa - Xk).max() < 1e-5 * R0
+
+
 def test_direct_solve_falls_back_to_krylov_where_no_block_exists():
     """On the split step (no saddle inverse to take a block of) ``solve="direct"`` runs GMRES and says why."""
     s, m, X0 = _shear_cell()

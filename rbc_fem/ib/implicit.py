@@ -65,8 +65,14 @@ products) for the Krylov route, and no tolerance: equal to GMRES converged to 1e
 8e-11 R0 (``tests/test_monolithic.py``). Measured in the §3.4 quick scene (24 × 20 µm,
 h = 1/4 µm, γ̇ = 4850 1/s, γ̇Δt = 0.02, 300 steps, idle machine): 14.5 ms per step against 29.1 ms
 (margin 0.5 / 1 / 2 h: 3 / 1 / 1 blocks, 15.9 / 14.5 / 14.7 ms; a block on S⁺ of ≈ 1000 dofs
-takes ≈ 0.1 s). Elsewhere (several ranks, the split step, a footprint beyond ``max_block``
-dofs, as 3D membranes have) it falls back to the Krylov route and says so in ``solve_note``.
+takes ≈ 0.1 s). When the footprint leaves S⁺, only the columns of the new dofs are computed
+(A⁻¹ is symmetric; the rest is copied), and along periodic axes the block is first tried
+*translated* with the cell: the lattice and T_2h repeat every two lattice nodes, so A⁻¹ is
+invariant under such shifts (blocks equal to 4e-15 relative; under one-node shifts they differ by
+12 %). A cell carried along the channel (§3.5 quick, ≈ h per step) then needs a new block only when
+its shape or lateral position changes: 3 blocks in 300 steps, 8.5 ms per step against 19.5 ms for
+GMRES. Elsewhere (several ranks, the split step, a footprint beyond ``max_block`` dofs, as 3D
+membranes have) it falls back to the Krylov route and says so in ``solve_note``.
 
 GMRES starts from the previous step's node velocity Uⁿ and stops when the (preconditioned)
 residual is below both ``rtol`` (1e-2) times the start's residual and ``rtol_velocity`` (1e-3)
@@ -193,16 +199,21 @@ class SemiImplicitIB:
                  precondition_every: int | None = None,
                  hessian_terms=("stretch", "bend", "area"), coupling: LatticeCoupling | None = None,
                  prefix: str = "rbc_implicit_", initial_guess: str = "previous", solve: str = "krylov",
-                 margin: float = 1.0, max_block: int = 6000):
+                 margin: float = 1.0, max_block: int = 6000, translate: bool = True):
         self.fluid, self.membrane = fluid, membrane
         if solve not in ("krylov", "direct"):
             raise ValueError(f"solve = {solve!r}; accepted: 'krylov', 'direct'")
         if not 0 < margin <= 4:
             raise ValueError(f"margin = {margin!r}; accepted: a number of lattice spacings in (0, 4]")
         self.solve, self.margin, self.max_block = solve, float(margin), int(max_block)
+        self.translate = bool(translate)  # direct solve: reuse the block for a translated footprint
         self.solve_note = "GMRES on mobility products" if solve == "krylov" else ""
         self._held_dofs = None  # direct solve: the held footprint S⁺ and the block A⁻¹[S⁺, S⁺]
         self._held_block = None
+        self._held_shift = None  # lattice nodes from the held block's frame to the current one
+        self._held_centroid = None  # the membrane's centroid when the block was taken
+        self._node_ij = None  # lattice index of every local reduced node (translations)
+        self.blocks_shifted = 0  # steps that found their footprint in the block by a translation
         self.blocks_held = 0
         self.blocks_extended = 0  # of blocks_held: from the previous block and the new dofs' columns
         if initial_guess not in ("previous", "zero"):
@@ -333,6 +344,52 @@ class SemiImplicitIB:
             rows.append((node[:, None] * d + np.arange(d)).reshape(-1))
         return np.unique(np.concatenate(rows))
 
+    # translations: along periodic axes the lattice and T_2h repeat every 2 lattice nodes, so A⁻¹
+    # is invariant under shifts by 2 nodes (measured: blocks equal to 4e-15 relative; by 1 node
+    # they differ by 12 %, the pressure mesh T_2h does not repeat)
+    TRANSLATION_PERIOD = 2
+
+    def _translate(self, dofs: np.ndarray, shift: np.ndarray) -> np.ndarray:
+        """The velocity dofs moved by ``shift`` lattice nodes (periodic axes only, wrapped)."""
+        cp, d = self.coupling, self.d
+        if self._node_ij is None:
+            flat = np.empty(cp.n_local_nodes, dtype=np.int64)
+            have = cp.lookup >= 0
+            flat[cp.lookup[have]] = np.nonzero(have)[0]
+            self._node_ij = np.stack(np.unravel_index(flat, cp.grid), axis=1)
+        node, c = np.divmod(dofs, d)
+        ij = (self._node_ij[node] + shift) % cp.grid
+        return cp.lookup[np.ravel_multi_index(ij.T, cp.grid)] * d + c
+
+    def _lattice_shift(self) -> np.ndarray:
+        """The membrane's displacement since the block was taken, in lattice nodes rounded to
+        the translation period along periodic axes (zero along walls)."""
+        h = np.broadcast_to(np.asarray(self.coupling.h, dtype=float), (self.d,))
+        p = self.TRANSLATION_PERIOD
+        move = (self.X.mean(axis=0) - self._held_centroid) / h
+        return np.where(self.coupling.periodic, p * np.round(move / p), 0).astype(np.int64)
+
+    def _locate(self, dofs: np.ndarray) -> np.ndarray | None:
+        """Positions of the footprint ``dofs`` in the held block — in its frame as held, or moved by
+        the membrane's lattice displacement (a translation of the periodic lattice) — or None."""
+        held = self._held_dofs
+        if held is None:
+            return None
+        shifts = [self._held_shift]
+        if self.translate and self.coupling.periodic.any():
+            cand = self._lattice_shift()
+            if not np.array_equal(cand, self._held_shift):
+                shifts.append(cand)
+        for shift in shifts:
+            mapped = self._translate(dofs, -shift) if shift.any() else dofs
+            pos = np.minimum(np.searchsorted(held, mapped), held.size - 1)
+            if np.array_equal(held[pos], mapped):
+                if shift is not shifts[0]:
+                    self.blocks_shifted += 1
+                self._held_shift = shift
+                return pos
+        return None
+
     def _hold_block(self, Xm: np.ndarray) -> bool:
         """Hold A⁻¹[S⁺, S⁺] on the dilated footprint (MUMPS's selected inverse entries); False
         (and the Krylov route from then on) where the block is unavailable or too large."""
@@ -348,6 +405,7 @@ class SemiImplicitIB:
             self._fall_back("the fluid solver has no selected inverse entries (MUMPS)")
             return False
         self._held_dofs, self._held_block = dofs, block
+        self._held_shift, self._held_centroid = np.zeros(self.d, dtype=np.int64), self.X.mean(axis=0)
         self._rebuild_cost = self.fluid.block_cost(dofs.size)
         self.blocks_held += 1
         self.inverse_blocks += 1
@@ -358,9 +416,15 @@ class SemiImplicitIB:
         """A⁻¹[dofs, dofs] from the held block and the columns of the dofs it lacks only (A⁻¹ is
         symmetric: the new rows are those columns' transpose), or None where more than half the
         dofs are new (then the whole block is cheaper to take afresh)."""
-        held = self._held_dofs
-        if held is None:
+        if self._held_dofs is None:
             return None
+        held, order = self._held_dofs, None  # the held dofs in the current frame (translated)
+        shift = (self._lattice_shift() if self.translate and self.coupling.periodic.any()
+                 else self._held_shift)
+        if shift.any():
+            moved = self._translate(held, shift)
+            order = np.argsort(moved)
+            held = moved[order]
         new = np.setdiff1d(dofs, held, assume_unique=True)
         if new.size == 0 or new.size > dofs.size // 2:
             return None
@@ -369,6 +433,8 @@ class SemiImplicitIB:
             return None
         old = np.intersect1d(dofs, held, assume_unique=True)
         i_old, j_old = np.searchsorted(dofs, old), np.searchsorted(held, old)
+        if order is not None:
+            j_old = order[j_old]  # rows of the held block as stored
         i_new = np.searchsorted(dofs, new)
         block = np.empty((dofs.size, dofs.size))
         block[np.ix_(i_old, i_old)] = self._held_block[np.ix_(j_old, j_old)]
@@ -381,15 +447,11 @@ class SemiImplicitIB:
         """M = J A⁻¹ Jᵀ = Lᵀ A⁻¹[S, S] L exactly (S the current footprint, taken from the held
         block; a new block when S leaves S⁺), or None when the route has fallen back."""
         dofs, L = self.coupling.footprint(self._st, sparse=True)
-        held = self._held_dofs
-        if held is not None:
-            idx = np.minimum(np.searchsorted(held, dofs), held.size - 1)
-            inside = bool(np.all(held[idx] == dofs))
-        if held is None or not inside:
+        idx = self._locate(dofs)
+        if idx is None:
             if not self._hold_block(Xm):
                 return None
-            held = self._held_dofs
-            idx = np.searchsorted(held, dofs)
+            idx = np.searchsorted(self._held_dofs, dofs)
         T = (L.T @ self._held_block[np.ix_(idx, idx)]).T  # sparse x dense: 4^d entries per column
         M = np.asarray(L.T @ T)
         return 0.5 * (M + M.T)
