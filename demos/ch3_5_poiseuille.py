@@ -46,29 +46,27 @@ out = Path(args.out)
 # ## The cases
 #
 # Each case is (α, Ca), the outcome the dissertation reports, a time span per profile and the
-# start. The quick profile runs the outcome of Fig. 3.24 (α = 0.05) and the α = 0 entry of Table
-# 3.1 at Ca = 9.093; the dissertation profile adds Fig. 3.26 (α = 0.5), the other three α = 0
+# start. The quick profile runs the outcomes of Fig. 3.24 (α = 0.05) and Fig. 3.26 (α = 0.5) and
+# the α = 0 entry of Table 3.1 at Ca = 9.093; the dissertation profile adds the other three α = 0
 # entries of Table 3.1 and α = 1 ("behaves like α = 0.5", §3.5). Every case starts from the biconcave rest shape,
 # long axis along the flow, 0.5 µm above the centre line, except α = 0.05 (2 µm above it; the
 # dissertation does not state its start). From 0.5 µm the α = 0.05 cell does not reach the
 # dissertation's tank-treading slipper: it snakes across the centre line (see "Known mismatch"
 # below; the dissertation profile runs that start too, as `snaking_alpha0.05`).
 #
-# The quick spans are what 10 minutes of this 2-core machine allow at the Δt below with
-# `mpiexec -n 2` (the cases are farmed out over the ranks, see "Runs"; ≈ 33 ms of CPU per step):
-# α = 0 on rank 0 for 130 ms (it settles into a slipper after ≈ 35 ms and then needs ≈ 100 ms per
-# circuit of the marked particle, so the window, the second half, holds more than half a
-# circuit), α = 0.05 on rank 1 for 130 ms (after one tumble it is a slipper by ≈ 15 ms and
-# tank-treads at ≈ 3°/ms). A serial run takes twice as long. The dissertation profile runs every
-# case for 0.5 s.
-#
-# α = 0.5 (Fig. 3.26: a few swings, then a steady shape without TT) is in the dissertation profile
-# only: it reaches its steady slipper too slowly for the quick budget. Measured on the quick
-# lattice (Δt = 1e-5 s, from 0.5 µm above the centre line): no TT (Δψ = -128° in 100 ms), θ range
-# and rms shape change (relative to the mass centre, against the window's last frame) 11.1° and
-# 9.6 % R0 over 40-70 ms, 6.5° and 6.1 % over 50-100 ms, 1.7° and 1.6 % over 70-100 ms, 0.7° and
-# 0.6 % over 80-100 ms (θ → -43°): steady by the criteria below from ≈ 70 ms, so a span of 140 ms,
-# which with the two TT cases would take ≈ 15 minutes.
+# The quick spans (the cases are farmed out over the ranks, see "Runs"; ≈ 10 ms of CPU per step
+# with the semi-implicit coupling's direct solve, whose block of the saddle inverse is translated
+# with the cell along the periodic channel): α = 0 for 130 ms (it settles into a slipper after
+# ≈ 35 ms and then needs ≈ 100 ms per circuit of the marked particle, so the window, the second
+# half, holds more than half a circuit), α = 0.05 for 130 ms (after one tumble it is a slipper by
+# ≈ 15 ms and tank-treads at ≈ 3°/ms), α = 0.5 for 140 ms: Fig. 3.26's steady shape without TT is
+# reached late — measured on the quick lattice (Δt = 1e-5 s, from 0.5 µm above the centre line):
+# no TT (Δψ = -128° in 100 ms), θ range and rms shape change (relative to the mass centre, against
+# the window's last frame) 11.1° and 9.6 % R0 over 40-70 ms, 6.5° and 6.1 % over 50-100 ms, 1.7°
+# and 1.6 % over 70-100 ms, 0.7° and 0.6 % over 80-100 ms (θ → -43°): steady by the criteria below
+# from ≈ 70 ms, so the window 70-140 ms. (Before the direct solve, ≈ 33 ms per step, the three
+# cases took ≈ 15 minutes and α = 0.5 ran in the dissertation profile only.) A serial run takes
+# twice as long as `mpiexec -n 2`. The dissertation profile runs every case for 0.5 s.
 
 # +
 TABLE_3_1_ALPHA0 = {3.637: 170.81e-3, 5.456: 80.49e-3, 7.275: 50.84e-3, 9.093: 41.30e-3}  # s
@@ -76,9 +74,9 @@ TABLE_3_1_ALPHA0 = {3.637: 170.81e-3, 5.456: 80.49e-3, 7.275: 50.84e-3, 9.093: 4
 CASES = [  # name, α, Ca, expected outcome, {profile: t_end (s)}, start above the centre line (µm)
     ("table_alpha0_Ca9.093", 0.0, 9.093, "tank-treading", {"quick": 0.13, "dissertation": 0.5}, 0.5),
     ("slipper_alpha0.05", 0.05, 9.093, "tank-treading", {"quick": 0.13, "dissertation": 0.5}, 2.0),
+    ("steady_alpha0.5", 0.5, 9.093, "steady", {"quick": 0.14, "dissertation": 0.5}, 0.5),
 ]
 if args.profile == "dissertation":
-    CASES += [("steady_alpha0.5", 0.5, 9.093, "steady", {"dissertation": 0.5}, 0.5)]
     CASES += [("snaking_alpha0.05", 0.05, 9.093, "snaking", {"dissertation": 0.5}, 0.5)]
     CASES += [(f"table_alpha0_Ca{ca}", 0.0, ca, "tank-treading", {"dissertation": 0.5}, 0.5) for ca in (3.637, 5.456, 7.275)]
     CASES += [("steady_alpha1", 1.0, 9.093, "steady", {"dissertation": 0.5}, 0.5)]
@@ -273,9 +271,10 @@ farm_wall = time.perf_counter() - t_farm
 # in the same way (y_c 3.7-5.95 µm within 50 ms), so neither the quick lattice nor the shorter period
 # causes it. α = 0 does what the dissertation reports (a slipper, 0.13 µm above the centre line,
 # tank-treading counter-clockwise, the local vorticity's sense, from ≈ 35 ms), but a circuit takes
-# ≈ 80-100 ms, about twice Table 3.1's 41.3 ms, as §3.2's narrow-channel motions on this step are
-# about twice as slow as the earlier record. α = 0.5 reaches a steady slipper (θ ≈ -45°) after
-# ≈ 35 ms, as in Fig. 3.26. Started 2 µm above the centre line, the α = 0.05 cell instead moves
+# ≈ 93 ms, about twice Table 3.1's 41.3 ms — while half a circuit, dimple to dimple (the period
+# of a φ restricted to [-90°, 90°], the dissertation's convention in shear flow, §3.2), takes
+# 46.4 ms, +12 %; Table 3.1 does not say which of the two it tabulates. α = 0.5 reaches a steady
+# slipper (θ ≈ -45°) from ≈ 70 ms, as in Fig. 3.26. Started 2 µm above the centre line, the α = 0.05 cell instead moves
 # to the centre line within ≈ 10 ms, tumbles once, and becomes a slipper just below it that
 # tank-treads clockwise at ≈ 3.3°/ms while its inclination breathes (θ between -107° and -137°
 # over 60 ms): the dissertation's outcome, so at α = 0.05 the start selects one of two motions.
