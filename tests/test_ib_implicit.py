@@ -154,13 +154,14 @@ def test_gmres_tolerance_resolves_the_change_of_the_node_velocity(tmp_path, monk
     (start Uⁿ; residual below 1e-2 of the start's and 1e-3 of ‖U₀ - Ū₀‖) follows a tightly
     converged run (rtol 1e-8) closely; PETSc's default test (zero start, 1e-3 of ‖U₀‖, the old
     setting) does not (negative control). Measured after 600 steps: 5.4e-4 R0 against 1.6e-2 R0.
-    The §3.5 quick scene (α = 0.05, Δt = 2.5e-6 s), coarsened to h = 1/2 µm, 600 steps (1.5 ms)."""
+    The §3.5 quick scene (α = 0.05, Δt = 2.5e-6 s), coarsened to h = 1/2 µm, 600 steps (1.5 ms),
+    on the Krylov route (the quick profile's direct solve has no tolerance)."""
     from rbc_fem._dolfinx import PETSc
     from rbc_fem.runs import run_case
 
     def final_X(tag, **cell):
-        ov = {"cell": {"alpha": 0.05, **cell}, "domain": {"h_um": 0.5}, "time": {"dt": 2.5e-6},
-              "output": {"every": 600, "xdmf": False, "plots": False}}
+        ov = {"cell": {"alpha": 0.05, "implicit_solve": "krylov", **cell}, "domain": {"h_um": 0.5},
+              "time": {"dt": 2.5e-6}, "output": {"every": 600, "xdmf": False, "plots": False}}
         r = run_case("ch3_5_poiseuille", tmp_path / tag, profile="quick", overrides=ov, steps=600)
         assert r.summary["status"] == "completed", r.summary["status"]
         return np.load(r.out / "checkpoint.npz")["r0/X"]
