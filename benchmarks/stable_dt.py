@@ -49,6 +49,13 @@ The threshold does not depend on the flow (γ̇ = 500 and 1e5 agree but at h = 0
 is stable in all twelve (smallest margin 1.55×). With ``--midpoint off`` the threshold is higher
 (h = 0.25, k_l = 5e-8: stable at 5.4e-8 s, unstable at 6.45e-8 s; ratio 0.50), as
 ``ib_stable_dt.py`` found (0.37 with 3000 steps at rest).
+
+Trial length matters near the threshold: with ``--steps 6000`` (h = 0.125, γ̇ = 500, k_l = 5e-8;
+`python benchmarks/stable_dt.py --h 0.125 --shear 500 --k-l 5e-8 --steps 6000`, 27 s) the largest
+stable Δt is 2.11e-8 s and 2.31e-8 s is unstable (energy), ratio 1.00; and on the dissertation grid
+(80 × 20 µm, the cell from 45°, ``benchmarks/explicit_period_2d.toml``) 2e-8 s grew unstable after
+4243 steps (85 µs). The 300-step thresholds above are upper bounds; use ``dt = "auto"`` (or the
+dissertation's 1e-8 s) for long runs.
 """
 
 from __future__ import annotations
