@@ -4,11 +4,14 @@ The ``dolfinx-solver-real`` wheel ships its own MPI and PETSc; ``import dolfinx_
 before ``import dolfinx``. Other installations (conda, apt, spack) do not have that module, and
 then nothing is done. Every module of rbc_fem imports DOLFINx through here.
 
-It also caps the BLAS threads of each MPI rank (numpy's and scipy's OpenBLAS start one thread per
-core) at cores / ranks on the node, unless ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` or
-``MKL_NUM_THREADS`` is set: with ``mpiexec -n 2`` on this 2-core machine the ranks' spinning BLAS
-threads oversubscribed the cores and slowed the dense membrane solves of the semi-implicit
-coupling about 7× (§3.4 quick case, 100 against 15 ms per step; :mod:`rbc_fem.ib.implicit`).
+It also runs numpy's and scipy's BLAS on one thread per process (their OpenBLAS starts one per
+core), unless ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` is set. rbc_fem's
+own dense algebra is small (the membrane's d·n unknowns; the heavy solves are PETSc's and MUMPS's,
+whose BLAS runs one thread already), so threads gain nothing — cell_tumbling_2d on an idle 2-core
+machine: 22.6 ms per step on one thread, 22.9 on two — while spinning BLAS threads fight any other
+busy process for the cores: 46.5 against 24.5 ms per step with a second job running, and under
+``mpiexec -n 2`` the ranks' threads slowed the semi-implicit coupling's dense solves about 7× (§3.4
+quick case, 100 against 15 ms per step; :mod:`rbc_fem.ib.implicit`).
 """
 
 import os
@@ -27,21 +30,16 @@ __all__ = ["dolfinx", "MPI", "PETSc", "blas_threads"]
 
 
 def _limit_blas_threads() -> int | None:
-    """Cap BLAS threads at cores // (ranks on this node); the cap, or None where left alone."""
+    """One BLAS thread per process; the cap, or None where the environment sets it or
+    threadpoolctl is missing."""
     if any(v in os.environ for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")):
         return None
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:
         return None
-    node = MPI.COMM_WORLD.Split_type(MPI.COMM_TYPE_SHARED)
-    ranks = node.size
-    node.Free()
-    if ranks == 1:
-        return None
-    cap = max(1, (os.cpu_count() or 1) // ranks)
-    threadpool_limits(limits=cap, user_api="blas")
-    return cap
+    threadpool_limits(limits=1, user_api="blas")
+    return 1
 
 
 blas_threads = _limit_blas_threads()

@@ -78,19 +78,15 @@ print("CAP", d.MPI.COMM_WORLD.size, d.blas_threads, max(blas), os.cpu_count())
 
 
 def test_blas_threads_are_capped_per_rank(tmp_path, monkeypatch):
-    """Under mpiexec -n 2 each rank's BLAS uses at most cores / 2 threads (two ranks' spinning
-    OpenBLAS threads on two cores slowed the semi-implicit coupling's dense solves 7×); serially,
-    or where the user set OPENBLAS_NUM_THREADS, nothing is changed."""
-    import os
-
+    """Serially and under mpiexec -n 2 numpy's BLAS runs one thread per process (two ranks'
+    spinning OpenBLAS threads on two cores slowed the semi-implicit coupling's dense solves 7×);
+    where the user set OPENBLAS_NUM_THREADS, nothing is changed."""
     for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         monkeypatch.delenv(v, raising=False)
-    cap = max(1, (os.cpu_count() or 1) // 2)
-    out = run_script(THREADS, tmp_path, ranks=2).stdout.split()
-    lines = [out[i:i + 5] for i, w in enumerate(out) if w == "CAP"]
-    assert len(lines) == 2 and all(int(c[2]) == cap and int(c[3]) <= cap for c in lines), lines
-    serial = run_script(THREADS, tmp_path).stdout.split()
-    assert serial[serial.index("CAP") + 2] == "None"
+    for ranks in (1, 2):
+        out = run_script(THREADS, tmp_path, ranks=ranks).stdout.split()
+        lines = [out[i:i + 5] for i, w in enumerate(out) if w == "CAP"]
+        assert len(lines) == ranks and all(c[2] == "1" and int(c[3]) == 1 for c in lines), lines
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
     user = run_script(THREADS, tmp_path, ranks=2).stdout.split()
     assert user[user.index("CAP") + 2] == "None"
