@@ -65,8 +65,11 @@ out = Path(args.out)
 # the window's last frame) 11.1° and 9.6 % R0 over 40-70 ms, 6.5° and 6.1 % over 50-100 ms, 1.7°
 # and 1.6 % over 70-100 ms, 0.7° and 0.6 % over 80-100 ms (θ → -43°): steady by the criteria below
 # from ≈ 70 ms, so the window 70-140 ms. (Before the direct solve, ≈ 33 ms per step, the three
-# cases took ≈ 15 minutes and α = 0.5 ran in the dissertation profile only.) A serial run takes
-# twice as long as `mpiexec -n 2`. The dissertation profile runs every case for 0.5 s.
+# cases took ≈ 15 minutes and α = 0.5 ran in the dissertation profile only.) α = 1 ("like
+# α = 0.5") is in the dissertation profile only: at 140 ms on the quick lattice it does not
+# tank-tread (Δψ -168° over the run, -1° in the window) but its shape still changes by 2.7 % R0
+# over the window (θ range 3°; steady means < 2 %). A serial run takes twice as long as
+# `mpiexec -n 2`. The dissertation profile runs every case for 0.5 s.
 
 # +
 TABLE_3_1_ALPHA0 = {3.637: 170.81e-3, 5.456: 80.49e-3, 7.275: 50.84e-3, 9.093: 41.30e-3}  # s
@@ -77,9 +80,9 @@ CASES = [  # name, α, Ca, expected outcome, {profile: t_end (s)}, start above t
     ("steady_alpha0.5", 0.5, 9.093, "steady", {"quick": 0.14, "dissertation": 0.5}, 0.5),
 ]
 if args.profile == "dissertation":
+    CASES += [("steady_alpha1", 1.0, 9.093, "steady", {"dissertation": 0.5}, 0.5)]
     CASES += [("snaking_alpha0.05", 0.05, 9.093, "snaking", {"dissertation": 0.5}, 0.5)]
     CASES += [(f"table_alpha0_Ca{ca}", 0.0, ca, "tank-treading", {"dissertation": 0.5}, 0.5) for ca in (3.637, 5.456, 7.275)]
-    CASES += [("steady_alpha1", 1.0, 9.093, "steady", {"dissertation": 0.5}, 0.5)]
 # -
 
 # ## The time step
