@@ -73,7 +73,11 @@ import os
 import rbc_fem._dolfinx as d
 from threadpoolctl import threadpool_info
 blas = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
-print("CAP", d.MPI.COMM_WORLD.size, d.blas_threads, max(blas), os.cpu_count())
+comm = d.MPI.COMM_WORLD
+rows = comm.gather((comm.size, d.blas_threads, max(blas), os.cpu_count()), root=0)
+if comm.rank == 0:  # one writer: the ranks' lines would interleave
+    for r in rows:
+        print("CAP", *r)
 '''
 
 
