@@ -19,27 +19,31 @@ runs (explicit, 10× and 50× the estimate, through the CLI) must be stopped by 
 explicit-IB message and a suggested Δt, exit status 3, and leave an intact output folder.
 
 Run: ``.venv/bin/python -m pytest tests/test_stability_suite.py -q --durations=0 -s`` (marker
-``stability``; ``-s`` prints one line of measured numbers per run). Measured (2-core machine, Δt_e =
-1.36e-8 s at h = 0.25 µm; the circle's 1.38e-8 s):
+``stability``; ``-s`` prints one line of measured numbers per run). Measured 2026-12-15 (2-core
+machine, the semi-implicit coupling on the monolithic fluid step, GMRES route; Δt_e = 1.36e-8 s at
+h = 0.25 µm; the circle's 1.38e-8 s; 19 passed in 51 s):
 
 | case | coupling | Δt / Δt_e | steps | max area err | max perimeter err | case-specific |
 |---|---|---|---|---|---|---|
 | dissertation k_l | explicit | 2 (the estimate) | 1500 | 7.5e-6 | 4.5e-5 | centre drift 0 |
-| | semi-implicit | 100 | 200 | 7.1e-6 | 3.6e-5 | centre drift 0 |
+| | semi-implicit | 100 | 200 | 6.9e-6 | 3.6e-5 | centre drift 0 |
 | α = 1, Ca = 90.9 | explicit | 1 | 1500 | 1.3e-4 | 1.3e-3 | E ×2.0e4, shape change 0.39 R0 |
-| | semi-implicit | 100 | 60 | 4.0e-4 | 2.8e-3 | E ×6.7e4, shape change 0.92 R0 |
+| | semi-implicit | 100 | 60 | 3.8e-4 | 2.8e-3 | E ×6.7e4, shape change 0.92 R0 |
 | 0.5 µm from a wall | explicit | 1 | 1500 | 7.2e-6 | 4.6e-5 | min gap 0.500 µm |
-| | semi-implicit | 100 | 200 | 6.9e-6 | 3.9e-5 | min gap 0.492 µm |
-| circle → s* | explicit | 1 | 2000 | vs target 1.2e-4 (end) | 4.0e-4 (end) | transient -12.2 % |
-| | semi-implicit | 3 (not 100) | 300 | vs target 1.4e-4 (end) | 5.3e-4 (end) | transient -3.8 % |
+| | semi-implicit | 100 | 200 | 7.2e-6 | 3.7e-5 | min gap 0.497 µm |
+| circle → s* | explicit | 1 | 2000 | vs target 1.2e-4 (end) | 4.0e-4 (end) | |
+| | semi-implicit | 3 (not 100) | 300 | vs target 2.8e-4 (end) | 5.9e-4 (end) | |
 | go-and-stop | explicit | 1 | 3000 | 8.1e-6 | 5.6e-5 | E end/peak 0.66, u 2.3 % |
-| | semi-implicit | 100 | 300 | 8.1e-6 | 8.0e-5 | E end/peak 0.43, u 4.3 % |
+| | semi-implicit | 100 | 300 | 5.9e-6 | 8.5e-5 | E end/peak 0.44, u 2.9 % |
 | Poiseuille Ca = 9.093 | explicit | 1 | 1500 | 7.8e-6 | 4.5e-5 | speed 0.96 u_max, E ×7 |
-| | semi-implicit | 100 | 200 | 6.3e-6 | 4.8e-5 | speed 0.96 u_max, E ×171 |
+| | semi-implicit | 100 | 200 | 6.9e-6 | 3.7e-5 | speed 0.96 u_max, E ×188 |
 | DLM gap 1.5 µm | explicit | 1 | 1500 | 3.9e-5 | 1.9e-4 | E ×9.5, shape change 1.8e-3 R0 |
-| | semi-implicit | 3 (not 100) | 400 | 3.5e-5 | 1.9e-4 | E ×12, shape change 1.7e-3 R0 |
+| | semi-implicit | 100 (was 3 on the Lie step) | 400 | 8.9e-6 | 7.1e-5 | E ×569, shape change 1.8e-2 R0 |
 | DLM gap 3 µm | explicit | 1 | 1000 | 1.5e-5 | 1.4e-4 | E ×9.8 |
-| | semi-implicit | 100 | 300 | 1.0e-5 | 7.0e-5 | E ×27, enters the gap |
+| | semi-implicit | 100 | 300 | 1.1e-5 | 1.0e-4 | E ×267, enters the gap |
+
+(The semi-implicit runs cover 100× the explicit runs' physical time in fewer steps, so their
+energy gains are larger.)
 
 The two deliberately unstable runs: 10× the estimate in shear, stopped at step 5, 50× in Poiseuille
 flow, stopped at step 2 (both by the fluid-speed 'energy' check). The ``Case.measured`` notes give
@@ -313,12 +317,11 @@ CASES = [
                  "cell": {"center_um": [8.4, 5.0]},
                  "obstacles": [{"kind": "disc", "center_um": [13.0, 0.0], "radius_um": 4.25},
                                {"kind": "disc", "center_um": [13.0, 10.0], "radius_um": 4.25}]},
-         explicit_steps=1500, semi_steps=400, semi_factor=3, check=check_dlm,
-         measured="gap 1.5 µm < the cell's thickness, the cell 0.1 µm from the discs. Semi-implicit NOT "
-                  "stable at 100×: stopped by the guard (fluid speed ×18) at step 110; 30×: stopped at step "
-                  "275; 10×: no stop in 700 steps, but E grows ×70 and max|u| ×5 while the explicit run "
-                  "changes them ×1.3 and ×1.0 over the same 9.5e-5 s; 5×: E ×6 over 5.4e-5 s, 3×: ×3.4 "
-                  "(explicit ×1.8). Run at 3×."),
+         explicit_steps=1500, semi_steps=400, semi_factor=100, check=check_dlm,
+         measured="gap 1.5 µm < the cell's thickness, the cell 0.1 µm from the discs. On the Lie fluid step "
+                  "the semi-implicit coupling was not stable at 100× (guard stop at step 110; 10×: max|u| ×5) "
+                  "and ran at 3×; on the monolithic step (the default since) it is, with either solve "
+                  "(GMRES or direct: the same run, max|u| ×1.0 over 400 steps at 3×, 10×, 30×, 100×)."),
     Case("dlm_gap3", {"domain": {"size_um": [24.0, 10.0], "h_um": H_UM},
                       "flow": {"kind": "poiseuille", "capillary_number": 9.093},
                       "cell": {"center_um": [6.0, 5.0]},
