@@ -1,0 +1,93 @@
+"""Benchmark: the explicit whole period on the 2D dissertation grid against the semi-implicit coupling.
+
+Issue 5's last check: "the tumbling period and inclination history of both agree within 2 %" on the
+80 × 20 µm, h = 1/8 µm grid. The explicit run (Δt = 1e-8 s, 2.6 M steps, ≈ 13 h of one core) is
+``benchmarks/explicit_period_2d.toml``, run in legs continued from checkpoints::
+
+    ./rbc-fem run benchmarks/explicit_period_2d.toml --out output/explicit_period/leg1
+    ./rbc-fem run benchmarks/explicit_period_2d.toml --out output/explicit_period/leg2 \\
+        --restart output/explicit_period/leg1/checkpoint.npz
+
+This script reads the legs' ``diagnostics.csv`` (θ every 0.2 ms), runs the semi-implicit coupling
+(direct solve, monolithic step) from the same start over the same span at ``--dt``, and prints θ at
+the common record times, the largest difference (relative to the 180° of a tumbling period: the
+2 % criterion is 3.6°), and, once the explicit history covers a whole turn, both periods. Also the
+semi-implicit run's wall time per step and the peak memory of the process.
+
+    python benchmarks/explicit_period_compare.py                       # output/explicit_period/leg*
+    python benchmarks/explicit_period_compare.py --dt 2e-5 1e-5 --legs DIR1 DIR2
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import resource
+from pathlib import Path
+
+import numpy as np
+
+from rbc_fem.analysis import unwrap_axis_angle
+
+import semi_implicit_tumbling as bench
+
+
+def explicit_history(legs: list[Path]) -> tuple[np.ndarray, np.ndarray]:
+    """(t, θ in rad) of the legs in order, the repeated first row of each continued leg dropped."""
+    t, th = [], []
+    for leg in legs:
+        with open(leg / "diagnostics.csv", newline="") as f:
+            for row in csv.DictReader(f):
+                tt = float(row["t_s"])
+                if t and tt <= t[-1] + 1e-12:
+                    continue
+                t.append(tt)
+                th.append(np.radians(float(row["theta_deg"])))
+    if len(t) < 2:
+        raise SystemExit(f"fewer than two records in {[str(p) for p in legs]}")
+    return np.array(t), np.array(th)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--legs", type=Path, nargs="+", default=None,
+                    help="leg folders in order (default: output/explicit_period/leg*, sorted)")
+    ap.add_argument("--dt", type=float, nargs="+", default=[1e-5], help="semi-implicit time steps in s")
+    args = ap.parse_args()
+    legs = args.legs or sorted(Path("output/explicit_period").glob("leg*"),
+                               key=lambda p: int("".join(c for c in p.name if c.isdigit()) or 0))
+    if not legs:
+        raise SystemExit("no legs found: run benchmarks/explicit_period_2d.toml first (see the docstring)")
+    t_ex, th_ex = explicit_history(legs)
+    th_ex = unwrap_axis_angle(th_ex)
+    system, model, X0 = bench.setup()
+    print(f"# explicit (Δt = 1e-8 s): {len(legs)} leg(s), {len(t_ex)} records to t = {t_ex[-1] * 1e3:.3f} ms "
+          f"(turned {np.degrees(th_ex[0] - th_ex[-1]):.2f}° of 180°)")
+    rows, runs = [], {}
+    for dt in sorted(args.dt, reverse=True):
+        r = bench.run("semi-implicit", system, model, X0, dt, t_end=t_ex[-1], record_every_s=2e-4,
+                      fluid="monolithic", solve="direct")
+        runs[dt] = r
+        th = np.interp(t_ex, r["t"], unwrap_axis_angle(r["theta"]))
+        d = np.degrees(np.abs(th - th_ex))
+        rows.append((dt, r, th, d))
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print("| t (ms) | θ explicit (°) | " + " | ".join(f"θ semi-implicit {dt:g} s (°)" for dt, *_ in rows) + " |")
+    print("|---|---|" + "---|" * len(rows))
+    for k in range(len(t_ex)):
+        print(f"| {t_ex[k] * 1e3:.1f} | {np.degrees(th_ex[k]):.4f} | "
+              + " | ".join(f"{np.degrees(th[k]):.4f}" for _, _, th, _ in rows) + " |")
+    print()
+    print("| semi-implicit Δt (s) | ms/step | max Δθ (°) | max Δθ / 180° | period explicit (ms) | period semi-implicit (ms) |")
+    print("|---|---|---|---|---|---|")
+    T_ex = bench.period_of(t_ex, th_ex) if abs(th_ex[0] - th_ex[-1]) >= np.pi else float("nan")
+    for dt, r, th, d in rows:
+        T = bench.period_of(r["t"], r["theta"]) if np.isfinite(T_ex) else float("nan")
+        print(f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | "
+              f"{T_ex * 1e3:.3f} | {T * 1e3:.3f} |" if np.isfinite(T_ex) else
+              f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | (not yet a whole turn) | – |")
+    print(f"# peak RSS {rss:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
