@@ -192,7 +192,13 @@ class _DensePC:
 
 
 class SemiImplicitIB:
-    """A fluid step (monolithic or Lie) and a membrane advanced with linearised implicit membrane forces."""
+    """A fluid step (monolithic or Lie) and a membrane advanced with linearised implicit membrane forces.
+
+    ``solve``: "krylov" (GMRES with ``rtol``, ``rtol_velocity``, the lagged preconditioner rebuilt
+    when it has paid for itself or every ``precondition_every`` steps) or "direct" (the exact
+    mobility from a block held on the footprint dilated by ``margin`` lattice spacings, at most
+    ``max_block`` dofs, ``translate``d along periodic axes; falls back to "krylov" where not
+    available, see ``solve_note``). See the module docstring for both."""
 
     def __init__(self, fluid: MonolithicStokes | LieSplitting, membrane, X0: np.ndarray, *, rtol: float = 1e-2,
                  rtol_velocity: float = 1e-3,
