@@ -412,7 +412,6 @@ class SemiImplicitIB:
             return False
         self._held_dofs, self._held_block = dofs, block
         self._held_shift, self._held_centroid = np.zeros(self.d, dtype=np.int64), self.X.mean(axis=0)
-        self._rebuild_cost = self.fluid.block_cost(dofs.size)
         self.blocks_held += 1
         self.inverse_blocks += 1
         self.timings["preconditioner"] += time.perf_counter() - t0
