@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rbc_fem.domain import rectangle
+from rbc_fem.domain import box, rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, Inflow, LieSplitting, Outflow, Wall, parabolic_profile
 from rbc_fem.fluid.advection import AdvectionStep
 from rbc_fem.fluid.exact import taylor_green
@@ -246,3 +246,42 @@ def test_force_response_is_the_step_applied_to_a_force(route):
     ls.step(extra_rhs=F1)
     ls.projection(ls.u, ls.t + ls.dt)
     assert np.abs(ls.u.getArray() - r1.getArray()).max() < 1e-9 * np.abs(r1.getArray()).max()
+
+
+@pytest.mark.parametrize("case", ["2d-walls", "2d-periodic", "3d-walls", "3d-periodic"])
+def test_lattice_schur_equals_the_factored_pressure_solve(case):
+    """The Fourier solver of the projection's pressure equation (fastsolve.LatticeSchur) gives MUMPS's
+    (u, p) to round-off, on lattices periodic along one or all axes, 2D and 3D; the shift
+    invariance it rests on is checked in its set-up, so a wrong stencil would return None here."""
+    walls = [Wall(("ymin",), (-1e-3, 0) + (0,) * (case[0] == "3")), Wall(("ymax",), (1e-3, 0) + (0,) * (case[0] == "3"))]
+    if case == "2d-walls":
+        s = FluidSystem(rectangle(8, 4, 0.25), FLUID, FlowConditions(periodic=(0,), walls=walls))
+    elif case == "2d-periodic":
+        s = FluidSystem(rectangle(6, 4, 0.25), FLUID, FlowConditions(periodic=(0, 1)))
+    elif case == "3d-walls":
+        s = FluidSystem(box((4, 2, 3), 0.5), FLUID, FlowConditions(periodic=(0, 2), walls=walls))
+    else:
+        s = FluidSystem(box((4, 2, 3), 0.5), FLUID, FlowConditions(periodic=(0, 1, 2)))
+    rng = np.random.default_rng(5)
+    ustar = s.new_velocity()
+    ustar.array[:] = 1e-3 * rng.standard_normal(ustar.getLocalSize())
+    out = {}
+    for fast in (True, False):
+        pr = ProjectionStep(s, 1e-7, fast=fast)
+        assert (pr.fast is not None) == fast
+        u = ustar.copy()
+        pr(u, 0.0)
+        assert s.divergence_norm(u) < 1e-12
+        out[fast] = (u.getArray().copy(), pr.p.getArray().copy())
+    du = np.abs(out[True][0] - out[False][0]).max() / np.abs(out[False][0]).max()
+    dp = np.abs(out[True][1] - out[False][1]).max() / np.abs(out[False][1]).max()
+    print(case, "fast vs MUMPS: u", du, "p", dp)
+    assert du < 1e-11 and dp < 1e-10
+
+
+def test_lattice_schur_declines_what_it_cannot_solve():
+    """No periodic axis, or an outflow (no constant null space): the projection keeps MUMPS."""
+    walls = FlowConditions(walls=[Wall(("xmin", "xmax", "ymin", "ymax"))])
+    assert ProjectionStep(FluidSystem(rectangle(4, 4, 0.25), FLUID, walls), 1e-7).fast is None
+    s, _ = _channel_with_outflow()
+    assert ProjectionStep(s, 1e-7).fast is None

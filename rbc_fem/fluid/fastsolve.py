@@ -1,4 +1,4 @@
-"""A FISHPAK-like fast solver for the diffusion step on uniform lattices (serial).
+"""Fast lattice solvers for the fluid steps on uniform lattices (serial): diffusion and pressure.
 
 On the right-diagonal (2D) and Kuhn (3D) lattices the P1 stiffness matrix is the standard
 5-point / 7-point Laplacian stencil times h^{d-2}, and the lumped mass is h^d at every node. With
@@ -13,6 +13,18 @@ It is used as a PETSc ``PCSHELL`` (``pc_type python``) of the diffusion KSP, so 
 through PETSc and any other solver can be chosen by options. The set-up *verifies* the claim
 ``A x = b ⇒ solve(b) = x`` on a random vector against the assembled matrix and refuses (returns
 ``None``) when it does not hold — other meshes, boundary conditions or consistent mass.
+
+The projection step's pressure matrix S = B D Bᵀ of (2.41)-(2.42) (see :mod:`.projection`) is,
+on the same lattices, invariant under a shift by one node of T_2h along each periodic axis (T_h
+repeats every two of its nodes, and the lumped mass is h^d away from the walls). A discrete
+Fourier transform along the periodic axes therefore splits it into one small Hermitian matrix
+per wavenumber k over the remaining (wall-bounded) axes,
+
+    Ŝ_k = Σ_δ S[(0, ·), (δ, ·)] e^{+2πi k·δ/n},
+
+inverted once (dense; the k = 0 block, singular with the constants, with β 11ᵀ/m added).
+:class:`LatticeSchur` solves S with the projection's pinned row by one forward and one inverse
+real FFT and a batched matrix-vector product — the same verification guards it.
 """
 
 from __future__ import annotations
@@ -22,7 +34,7 @@ import scipy.fft as sfft
 
 from .._dolfinx import PETSc
 
-__all__ = ["LatticeHelmholtz", "lattice_helmholtz"]
+__all__ = ["LatticeHelmholtz", "lattice_helmholtz", "LatticeSchur", "lattice_schur"]
 
 
 class LatticeHelmholtz:
@@ -108,3 +120,117 @@ def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.
     As.mult(x, b)
     err = np.abs(solver.solve_array(b.getArray(readonly=True)) - x.getArray(readonly=True)).max()
     return solver if err < 1e-8 else None
+
+
+class LatticeSchur:
+    """Exact solver of the pinned pressure matrix S of the projection step; PETSc python-PC context.
+
+    ``perm`` maps reduced pressure dofs to the row-major positions of the T_2h node grid
+    ``shape`` (periodic axes first, in ``periodic_axes`` order, then the others); ``inv_hat``
+    holds the inverses of Ŝ_k (at k = 0 of Ŝ_0 + β 11ᵀ/m), shape (*k_shape, m, m). Row ``pin``
+    of the matrix is the identity row and column that removes the constants (2.32).
+    """
+
+    def __init__(self, perm, shape, n_periodic: int, inv_hat: np.ndarray, pin: int):
+        self.perm, self.shape, self.npa = perm, tuple(shape), n_periodic
+        self.inv_hat, self.pin = inv_hat, pin
+        self.paxes = tuple(range(n_periodic))
+        self.m = int(np.prod(self.shape[n_periodic:]))
+
+    def solve_array(self, b: np.ndarray) -> np.ndarray:
+        """x with S_pin x = b: S w = y, y = b with row ``pin`` replaced so that Σ y = 0, w[pin] = 0."""
+        y = np.asarray(b, dtype=float).copy()
+        b_pin = y[self.pin]
+        y[self.pin] = 0.0
+        y[self.pin] = -y.sum()  # the free residual of the pinned row: makes y compatible
+        g = np.empty(y.size)
+        g[self.perm] = y
+        g = g.reshape(self.shape[: self.npa] + (self.m,))
+        f = sfft.rfftn(g, axes=self.paxes)
+        f = np.matmul(self.inv_hat, f[..., None])[..., 0]
+        w = sfft.irfftn(f, s=self.shape[: self.npa], axes=self.paxes).reshape(-1)[self.perm]
+        w -= w[self.pin]
+        w[self.pin] = b_pin
+        return w
+
+    # petsc4py python-PC protocol
+    def apply(self, pc, x: PETSc.Vec, y: PETSc.Vec) -> None:
+        y.array[:] = self.solve_array(x.getArray(readonly=True))
+
+
+def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
+    """A verified :class:`LatticeSchur` for the unpinned pressure matrix ``S``, or None.
+
+    None unless the domain is a lattice with at least one periodic axis, the run is serial,
+    every pressure dof sits on a node of T_2h, the per-wavenumber blocks take at most
+    ``max_bytes`` and the solver reproduces the pinned matrix's solution of a random problem.
+    """
+    s = system
+    dom = s.domain
+    periodic = tuple(s.flow.periodic)
+    if dom.kind != "lattice" or s.comm.size > 1 or not periodic or not s.pressure_has_nullspace:
+        return None
+    d, lat = dom.gdim, dom.lattice
+    H = 2.0 * lat.spacing
+    coords = np.column_stack([
+        s.from_callable(lambda x, a=a: x[a], space="pressure").getArray(readonly=True) for a in range(d)
+    ])
+    rel = (coords - lat.origin) / H
+    idx = np.rint(rel).astype(np.int64)
+    if np.abs(rel - idx).max() > 1e-6:
+        return None
+    cells = [n // 2 for n in lat.shape]
+    order = list(periodic) + [a for a in range(d) if a not in periodic]
+    shape = [cells[a] if a in periodic else cells[a] + 1 for a in order]
+    idx = idx[:, order]
+    for j, a in enumerate(order):
+        if a in periodic:
+            idx[:, j] %= cells[a]
+    npa, m = len(periodic), int(np.prod(shape[len(periodic):]))
+    nper = shape[:npa]
+    k_shape = nper[:-1] + [nper[-1] // 2 + 1]
+    if int(np.prod(k_shape)) * m * m * 16 > max_bytes:
+        return None
+    perm = np.ravel_multi_index(idx.T, shape)
+    if np.unique(perm).size != perm.size or perm.size != int(np.prod(shape)):
+        return None
+    # the rows of the reference slab (all periodic indices 0) and their couplings A_δ
+    indptr, cols, vals = S.getValuesCSR()
+    rows = np.flatnonzero((idx[:, :npa] == 0).all(axis=1))
+    starts, stops = indptr[rows], indptr[rows + 1]
+    counts = stops - starts
+    r_of = np.repeat(rows, counts)
+    take = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)])
+    c_of, v = cols[take], vals[take]
+    inner_shape = shape[npa:]
+    jr = np.ravel_multi_index(idx[r_of, npa:].T, inner_shape) if inner_shape else np.zeros(r_of.size, int)
+    jc = np.ravel_multi_index(idx[c_of, npa:].T, inner_shape) if inner_shape else np.zeros(c_of.size, int)
+    delta = idx[c_of, :npa] - idx[r_of, :npa]  # in [0, n): the column's shift along each periodic axis
+    shifts, which = np.unique(delta, axis=0, return_inverse=True)
+    which = which.reshape(-1)
+    # Ŝ_k = Σ_δ A_δ e^{+2πi k·δ/n}, on the rfft grid of wavenumbers (a handful of shifts δ)
+    K = np.meshgrid(*[np.arange(n) for n in k_shape], indexing="ij")
+    S_hat = np.zeros(tuple(k_shape) + (m, m), dtype=complex)
+    lin = jr * m + jc
+    for q, dq in enumerate(shifts):
+        A = np.bincount(lin[which == q], weights=v[which == q], minlength=m * m).reshape(m, m)
+        phase = sum(K[a] * (dq[a] / nper[a]) for a in range(npa))
+        S_hat += np.exp(2j * np.pi * phase)[..., None, None] * A
+    # k = 0: Ŝ_0 has the constants as its null space; inverting Ŝ_0 + β 11ᵀ/m instead solves
+    # every compatible right-hand side up to a constant, which the gauge w[pin] = 0 removes
+    # (numpy's pinv keeps round-off eigenvalues of size 1e-15 here: not usable)
+    S_hat = S_hat.reshape(-1, m, m)
+    beta = np.trace(S_hat[0].real) / m
+    S_hat[0] += beta / m
+    inv_hat = np.linalg.inv(S_hat).reshape(tuple(k_shape) + (m, m))
+    solver = LatticeSchur(perm, shape, npa, inv_hat, pin)
+    # verify against the pinned matrix itself
+    Sp = S.copy()
+    Sp.zeroRowsColumns(np.array([pin], dtype=PETSc.IntType), diag=1.0)
+    x = Sp.createVecRight()
+    x.array[:] = np.random.default_rng(7).standard_normal(x.getLocalSize())
+    b = Sp.createVecLeft()
+    Sp.mult(x, b)
+    Sp.destroy()
+    err = np.abs(solver.solve_array(b.getArray(readonly=True)) - x.getArray(readonly=True)).max()
+    return solver if err < 1e-8 * max(1.0, np.abs(x.array).max()) else None

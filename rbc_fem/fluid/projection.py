@@ -12,9 +12,11 @@ whose matrix is a pressure Laplacian of the coarse mesh. Two routes give the sam
 * ``"uzawa"``: the dissertation's Uzawa / preconditioned conjugate gradient algorithm
   (2.44)-(2.59), literally, with the pressure Laplacian L_p as preconditioner ((2.47), (2.52));
   the stopping test is (r^{k+1}, g^{k+1}) / (r^0, g^0) <= ε.
-* ``"schur"``: S assembled once and solved by a KSP (default: MUMPS factorisation once, one
-  pair of triangular solves per step; ``-rbc_projection_ksp_type cg -rbc_projection_pc_type gamg``
-  is the scalable alternative).
+* ``"schur"``: S assembled once and solved by a KSP (default: on serial lattice runs with a
+  periodic axis, the exact Fourier solver :class:`~.fastsolve.LatticeSchur` as a python PC —
+  0.9 ms against MUMPS's 5 ms per solve at 26 k pressure dofs; otherwise MUMPS factorisation
+  once, one pair of triangular solves per step; ``-rbc_projection_ksp_type cg
+  -rbc_projection_pc_type gamg`` is the scalable alternative).
 
 p is defined up to a constant when no boundary is an outflow: it is then returned in L²_0 (2.32).
 """
@@ -41,7 +43,7 @@ class ProjectionStep:
     """Solve (2.41)-(2.42) for given u* and boundary data; routes "schur" (fast) or "uzawa" (2.44)-(2.59)."""
 
     def __init__(self, system: FluidSystem, dt: float, route: str = "schur", eps: float = 1e-16,
-                 max_iterations: int = 500, prefix: str = "rbc_projection_"):
+                 max_iterations: int = 500, prefix: str = "rbc_projection_", fast: bool = True):
         if route not in ("schur", "uzawa"):
             raise ValueError(f"projection route {route!r}: accepted are 'schur' and 'uzawa'")
         self.sys, self.route, self.eps, self.max_iterations = system, route, eps, max_iterations
@@ -63,9 +65,16 @@ class ProjectionStep:
             self.S = S.copy()  # without the product's work data
             S.destroy()
             BD.destroy()
+            user_chose = any(PETSc.Options().hasName(prefix + k) for k in ("ksp_type", "pc_type"))
+            self.fast = None
+            if fast and not user_chose:
+                from .fastsolve import lattice_schur
+
+                self.fast = lattice_schur(s, self.S, pin=0)
             if s.pressure_has_nullspace:
                 _pin(self.S, self._pin_rows)
-            self.ksp = make_ksp(s.comm, self.S, prefix, DIRECT)
+            defaults = DIRECT if self.fast is None else {"ksp_type": "preonly", "pc_type": "python"}
+            self.ksp = make_ksp(s.comm, self.S, prefix, defaults, pc_context=self.fast)
         else:
             Lp = s.Lp.copy()
             if s.pressure_has_nullspace:
