@@ -206,3 +206,13 @@ def test_convergence_test_criteria_and_its_round_off_floor():
     assert ib._ttol == pytest.approx(min(1e-2 * 1.0, 1e-3 * dev))  # the change-relative criterion
     ib._converged(None, 0, 1e3)
     assert ib._ttol == pytest.approx(1e-3 * dev)                    # a poor start: the cap
+    # the norms are those of the residual GMRES monitors: the true one by default (right
+    # preconditioning), the preconditioned one when the side is set to left
+    ib._pc.inverse = 3.0 * np.eye(ib.n * ib.d)
+    assert ib.ksp.getPCSide() == PETSc.PC.Side.RIGHT
+    ib._converged(None, 0, 1e3)
+    assert ib._ttol == pytest.approx(1e-3 * dev)
+    ib.ksp.setNormType(PETSc.KSP.NormType.PRECONDITIONED)
+    ib.ksp.setPCSide(PETSc.PC.Side.LEFT)
+    ib._converged(None, 0, 1e3)
+    assert ib._ttol == pytest.approx(3e-3 * dev)

@@ -233,6 +233,31 @@ def test_direct_solve_follows_a_translating_cell_by_shifting_the_block():
     assert np.abs(Xa - Xk).max() < 1e-5 * R0
 
 
+def test_krylov_route_at_its_default_tolerance_tracks_the_exact_mobility_solve():
+    """GMRES stops on the *true* residual (right preconditioning): a stale lagged preconditioner
+    cannot make the test pass early. Cell in shear (γ̇ = 500 1/s, Δt = 4e-5 s, 100 steps): within
+    1.3e-5 R0 of the direct solve measured; left preconditioning at the same tolerances, whose
+    test reads the preconditioned residual, ends 1.4e-3 R0 away (as large as the Δt error)."""
+    from rbc_fem._dolfinx import PETSc
+
+    s, m, X0 = _shear_cell()
+    X = {}
+    for name in ("direct", "right", "left"):
+        fl = MonolithicStokes(s, 4e-5)
+        fl.set_velocity(lambda x: np.vstack([500.0 * x[1], 0 * x[0]]))
+        ib = SemiImplicitIB(fl, m, X0, solve="direct" if name == "direct" else "krylov")
+        if name == "left":
+            ib.ksp.setNormType(PETSc.KSP.NormType.PRECONDITIONED)
+            ib.ksp.setPCSide(PETSc.PC.Side.LEFT)
+        for _ in range(100):
+            ib.step()
+        X[name] = ib.X.copy()
+    err = {k: np.abs(X[k] - X["direct"]).max() / R0 for k in ("right", "left")}
+    print("max |X - X_direct| / R0", err)
+    assert err["right"] < 5e-5
+    assert err["left"] > 10 * err["right"]
+
+
 def test_direct_solve_falls_back_to_krylov_where_no_block_exists():
     """On the split step (no saddle inverse to take a block of) ``solve="direct"`` runs GMRES and says why."""
     s, m, X0 = _shear_cell()

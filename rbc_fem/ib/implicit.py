@@ -74,8 +74,8 @@ its shape or lateral position changes: 3 blocks in 300 steps, 8.5 ms per step ag
 GMRES. Elsewhere (several ranks, the split step, a footprint beyond ``max_block`` dofs, as 3D
 membranes have) it falls back to the Krylov route and says so in ``solve_note``.
 
-GMRES starts from the previous step's node velocity Uⁿ and stops when the (preconditioned)
-residual is below both ``rtol`` (1e-2) times the start's residual and ``rtol_velocity`` (1e-3)
+GMRES (right-preconditioned, so that it monitors the *true* residual) starts from the previous
+step's node velocity Uⁿ and stops when the residual is below both ``rtol`` (1e-2) times the start's residual and ``rtol_velocity`` (1e-3)
 times the right-hand side's deviation from its mean, ‖U₀ - Ū₀‖ (:meth:`_converged`). The first
 measures the step's *change* of U; the second, Galilean invariant, keeps a poor start (U changing
 fast, e.g. an ellipse relaxing at 100x the explicit limit: 46 iterations in its second step)
@@ -87,7 +87,8 @@ of ‖U₀‖) left the converged trajectory within 10 ms (y_c off by 0.35 µm, 
 a different motion; the default here stays within 5e-4 µm of a rtol = 1e-6 run over 29 ms. On
 the dissertation grid in shear (80 × 20 µm, h = 1/8 µm, γ̇ = 500 1/s, Δt = 1e-5 s, 150 steps),
 the node positions against a 1e-8 run and the mobility products per step (GMRES iterations
-plus the amortised d·n-product preconditioner rebuilds), measured on the Lie step:
+plus the amortised d·n-product preconditioner rebuilds), measured on the Lie step with left
+preconditioning (the earlier default):
 
 ======================================  ==================  ====================
 start, tolerance                        max |X - X_ref|/R0  products per step
@@ -98,6 +99,24 @@ Uⁿ, 1e-2 of the start's residual        7.1e-5              11.1
 Uⁿ, 1e-3 of the start's residual        2.3e-6              14.8
 Uⁿ, the default (both criteria)         7.1e-5              11.1
 ======================================  ==================  ====================
+
+Why the true residual: with left preconditioning GMRES's test reads (I + Δt M_lag K)⁻¹ r, which
+measures the error of U only while M_lag is close to the current mobility. A lagged
+preconditioner is built at an older stencil, and its stiff modes then misjudge the error.
+Measured on the monolithic step (``tests/test_monolithic.py``: 24 × 10 µm, h = 1/4 µm, γ̇ = 500
+1/s, Δt = 4e-5 s, 100 steps), node positions against the direct solve, at the default tolerances:
+
+===============================================  ===================  =====================
+GMRES                                            max |X - X_dir|/R0   products per step
+===============================================  ===================  =====================
+left preconditioning (earlier default)           1.4e-3               8.5
+left, tolerances 1e-4 / 1e-5                     2.0e-6               12.7
+right preconditioning (the default)              1.3e-5               11.6
+same, cell 1.5 µm above the centre, γ̇ = 2000     left 1.0e-2,         left 23.6,
+1/s, 25 steps (drifting ≈ 0.8 h per step)        right 2.2e-3         right 27.9
+===============================================  ===================  =====================
+
+The direct solve has no tolerance and is the accurate route where it is available.
 """
 
 from __future__ import annotations
@@ -255,7 +274,7 @@ class SemiImplicitIB:
         self._pc = _DensePC()
         self.ksp = make_ksp(MPI.COMM_SELF, self._mat, prefix,
                             {"ksp_type": "gmres", "ksp_rtol": rtol, "ksp_max_it": 400, "ksp_gmres_restart": 400,
-                             "pc_type": "python"},
+                             "pc_type": "python", "ksp_pc_side": "right"},
                             pc_context=self._pc, setup=False)
         self.rtol, self.rtol_velocity = self.ksp.getTolerances()[0], rtol_velocity
         self.ksp.setConvergenceTest(self._converged)
@@ -268,15 +287,18 @@ class SemiImplicitIB:
         self.solve_note = f"direct solve not available ({why}): GMRES on mobility products"
 
     def _converged(self, ksp, its, rnorm):
-        """Stop when the (preconditioned) residual is below rtol times the start's residual *and*
+        """Stop when the residual (the true one: right preconditioning) is below rtol times the start's residual *and*
         below rtol_velocity times the right-hand side's deviation from its mean (the cell's
         translation removed): the step's change of U is resolved, and a poor start (U changing
         fast) cannot loosen the tolerance beyond that of a zero start."""
         if its == 0:
             b = self._rhs.getArray(readonly=True).reshape(self.n, self.d)
             dev = (b - b.mean(axis=0)).reshape(-1)
-            bnorm = float(np.linalg.norm(self._pc.inverse @ dev))
-            floor = 1e-10 * float(np.linalg.norm(self._pc.inverse @ b.reshape(-1)))  # round-off: a uniform U₀
+            # the norms of the residual GMRES monitors: the true one (right preconditioning, the
+            # default) or the preconditioned one (left)
+            P = (lambda v: v) if self.ksp.getPCSide() == PETSc.PC.Side.RIGHT else (lambda v: self._pc.inverse @ v)
+            bnorm = float(np.linalg.norm(P(dev)))
+            floor = 1e-10 * float(np.linalg.norm(P(b.reshape(-1))))  # round-off: a uniform U₀
             self._ttol = max(min(self.rtol * rnorm, self.rtol_velocity * bnorm), floor)
         if rnorm <= self._ttol:
             return PETSc.KSP.ConvergedReason.CONVERGED_RTOL
