@@ -99,10 +99,11 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "rtol": ((_num,), 1e-2, lambda v: 0 < v < 1,
                  "a GMRES tolerance in (0, 1) (semi-implicit coupling: the reduction of the residual of "
                  "the previous step's node velocity)"),
-        "implicit_solve": ((str,), "krylov", lambda v: v in ("krylov", "direct"),
-                           "'krylov' (GMRES on the mobility products, the lagged dense preconditioner) or "
-                           "'direct' (the exact mobility from a held block of the saddle inverse, one rank, "
-                           "monolithic fluid step; see rbc_fem.ib.implicit)"),
+        "implicit_solve": ((str,), "direct", lambda v: v in ("krylov", "direct"),
+                           "'direct' (the exact mobility from a held block of the saddle inverse, on one "
+                           "rank with the monolithic fluid step; elsewhere it falls back to 'krylov' and "
+                           "says so) or 'krylov' (GMRES on the mobility products, the lagged dense "
+                           "preconditioner; see rbc_fem.ib.implicit)"),
         "block_margin": ((_num,), 1.0, lambda v: 0 < v <= 4,
                          "a margin in (0, 4] lattice spacings around the kernels' footprint "
                          "(cell.implicit_solve = 'direct')"),
