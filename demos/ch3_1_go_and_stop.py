@@ -31,7 +31,7 @@ import numpy as np
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis import center_of_mass, inclination_angle
 from rbc_fem.analysis.motion import rotation_events
-from rbc_fem.runs import demo_arguments, markdown_table, run_case, write_results
+from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import capillary_time, load_scene
 
 args = demo_arguments("§3.1.2 go-and-stop", "output/ch3_1_go_and_stop")
@@ -62,11 +62,14 @@ steps = 4 if args.smoke else None
 #
 # Time steps (semi-implicit coupling). Case A's go leg uses the coupling's accuracy step
 # γ̇Δt = 0.01 (Δt = 1.4 µs at γ̇ = 6990 1/s). At the low shear rates of B and C that rule gives
-# 50 and 100 µs, above an absolute limit of about 1e-5 s where the coupling lets a membrane
-# noise grow (measured: fluid speeds of 2 × U at the membrane in case C at 100 µs, 1.06 × U in
-# case B at 50 µs; clean at 10 and 25 µs); B and C use Δt = 10 µs and 25 µs in both legs, A
-# 10 µs after the stop (it resolves the shape's return, an energy e-folding time of about
-# 0.3 ms, with 30 steps; 20 µs gave a spike of 2.5 × U just after the stop).
+# 50 and 100 µs, too coarse for the membrane's own relaxation (μR0³/B ≈ 0.9 ms): measured with
+# the direct solve over 20 ms of shear, case C's θ is 8.16° at 25 µs and 6.63° at 100 µs, case
+# B's 6.82° at 10 µs and 6.57° at 50 µs (all clean, max |u| = U). So B and C use Δt = 10 µs and
+# 25 µs in both legs, A 10 µs after the stop (it resolves the shape's return, an energy
+# e-folding time of about 0.3 ms, with 30 steps). (These steps were first chosen against a
+# "membrane noise" — fluid speeds of 2 × U in case C at 100 µs, 2.5 × U just after A's stop at
+# 20 µs — that was GMRES's left-preconditioned stopping test, not the coupling (see
+# `rbc_fem.ib.implicit`): with the direct solve A's relaxation at 20 µs stays below 1 % of U.)
 #
 # The quick profile keeps α, Ca, s*, N, the membrane constants and the channel widths; it cuts
 # the periodic length 80 → 40 µm, coarsens h = 1/8 → 1/4 µm, shortens the go phase to what
@@ -122,30 +125,29 @@ def membrane_shift(X, marked):
 
 
 def last_frame_shift(result):
-    """Δi of the last membrane frame of a run (read on rank 0)."""
-    di = None
-    if comm.rank == 0:
-        with h5py.File(result.out / "membrane.h5", "r") as h5:
-            k = max(int(k) for k in h5["X"])
-            di = membrane_shift(h5[f"X/{k}"][()], result.summary["cell"]["marked_particle"])
-    return comm.bcast(di, root=0)
+    """Δi of the last membrane frame of a run (read by the rank that ran it)."""
+    with h5py.File(result.out / "membrane.h5", "r") as h5:
+        k = max(int(k) for k in h5["X"])
+        return membrane_shift(h5[f"X/{k}"][()], result.summary["cell"]["marked_particle"])
 # -
 
 # ## Running the cases
+#
+# The cases are independent and one 2D case gains nothing from two ranks, so under
+# `mpiexec -n P` each rank runs every P-th case by itself (:func:`rbc_fem.runs.run_cases`; on
+# one rank the semi-implicit coupling takes its direct solve) and the results are gathered.
 
 # +
-
-results = {}
-for case in CASES:
+def run_one(case, sub):
     t_stop, relax = case.t_stop[profile], case.relax[profile]
     cpu0 = time.process_time()
     common = {"domain": {"size_um": [L_um, case.width_um]}, "cell": {"alpha": case.alpha}}
-    go = run_case(SCENE, out / f"{case.name}_go", profile=args.profile, steps=steps,
+    go = run_case(SCENE, out / f"{case.name}_go", profile=args.profile, steps=steps, comm=sub,
                   overrides={**common, "flow": {"capillary_number": case.ca, "t_stop": t_stop},
                              "time": {"dt": case.dt_go, "t_end": t_stop}})
     rest = run_case(SCENE, out / f"{case.name}_rest", profile=args.profile, steps=steps, continue_from=go,
-                    overrides={**common, "flow": {"capillary_number": 0.0, "t_stop": t_stop},
-                               "time": {"dt": case.dt_rest, "t_end": t_stop + relax}})
+                    comm=sub, overrides={**common, "flow": {"capillary_number": 0.0, "t_stop": t_stop},
+                                         "time": {"dt": case.dt_rest, "t_end": t_stop + relax}})
     n_quarter = go.initial_X.shape[0] // 4
     rows = go.rows + rest.rows[1:]
     t = np.array([r["t_s"] for r in rows])
@@ -157,7 +159,7 @@ for case in CASES:
     E_peak = E.max()
     back = np.flatnonzero(after & (np.abs(phi) < 5.0))
     tail = t >= t[-1] - 0.5 * (t[-1] - t_go_end)
-    results[case.name] = {
+    a = {
         "case": case, "t_stop": t_go_end, "t_end": t[-1],
         "phi_stop": float(phi[~after][-1]), "phi_end": float(phi[-1]),
         "rim_passages": int(len(rotation_events(t[~after], np.radians(phi[~after])))) if (~after).sum() > 1 else 0,
@@ -172,13 +174,17 @@ for case in CASES:
         "steps": go.summary["steps"] + rest.summary["steps"],
         "gamma": go.summary["flow"]["shear_rate_1_per_s"],
     }
-    if comm.rank == 0:
-        a = results[case.name]
-        print(f"case {case.name} (α = {case.alpha}, Ca = {case.ca}): φ(t_stop) = {a['phi_stop']:.1f}°, "
-              f"Δi(t_stop) = {a['shift_stop']}, {a['rim_passages']} rim passage(s), φ(end) = {a['phi_end']:.2f}°, "
-              f"Δi(end) = {a['shift_end']}, back in {a['t_back'] * 1e3:.3g} ms, "
-              f"(E_end − E_rest)/(E_peak − E_rest) = {a['E_excess_end']:.2e}, "
-              f"{a['wall_s']:.0f} s wall, {a['cpu_s']:.0f} s CPU", flush=True)
+    print(f"case {case.name} (α = {case.alpha}, Ca = {case.ca}): φ(t_stop) = {a['phi_stop']:.1f}°, "
+          f"Δi(t_stop) = {a['shift_stop']}, {a['rim_passages']} rim passage(s), φ(end) = {a['phi_end']:.2f}°, "
+          f"Δi(end) = {a['shift_end']}, back in {a['t_back'] * 1e3:.3g} ms, "
+          f"(E_end − E_rest)/(E_peak − E_rest) = {a['E_excess_end']:.2e}, "
+          f"{a['wall_s']:.0f} s wall, {a['cpu_s']:.0f} s CPU (rank {comm.rank})", flush=True)
+    return a
+
+
+t_farm = time.perf_counter()
+results = {case.name: a for case, a in zip(CASES, run_cases(run_one, CASES, comm))}
+farm_wall = time.perf_counter() - t_farm
 # -
 
 # ## Results beside the dissertation's
@@ -228,8 +234,8 @@ checks = [
 changes = ("Quick profile versus the dissertation: periodic length 80 → 40 µm, h = 1/8 → 1/4 µm, go phase "
            "t_stop = 29.52 / 714.16 / 483.88 ms → 2 / 50 / 40 ms (enough to move the marked particle well away from "
            "its dimple: in A past the rim, in B and C over half way to it), relaxation legs of 6 / 80 / 15 ms; "
-           "kept: α, Ca, s*, N, k_l, k_b, k_s and the channel widths. Wall times: a shared 2-core machine under "
-           "heavy load (CPU time is the process's own)."
+           "kept: α, Ca, s*, N, k_l, k_b, k_s and the channel widths. Wall and CPU times: of each case on the rank "
+           f"that ran it; the demo's wall time {farm_wall:.0f} s on {comm.size} rank(s) (`mpiexec -n {comm.size}`)."
            if profile == "quick" else
            "Dissertation profile: 80 µm channels, h = 1/8 µm, the dissertation's t_stop; relaxation legs of "
            "30 / 300 / 150 ms (the text gives none); semi-implicit coupling.")

@@ -34,7 +34,7 @@ import numpy as np
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.motion import rotation_events
-from rbc_fem.runs import demo_arguments, markdown_table, run_case, write_results
+from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
 args = demo_arguments("§3.1.1 tank-treading validation", "output/ch3_1_tank_treading")
@@ -57,14 +57,16 @@ t_end = base["time"]["t_end"]
 # of 1-3 ms), and runs only s* = 0.6 and 0.9, the ends of the range.
 #
 # Time step. Both profiles use the semi-implicit coupling, at γ̇Δt = 0.00125 (Δt = 2.5 µs) in the
-# 7 µm channel and 0.0025 (5 µs) in the 14 µm one, 4-8 × below the coupling's usual accuracy
-# step γ̇Δt = 0.01. Above an absolute Δt of about 1e-5 s (a few hundred times the explicit
-# limit) the coupling lets a membrane noise grow — fluid speeds above the wall speed at the
-# membrane — and it is worse in the narrow channel: there, at γ̇Δt = 0.01 the cell went unstable
-# within 80 steps (10 × U), at 0.005 and 0.0025 the noise saturated at 2.4 × U and 1.25 × U and
-# raised θ by about 7° and 1°; at 0.00125 the flow stays clean (max |u| within 3 % of U). In the
-# 14 µm channel γ̇Δt = 0.005 is clean and 0.0025 moves the transient θ by 0.35°. The largest
-# fluid speed relative to the wall speed is reported, and asserted below 1.05 U.
+# 7 µm channel and 0.0025 (5 µs) in the 14 µm one. Accuracy sets them, not stability. Measured
+# with the direct solve (quick profile, 20 ms): in the 7 µm channel (s* = 0.9) the flow stays
+# clean (max |u| ≤ 1.03 U) and θ = 27.72 / 27.71 / 27.69° at Δt = 2.5 µs / 20 µs / 40 µs; in the
+# 14 µm channel (s* = 0.6) θ = 18.87 / 18.82 / 18.74° at γ̇Δt = 0.00125 / 0.0025 / 0.0054 —
+# first order, 0.05° per halving, well inside the trends asserted below. (An earlier version of
+# this demo found a "membrane noise" above Δt ≈ 1e-5 s — fluid speeds of 2.4-10 × U at the
+# membrane in the 7 µm channel — and took these small steps to avoid it. It was GMRES's: its
+# left-preconditioned stopping test misjudged the error once the lagged preconditioner was
+# stale; see `rbc_fem.ib.implicit`. The largest fluid speed relative to the wall speed is still
+# reported, and asserted below 1.05 U.)
 
 # +
 S_STARS = {"quick": (0.6, 0.9), "dissertation": (0.6, 0.7, 0.8, 0.9)}.get(args.profile, (0.6, 0.9))
@@ -137,9 +139,7 @@ def analyse(result):
     if not w.any():
         w = t >= t[-1]
     wraps = rotation_events(t, ph) if len(t) >= 2 else np.zeros(0)
-    vt, vn = (tank_treading_velocity(result, T_STEADY if w.sum() > 1 else t[-1])
-              if comm.rank == 0 else (None, None))
-    vt, vn = comm.bcast((vt, vn), root=0)
+    vt, vn = tank_treading_velocity(result, T_STEADY if w.sum() > 1 else t[-1])
     return {"theta": float(th[w].mean()), "theta_amp": 0.5 * float(np.ptp(th[w])),
             "phi_wraps": int(len(wraps)), "phi_rising": bool(np.unwrap(ph, period=np.pi)[-1] > ph[0]),
             "v_tt": vt / (gamma * R0), "v_normal": vn / (gamma * R0),
@@ -148,23 +148,34 @@ def analyse(result):
             "perimeter": max(abs(r["perimeter_error"]) for r in rows),
             "ms_per_step": result.summary["ms_per_step"], "wall_s": result.summary["wall_s"],
             "dt": result.summary["dt_s"], "kind": result.summary["cell"].get("motion", {}).get("kind")}
+# -
+
+# ## Run every case
+#
+# The cases are independent and one 2D case gains nothing from two ranks, so under
+# `mpiexec -n P` each rank runs every P-th case by itself (:func:`rbc_fem.runs.run_cases`; on
+# one rank the semi-implicit coupling takes its direct solve) and the results are gathered.
+
+# +
+def run_one(case, sub):
+    W, s = case
+    tag = f"chi{confinement(W):.1f}_s{s:.1f}"
+    cpu0 = time.process_time()
+    r = run_case(SCENE, out / tag, profile=args.profile, steps=steps, comm=sub,
+                 overrides={"domain": {"size_um": [L_um, W]}, "cell": {"swelling_ratio": s},
+                            "numerics": {"shear_strain_per_step": STRAIN_PER_STEP[W]}})
+    a = analyse(r)
+    a["cpu_s"] = time.process_time() - cpu0
+    print(f"{tag}: θ = {a['theta']:.2f}° ± {a['theta_amp']:.2f}°, {a['phi_wraps']} φ wraps, "
+          f"v_TT/(γ̇R0) = {a['v_tt']:.4f}, area {a['area']:.1e}, perimeter {a['perimeter']:.1e}, "
+          f"{a['wall_s']:.0f} s wall, {a['cpu_s']:.0f} s CPU (rank {comm.rank})", flush=True)
+    return a
 
 
-results = {}
-for W in WIDTHS_UM:
-    for s in S_STARS:
-        tag = f"chi{confinement(W):.1f}_s{s:.1f}"
-        cpu0 = time.process_time()
-        r = run_case(SCENE, out / tag, profile=args.profile, steps=steps,
-                     overrides={"domain": {"size_um": [L_um, W]}, "cell": {"swelling_ratio": s},
-                                "numerics": {"shear_strain_per_step": STRAIN_PER_STEP[W]}})
-        results[(W, s)] = analyse(r)
-        results[(W, s)]["cpu_s"] = time.process_time() - cpu0
-        if comm.rank == 0:
-            a = results[(W, s)]
-            print(f"{tag}: θ = {a['theta']:.2f}° ± {a['theta_amp']:.2f}°, {a['phi_wraps']} φ wraps, "
-                  f"v_TT/(γ̇R0) = {a['v_tt']:.4f}, area {a['area']:.1e}, perimeter {a['perimeter']:.1e}, "
-                  f"{a['wall_s']:.0f} s wall, {a['cpu_s']:.0f} s CPU", flush=True)
+CASES = [(W, s) for W in WIDTHS_UM for s in S_STARS]
+t_farm = time.perf_counter()
+results = dict(zip(CASES, run_cases(run_one, CASES, comm)))
+farm_wall = time.perf_counter() - t_farm
 # -
 
 # ## Results beside the dissertation's
@@ -208,8 +219,9 @@ verdicts = [f"- {claim}: {'reproduced' if ok else 'NOT reproduced'}" if not step
 changes = ("Quick profile versus the dissertation: periodic length 100 → 20 µm, h = 1/8 → 1/4 µm, time span "
            "60 → 20 ms, s* ∈ {0.6, 0.9} only (of 0.6, 0.7, 0.8, 0.9); kept: γ̇, α = 0, N = 76, k_l, k_b, k_s, "
            "the channel widths 7 and 14 µm. Both profiles: semi-implicit coupling at γ̇Δt = 0.00125 (W = 7 µm) "
-           "and 0.0025 (W = 14 µm), see the demo. Wall times: a shared 2-core machine under heavy load "
-           "(CPU time is the process's own)." if args.profile == "quick" else
+           f"and 0.0025 (W = 14 µm), see the demo. Wall and CPU times: of each case on the rank that ran it; the "
+           f"demo's wall time {farm_wall:.0f} s on {comm.size} rank(s) (`mpiexec -n {comm.size}`)."
+           if args.profile == "quick" else
            "Dissertation profile: 100 µm channels, h = 1/8 µm, 60 ms, s* = 0.6, 0.7, 0.8, 0.9; semi-implicit "
            "coupling at γ̇Δt = 0.00125 (W = 7 µm) and 0.0025 (W = 14 µm) instead of the explicit Δt = 1e-8 s.")
 text = "\n".join([

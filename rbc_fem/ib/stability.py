@@ -26,7 +26,7 @@ import scipy.sparse.linalg as sla
 __all__ = ["membrane_stiffness", "explicit_dt_estimate", "auto_time_step", "ADVECTION_SUBSTEPS"]
 
 ADVECTION_SUBSTEPS = 20
-SEMI_IMPLICIT_FACTOR = 400.0  # cap of the semi-implicit auto Δt, in explicit estimates (measured)
+SEMI_IMPLICIT_FACTOR = 400.0  # cap of the semi-implicit auto Δt, in explicit estimates (accuracy)
 
 
 def membrane_stiffness(model, X: np.ndarray) -> float:
@@ -50,8 +50,12 @@ def auto_time_step(sim) -> tuple[float, str]:
     - semi-implicit coupling: accuracy, not stability, sets Δt (issue 5's measurements: stable at
       >= 1000× the explicit limit; shape error <= 0.3 % R0 needs γ̇Δt <= 0.01-0.02):
       Δt = ``shear_strain_per_step`` / γ̇, capped at ``SEMI_IMPLICIT_FACTOR`` = 400× the explicit
-      estimate (measured: at h = 0.25 µm, Δt above ~1e-5 s let membrane noise drive the fluid
-      faster than the walls);
+      estimate (≈ 1.1e-5 s at h = 0.25 µm), for accuracy at low shear rates, where the membrane's
+      own relaxation is the fast process (measured: §3.1.2's case C, γ̇ = 100 1/s, 20 ms of shear:
+      θ 1.5° apart between Δt = 1e-4 and 2.5e-5 s, both clean). The cap was first a stability
+      limit — fluid speeds of 2-10× the wall speed above ~1e-5 s — which turned out to be GMRES's
+      left-preconditioned stopping test misjudging the error (rbc_fem.ib.implicit): with the
+      direct solve or right preconditioning the 7 µm channel is clean at 4e-5 s;
     - fluid only: Δt = ρh²/μ, the viscous time of one mesh cell (the splitting is implicit in the
       viscous term; this resolves start-up transients);
     - with advection, the sub-cycled advection step (Courant 0.5 per sub-step) caps Δt at
@@ -72,8 +76,7 @@ def auto_time_step(sim) -> tuple[float, str]:
                 g = sim.flow.shear_rate
                 limits.append((num["shear_strain_per_step"] / g,
                                f"semi-implicit, γ̇Δt = {num['shear_strain_per_step']:g} at γ̇ = {g:.4g} 1/s"))
-            # measured: above ~1e-5 s at h = 0.25 µm (~400× the estimate) membrane noise drives the
-            # fluid faster than the walls (7 µm channel: blow-up at 2e-5 s; 40×20 µm: 4e-5 s)
+            # an accuracy cap where the shear is slow (see the docstring)
             limits.append((SEMI_IMPLICIT_FACTOR * est,
                            f"semi-implicit, {SEMI_IMPLICIT_FACTOR:g} × explicit IB estimate {est:.3g} s"))
     else:
