@@ -20,8 +20,9 @@ explicit-IB message and a suggested Δt, exit status 3, and leave an intact outp
 
 Run: ``.venv/bin/python -m pytest tests/test_stability_suite.py -q --durations=0 -s`` (marker
 ``stability``; ``-s`` prints one line of measured numbers per run). Measured 2026-12-15 (2-core
-machine, the semi-implicit coupling on the monolithic fluid step, GMRES route; Δt_e = 1.36e-8 s at
-h = 0.25 µm; the circle's 1.38e-8 s; 19 passed in 51 s):
+machine, the semi-implicit coupling on the monolithic fluid step, its direct solve — the scenes'
+default; the earlier GMRES-route figures were the same to the digits shown — except the drift
+case, on GMRES; Δt_e = 1.36e-8 s at h = 0.25 µm; the circle's 1.38e-8 s; 21 passed in 53 s):
 
 | case | coupling | Δt / Δt_e | steps | max area err | max perimeter err | case-specific |
 |---|---|---|---|---|---|---|
@@ -41,6 +42,8 @@ h = 0.25 µm; the circle's 1.38e-8 s; 19 passed in 51 s):
 | | semi-implicit | 100 (was 3 on the Lie step) | 400 | 8.9e-6 | 7.1e-5 | E ×569, shape change 1.8e-2 R0 |
 | DLM gap 3 µm | explicit | 1 | 1000 | 1.5e-5 | 1.4e-4 | E ×9.8 |
 | | semi-implicit | 100 | 300 | 1.1e-5 | 1.0e-4 | E ×267, enters the gap |
+| fast drift, γ̇ = 2000 1/s | explicit | 1 | 1500 | 6.9e-6 | 4.4e-5 | speed 1.03 γ̇y |
+| | semi-implicit (GMRES) | 3000 | 50 | 2.7e-4 | 3.5e-4 | drift 7.15 µm, 1.7e-4 R0 from direct |
 
 (The semi-implicit runs cover 100× the explicit runs' physical time in fewer steps, so their
 energy gains are larger.)
@@ -274,6 +277,30 @@ def check_dlm(r: Run):
     assert depth < 0.5 * H_UM * 1e-6
 
 
+def check_drift(r: Run):
+    # a cell 1.5 µm above the centre line of a fast shear flow (γ̇ = 2000 1/s) is carried along
+    # the periodic axis at about the local fluid speed γ̇·y; at 3000× (γ̇Δt = 0.08) by ~0.6 lattice
+    # nodes per step, faster than the GMRES route's lagged preconditioner is rebuilt (the case in
+    # which GMRES, stopping on the left-preconditioned residual, once lost the cell). The
+    # semi-implicit run (Krylov route) must stay with the exact-mobility run (direct solve).
+    xc, yc = r.col("xc_um"), r.col("yc_um")
+    g = r.summary["flow"]["shear_rate_1_per_s"]
+    ratio = (xc[-1] - xc[0]) * 1e-6 / (r.times[-1] - r.times[0]) / (g * (yc[0] - 5.0) * 1e-6)
+    numbers = {"drift_um": xc[-1] - xc[0], "speed_over_local_fluid_speed": ratio}
+    if r.coupling == "semi-implicit":
+        assert r.summary["cell"]["implicit"]["solve"] == "krylov"
+        doc = r.case.scene("semi-implicit", r.summary["dt_s"], r.case.semi_steps, {"cell": {"implicit_solve": "direct"}})
+        out = Path(r.summary["output"]).parent / "direct"
+        run_scene(doc, out, steps=r.case.semi_steps, progress=False, log=lambda *a: None)
+        with np.load(out / "checkpoint.npz") as z:
+            dX = np.abs(z["r0/X"] - r.final["X"]).max() / (R0_UM * 1e-6)
+        numbers["X_vs_direct_R0"] = dX
+        assert xc[-1] - xc[0] > 16 * H_UM          # more than sixteen lattice nodes
+        assert dX < 1e-3
+    report(r, **numbers)
+    assert 0.9 < ratio < 1.3
+
+
 # ------------------------------------------------------------------------------------------------
 # the cases
 # ------------------------------------------------------------------------------------------------
@@ -300,7 +327,8 @@ CASES = [
          measured="semi-implicit NOT stable at 100×: the guard stops it at step 1 (a particle crosses a "
                   "wall). The limit is the membrane CFL of the collapse (particle speeds ~5 m/s in the first "
                   "~40 steps): 5× and 10× are stopped by the guard's CFL check (1.48, 2.86 cells per step); "
-                  "without that check the state stays finite up to 20×, GMRES diverges at 25×. Run at 3×."),
+                  "without that check the state stays finite up to 20×, GMRES (left-preconditioned) diverged at 25×. "
+                  "Run at 3×."),
     Case("gostop", {"domain": {"size_um": [12.0, 10.0], "h_um": H_UM},
                     "flow": {"kind": "shear", "capillary_number": 6.365, "schedule": "go-and-stop",
                              "t_stop": 0.5}, "cell": {}},
@@ -330,6 +358,12 @@ CASES = [
          explicit_steps=1000, semi_steps=300, semi_factor=100, check=check_dlm,
          measured="gap 3 µm: narrower than the cell's length and diameter, wider than its thickness; the "
                   "cell starts 0.85 µm upstream of the discs and (semi-implicit) enters the gap"),
+    Case("drift", {"domain": {"size_um": [12.0, 10.0], "h_um": H_UM},
+                   "flow": {"kind": "shear", "shear_rate": 2000.0},
+                   "cell": {"center_um": [6.0, 6.5], "implicit_solve": "krylov"}},
+         explicit_steps=1500, semi_steps=50, semi_factor=3000, check=check_drift,
+         measured="cell 1.5 µm above the centre line, γ̇ = 2000 1/s, 10 µm channel; semi-implicit at 3000× "
+                  "(γ̇Δt = 0.08) on the Krylov route, compared with the direct solve"),
 ]
 
 
