@@ -267,7 +267,9 @@ class SemiImplicitIB:
         self.iterations = 0
         self.mobility_products = 0  # fluid solves (columns) for the mobility, besides the explicit step's
         self.inverse_blocks = 0  # preconditioner rebuilds by selected inverse entries (no solves)
-        self.timings: dict[str, float] = {"fluid": 0.0, "gmres": 0.0, "preconditioner": 0.0, "correction": 0.0}
+        # wall time of the explicit fluid step, of (I + Δt M K) U = U₀ (GMRES, or the direct solve's
+        # dense LU with its blocks), of the preconditioner/block builds, and of the correction
+        self.timings: dict[str, float] = {"fluid": 0.0, "membrane_solve": 0.0, "preconditioner": 0.0, "correction": 0.0}
         size = n * d
         self._mat = PETSc.Mat().createPython([size, size], context=_Operator(self), comm=MPI.COMM_SELF)
         self._mat.setUp()
@@ -493,7 +495,7 @@ class SemiImplicitIB:
             return None
         U = np.linalg.solve(np.eye(self.n * self.d) + self.fluid.dt * M @ self._K.toarray(), U0.reshape(-1))
         self.iterations = 0  # the block's time is booked under "preconditioner", the rest here
-        self.timings["gmres"] += time.perf_counter() - c1 - (self.timings["preconditioner"] - blocks)
+        self.timings["membrane_solve"] += time.perf_counter() - c1 - (self.timings["preconditioner"] - blocks)
         return U.reshape(self.n, self.d)
 
     def _krylov_solve(self, U0: np.ndarray) -> np.ndarray:
@@ -515,7 +517,7 @@ class SemiImplicitIB:
         if self.ksp.getConvergedReason() < 0:
             raise RuntimeError(f"semi-implicit GMRES diverged (reason {self.ksp.getConvergedReason()})")
         self.iterations = self.ksp.getIterationNumber()
-        self.timings["gmres"] += time.perf_counter() - c1
+        self.timings["membrane_solve"] += time.perf_counter() - c1
         return self._sol.getArray(readonly=True).reshape(self.n, self.d).copy()
 
     def step(self) -> None:
