@@ -220,7 +220,7 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     # every compatible right-hand side up to a constant, which the gauge w[pin] = 0 removes
     # (numpy's pinv keeps round-off eigenvalues of size 1e-15 here: not usable)
     S_hat = S_hat.reshape(-1, m, m)
-    beta = np.trace(S_hat[0].real) / m
+    beta = float(np.mean(S.getDiagonal().getArray(readonly=True)))  # > 0; Ŝ_0 = 0 when every axis is periodic
     S_hat[0] += beta / m
     inv_hat = np.linalg.inv(S_hat).reshape(tuple(k_shape) + (m, m))
     solver = LatticeSchur(perm, shape, npa, inv_hat, pin)
