@@ -79,6 +79,56 @@ def _shear_cell(h=0.25, gamma=500.0):
     return s, rest.model(), rest.X @ np.array([[c, sn], [-sn, c]])
 
 
+@pytest.mark.parametrize("case", ["2d", "3d"])
+def test_lattice_saddle_solver_equals_the_factored_solve(case):
+    """The Fourier solver of the monolithic step (fastsolve.LatticeSaddle: one sparse system per
+    wavenumber of the periodic axes) gives MUMPS's (u, p) and homogeneous responses to round-off,
+    with moving walls, a body force and an old velocity; its set-up check would return None for a
+    wrong shift structure, failing the first assertion."""
+    from rbc_fem.domain import box
+    from rbc_fem.fluid.stokes import StokesSolver
+
+    if case == "2d":
+        s = FluidSystem(rectangle(12, 6, 0.25), FLUID, FlowConditions(
+            periodic=(0,), walls=[Wall(("ymin",), (-1e-3, 0)), Wall(("ymax",), (1e-3, 0))],
+            body_forces=[BodyForce((1e4, 0))]))
+        u_old = lambda x: np.vstack([1e-3 * np.sin(2 * np.pi * x[0] / 12e-6), 0 * x[0]])
+    else:
+        s = FluidSystem(box((4, 2, 3), 0.5), FLUID, FlowConditions(
+            periodic=(0, 2), walls=[Wall(("ymin",), (-1e-3, 0, 0)), Wall(("ymax",), (1e-3, 0, 0))],
+            body_forces=[BodyForce((0, 0, 1e4))]))
+        u_old = lambda x: np.vstack([0 * x[0], 1e-3 * np.sin(2 * np.pi * x[0] / 4e-6), 0 * x[0]])
+    F = s.new_velocity()
+    F.array[:] = 1e-12 * np.random.default_rng(2).standard_normal(F.getLocalSize())
+    uo = s.from_callable(u_old)
+    out = {}
+    for fast in (True, False):
+        st = StokesSolver(s, 4e-5, fast=fast)
+        assert (st.fast is not None) == fast
+        u, p = st.solve(F, 1e-4, u_old=uo)
+        hu = s.new_velocity()
+        st.homogeneous(F, hu)
+        out[fast] = [u.array.copy(), p.array.copy(), hu.array.copy()]
+    rel = [np.abs(a - b).max() / np.abs(b).max() for a, b in zip(out[True], out[False])]
+    print(case, "fast vs MUMPS: u, p, homogeneous u", rel)
+    assert rel[0] < 1e-11 and rel[1] < 1e-9 and rel[2] < 1e-11
+
+
+def test_lattice_saddle_solver_declines_obstacles_and_closed_channels():
+    """Channels without a periodic axis, and solvers with obstacles (Lagrange multipliers, not
+    shift invariant), keep MUMPS."""
+    from rbc_fem.fluid.fastsolve import lattice_saddle
+    from rbc_fem.fluid.stokes import StokesSolver
+
+    closed = FluidSystem(rectangle(4, 4, 0.25), FLUID, FlowConditions(walls=[Wall(("xmin", "xmax", "ymin", "ymax"))]))
+    assert StokesSolver(closed, 4e-5).fast is None
+    periodic = FluidSystem(rectangle(8, 4, 0.25), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
+    st = StokesSolver(periodic, 4e-5)
+    assert st.fast is not None
+    st.constraints = object()  # all lattice_saddle asks of the obstacles: that there are some
+    assert lattice_saddle(st) is None
+
+
 def test_homogeneous_response_is_symmetric_and_batched_equals_single():
     """The mobility's black box: ⟨a, S b⟩ = ⟨b, S a⟩, ⟨a, S a⟩ > 0 for loads spread from
     membrane forces, and the many-right-hand-side solve equals the single one."""

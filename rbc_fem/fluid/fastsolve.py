@@ -234,3 +234,145 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     Sp.destroy()
     err = np.abs(solver.solve_array(b.getArray(readonly=True)) - x.getArray(readonly=True)).max()
     return solver if err < 1e-8 * max(1.0, np.abs(x.array).max()) else None
+
+
+class LatticeSaddle:
+    """Exact solver of the monolithic step's pinned saddle-point matrix on a periodic lattice.
+
+    The matrix of :class:`.stokes.StokesSolver` (velocity rows of αm + K with the walls' identity
+    rows, -B and -Bᵀ, one pinned pressure row) is, without the pinned row, invariant under a shift
+    by one node of T_2h along each periodic axis. A real FFT along those axes splits it into one
+    sparse complex system per wavenumber over the unknowns of one slab (the fine velocity nodes of
+    a coarse cell's width, the coarse pressure nodes; 725 on the 2D dissertation grid), symmetrically
+    scaled (velocity rows by 1/√diag, pressure rows to order-one couplings) and factored once as a
+    single block-diagonal SuperLU factorisation; at k = 0 one pressure unknown is pinned (the
+    constants). The pinned row of the physical system is handled as in :class:`LatticeSchur`.
+    """
+
+    def __init__(self, perm, shape, n_periodic, m, scale, lu, pin, pin_inner, pressure):
+        self.perm, self.shape, self.npa, self.m = perm, tuple(shape), n_periodic, m
+        self.scale, self.lu, self.pin, self.pin_inner = scale, lu, pin, pin_inner
+        self.pressure = pressure  # positions of the pressure unknowns
+        self.paxes = tuple(range(n_periodic))
+
+    def solve_array(self, b: np.ndarray) -> np.ndarray:
+        y = np.asarray(b, dtype=float).copy()
+        b_pin = y[self.pin]
+        y[self.pin] = 0.0
+        y[self.pin] = -y[self.pressure].sum()  # the free residual of the pinned row: compatible
+        g = np.empty(y.size)
+        g[self.perm] = y
+        f = sfft.rfftn(g.reshape(self.shape[: self.npa] + (self.m,)), axes=self.paxes) * self.scale
+        f.reshape(-1, self.m)[0, self.pin_inner] = 0.0  # k = 0: the pinned pressure unknown
+        f = self.lu.solve(f.reshape(-1)).reshape(f.shape) * self.scale
+        w = sfft.irfftn(f, s=self.shape[: self.npa], axes=self.paxes).reshape(-1)[self.perm]
+        w[self.pressure] -= w[self.pin]
+        w[self.pin] = b_pin
+        return w
+
+
+def lattice_saddle(stokes, max_unknowns: int = 20000):
+    """A verified :class:`LatticeSaddle` for a :class:`.stokes.StokesSolver` without obstacles, or
+    None (not a periodic lattice, several ranks, an outflow, a slab of more than ``max_unknowns``,
+    or the random-problem check fails)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    s = stokes.sys
+    dom = s.domain
+    periodic = tuple(s.flow.periodic)
+    if (dom.kind != "lattice" or s.comm.size > 1 or not periodic or not s.pressure_has_nullspace
+            or stokes.constraints is not None):
+        return None
+    d, lat = dom.gdim, dom.lattice
+    h = lat.spacing
+    iu, ip = stokes.isu.getIndices(), stokes.isp.getIndices()
+    n = stokes.K.getSize()[0]
+    X = np.empty((n, d))
+    kind = np.empty(n, dtype=np.int64)
+    xu = np.column_stack([s.from_callable(lambda x, a=a: np.vstack([x[a]] * d)).getArray(readonly=True)[::d]
+                          for a in range(d)])
+    for c in range(d):
+        X[iu[c::d]], kind[iu[c::d]] = xu, c
+    X[ip] = np.column_stack([s.from_callable(lambda x, a=a: x[a], space="pressure").getArray(readonly=True)
+                             for a in range(d)])
+    kind[ip] = d
+    fine = (X - lat.origin) / h
+    fidx = np.rint(fine).astype(np.int64)
+    if np.abs(fine - fidx).max() > 1e-6:
+        return None
+    others = [a for a in range(d) if a not in periodic]
+    ncell = [lat.shape[a] // 2 for a in periodic]
+    slab = np.column_stack([(fidx[:, a] // 2) % nc for a, nc in zip(periodic, ncell)])
+    offset = np.column_stack([fidx[:, a] % 2 for a in periodic])
+    # inner key: the non-periodic fine indices, the offsets within the coarse cell, the kind
+    key = np.zeros(n, dtype=np.int64)
+    for a in others:
+        key = key * (lat.shape[a] + 1) + fidx[:, a]
+    for j in range(len(periodic)):
+        key = key * 2 + offset[:, j]
+    key = key * (d + 1) + kind
+    ref = np.flatnonzero((slab == 0).all(axis=1))
+    keys0 = np.unique(key[ref])
+    m = keys0.size
+    if m != ref.size or m > max_unknowns:
+        return None
+    inner = np.searchsorted(keys0, key)
+    if not np.array_equal(keys0[np.minimum(inner, m - 1)], key):
+        return None
+    perm = np.ravel_multi_index(slab.T, ncell) * m + inner
+    if np.unique(perm).size != n or n != m * int(np.prod(ncell)):
+        return None
+    # the unpinned matrix (walls fixed) and its slab-0 rows
+    Ku = stokes.K0.copy()
+    Ku.zeroRowsColumns(iu[s.dirichlet_local].astype(PETSc.IntType), diag=1.0)
+    indptr, cols, vals = Ku.getValuesCSR()
+    Ku.destroy()
+    starts, stops = indptr[ref], indptr[ref + 1]
+    r_of = np.repeat(ref, stops - starts)
+    take = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)])
+    c_of, v = cols[take], vals[take]
+    ri, ci = inner[r_of], inner[c_of]
+    delta = (slab[c_of] - slab[r_of]) % np.array(ncell)
+    # symmetric scaling per inner unknown (translation invariant)
+    is_p = np.zeros(m, dtype=bool)
+    is_p[inner[ref]] = kind[ref] == d
+    diag = np.zeros(m)
+    on = r_of == c_of
+    diag[ri[on]] = np.abs(v[on])
+    if np.any(diag[~is_p] == 0):
+        return None
+    scale = np.ones(m)
+    scale[~is_p] = 1.0 / np.sqrt(diag[~is_p])
+    coupling = np.zeros(m)
+    np.maximum.at(coupling, ri, np.where(is_p[ri] & ~is_p[ci], np.abs(v) * scale[ci], 0.0))
+    if np.any(coupling[is_p] == 0):
+        return None
+    scale[is_p] = 1.0 / coupling[is_p]
+    v = v * scale[ri] * scale[ci]
+    # one sparse block per wavenumber on the rfft grid, factored together
+    k_shape = ncell[:-1] + [ncell[-1] // 2 + 1]
+    K = np.stack([g.reshape(-1) for g in np.meshgrid(*[np.arange(q) for q in k_shape], indexing="ij")], axis=1)
+    pin = int(ip[0])
+    pin_inner = int(inner[pin])
+    blocks = []
+    for kv in K:
+        A = sp.coo_matrix((v * np.exp(2j * np.pi * (delta / np.array(ncell)) @ kv), (ri, ci)), shape=(m, m)).tocsr()
+        if not kv.any():  # k = 0: pin one pressure unknown (the constants)
+            A = A.tolil()
+            A[pin_inner, :] = 0.0
+            A[:, pin_inner] = 0.0
+            A[pin_inner, pin_inner] = 1.0
+            A = A.tocsr()
+        blocks.append(A)
+    lu = spla.splu(sp.block_diag(blocks, format="csc"))
+    solver = LatticeSaddle(perm, list(ncell) + [m], len(periodic), m, scale, lu, pin, pin_inner, ip)
+    x = stokes.K.createVecRight()
+    x.array[:] = np.random.default_rng(7).standard_normal(n)
+    b = stokes.K.createVecLeft()
+    stokes.K.mult(x, b)
+    w = solver.solve_array(b.getArray(readonly=True))
+    xa = x.getArray(readonly=True)
+    err_u = np.abs(w[iu] - xa[iu]).max()
+    err_p = np.abs(w[ip] - xa[ip]).max()
+    return solver if (err_u < 1e-10 and err_p < 1e-6) else None

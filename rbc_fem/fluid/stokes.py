@@ -42,7 +42,7 @@ class StokesSolver:
     """Monolithic Stokes solver; ``solve(F, t)`` returns reduced (u, p)."""
 
     def __init__(self, system: FluidSystem, dt: float | None = None, prefix: str = "rbc_stokes_",
-                 constraints=None, pressure_regularisation: float = 1e-10):
+                 constraints=None, pressure_regularisation: float = 1e-10, fast: bool = True):
         s = system
         self.sys = s
         self.alpha = 0.0 if dt is None else s.fluid.rho / dt
@@ -101,6 +101,25 @@ class StokesSolver:
         self._lo = self.x.getOwnershipRange()[0]
         self._iu = self.isu.getIndices() - self._lo  # local positions of the velocity block
         self._fixed_local = self._fixed - self._lo
+        # serial periodic lattices without obstacles: the exact Fourier solver for the solves
+        # (:class:`.fastsolve.LatticeSaddle`, ~3x faster than MUMPS's triangular solves on the 2D
+        # dissertation grid); the factorisation stays for the selected inverse entries and the
+        # solves with many right-hand sides
+        self.fast = None
+        user_chose = any(PETSc.Options().hasName(prefix + k) for k in ("ksp_type", "pc_type"))
+        if fast and not user_chose:
+            from .fastsolve import lattice_saddle
+
+            self.fast = lattice_saddle(self)
+
+    def _solve_system(self) -> None:
+        """x = K⁻¹ b: by the lattice solver where there is one, else by the KSP."""
+        if self.fast is not None:
+            self.x.array[:] = self.fast.solve_array(self.b.getArray(readonly=True))
+            return
+        self.ksp.solve(self.b, self.x)
+        if self.ksp.getConvergedReason() < 0:
+            raise RuntimeError(f"Stokes KSP failed (reason {self.ksp.getConvergedReason()})")
 
     def _obstacle_pressure_regularisation(self, constraints, delta: float) -> PETSc.Vec:
         """-(δ/μ) m_p on the diagonal of the pressure block at coarse nodes inside ω (φ < 0)."""
@@ -145,9 +164,7 @@ class StokesSolver:
         self.b.axpy(-1.0, lift)
         fixed_local = self._fixed - self._lo
         self.b.array[fixed_local] = self.xg.getArray(readonly=True)[fixed_local]
-        self.ksp.solve(self.b, self.x)
-        if self.ksp.getConvergedReason() < 0:
-            raise RuntimeError(f"Stokes KSP failed (reason {self.ksp.getConvergedReason()})")
+        self._solve_system()
         u, p = out if out is not None else (s.new_velocity(), s.new_pressure())
         u.array[:] = self.x.getArray(readonly=True)[iu]
         p.array[:] = self.x.getArray(readonly=True)[ip]
@@ -167,7 +184,7 @@ class StokesSolver:
         self.b.zeroEntries()
         self.b.array[iu] = load.getArray(readonly=True)
         self.b.array[self._fixed_local] = 0.0
-        self.ksp.solve(self.b, self.x)
+        self._solve_system()
         out.array[:] = self.x.getArray(readonly=True)[iu]
         return out
 
