@@ -6,7 +6,9 @@
 (2.33)-(2.34) with backward Euler (α = ρ/Δt) or steady (α = 0). Used to verify the spaces against
 manufactured solutions (no splitting error) and as the monolithic black box of a semi-implicit
 membrane coupling. One MUMPS factorisation (options prefix ``rbc_stokes_``), then one pair of
-triangular solves per call.
+triangular solves per call; on one rank on a periodic lattice without obstacles the calls use the
+exact Fourier solver :class:`.fastsolve.LatticeSaddle` instead (the factorisation stays for the
+selected inverse entries and the many-right-hand-side solves).
 
 Obstacles (§2.3.6, (2.79)-(2.82)): with ``constraints`` (a :class:`.dlm.PointConstraints`) the
 multipliers join as a third block row, C ⊗ I_d the blocked point-evaluation matrix:
