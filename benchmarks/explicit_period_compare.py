@@ -54,7 +54,8 @@ def main():
                     help="leg folders in order (default: output/explicit_period/leg*, sorted)")
     ap.add_argument("--dt", type=float, nargs="+", default=[1e-5], help="semi-implicit time steps in s")
     args = ap.parse_args()
-    legs = args.legs or sorted(Path("output/explicit_period").glob("leg*"),
+    legs = args.legs or sorted((p for p in Path("output/explicit_period").glob("leg*")
+                                if (p / "diagnostics.csv").is_file()),
                                key=lambda p: int("".join(c for c in p.name if c.isdigit()) or 0))
     if not legs:
         raise SystemExit("no legs found: run benchmarks/explicit_period_2d.toml first (see the docstring)")
