@@ -122,6 +122,15 @@ def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.
     return solver if err < 1e-8 else None
 
 
+def _entries_of_rows(A: PETSc.Mat, rows: np.ndarray):
+    """(row, column, value) of every stored entry in ``rows`` of a serial AIJ matrix: the
+    reference slab's couplings, from which the shift-invariant solvers build their blocks."""
+    indptr, cols, vals = A.getValuesCSR()
+    starts, stops = indptr[rows], indptr[rows + 1]
+    take = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)])
+    return np.repeat(rows, stops - starts), cols[take], vals[take]
+
+
 class LatticeSchur:
     """Exact solver of the pinned pressure matrix S of the projection step; PETSc python-PC context.
 
@@ -195,13 +204,7 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     if np.unique(perm).size != perm.size or perm.size != int(np.prod(shape)):
         return None
     # the rows of the reference slab (all periodic indices 0) and their couplings A_δ
-    indptr, cols, vals = S.getValuesCSR()
-    rows = np.flatnonzero((idx[:, :npa] == 0).all(axis=1))
-    starts, stops = indptr[rows], indptr[rows + 1]
-    counts = stops - starts
-    r_of = np.repeat(rows, counts)
-    take = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)])
-    c_of, v = cols[take], vals[take]
+    r_of, c_of, v = _entries_of_rows(S, np.flatnonzero((idx[:, :npa] == 0).all(axis=1)))
     inner_shape = shape[npa:]
     jr = np.ravel_multi_index(idx[r_of, npa:].T, inner_shape) if inner_shape else np.zeros(r_of.size, int)
     jc = np.ravel_multi_index(idx[c_of, npa:].T, inner_shape) if inner_shape else np.zeros(c_of.size, int)
@@ -326,12 +329,8 @@ def lattice_saddle(stokes, max_unknowns: int = 20000):
     # the unpinned matrix (walls fixed) and its slab-0 rows
     Ku = stokes.K0.copy()
     Ku.zeroRowsColumns(iu[s.dirichlet_local].astype(PETSc.IntType), diag=1.0)
-    indptr, cols, vals = Ku.getValuesCSR()
+    r_of, c_of, v = _entries_of_rows(Ku, ref)
     Ku.destroy()
-    starts, stops = indptr[ref], indptr[ref + 1]
-    r_of = np.repeat(ref, stops - starts)
-    take = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)])
-    c_of, v = cols[take], vals[take]
     ri, ci = inner[r_of], inner[c_of]
     delta = (slab[c_of] - slab[r_of]) % np.array(ncell)
     # symmetric scaling per inner unknown (translation invariant)
