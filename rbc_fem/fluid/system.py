@@ -194,9 +194,16 @@ class FluidSystem:
         self.free_mask = np.ones(count.getLocalSize(), dtype=bool)
         self.free_mask[self.dirichlet_local] = False
         self._g = self.new_velocity()
+        self._g_time = None  # the t of the values in self._g
 
     def dirichlet_values(self, t: float, out: PETSc.Vec | None = None) -> PETSc.Vec:
-        """g(t) on the reduced space (zero away from Dirichlet dofs)."""
+        """g(t) on the reduced space (zero away from Dirichlet dofs). Without ``out`` the result is
+        a shared vector, kept for the next call at the same t (a step asks for it twice): read it,
+        do not write to it."""
+        if out is None:
+            if self._g_time == t:
+                return self._g
+            self._g_time = t
         out = out if out is not None else self._g
         out.zeroEntries()
         for schedule, G in self.dirichlet_terms:
