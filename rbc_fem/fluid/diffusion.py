@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._dolfinx import PETSc
-from .linalg import make_ksp
+from .linalg import make_ksp, solver_chosen_by_user
 from .system import FluidSystem
 
 __all__ = ["DiffusionStep"]
@@ -66,10 +66,9 @@ class DiffusionStep:
         defaults = {"ksp_type": "cg", "pc_type": "gamg" if nu_dt_h2 > 50 else "jacobi",
                     "ksp_rtol": rtol, "ksp_atol": 1e-300, "ksp_max_it": 5000,
                     "ksp_converged_use_initial_residual_norm": None}
-        from .._dolfinx import PETSc as _P
         from .fastsolve import lattice_helmholtz
 
-        user_chose = _P.Options().hasName(prefix + "pc_type") or _P.Options().hasName(prefix + "ksp_type")
+        user_chose = solver_chosen_by_user(prefix)
         self.fast = None if (user_chose or not fast) else lattice_helmholtz(s, As_bc, alpha, self.dirichlet_scalar)
         if self.fast is not None:  # exact transform solver: one application, no iterations
             defaults.update({"ksp_type": "preonly", "pc_type": "python"})

@@ -6,7 +6,7 @@ import numpy as np
 
 from .._dolfinx import MPI, PETSc
 
-__all__ = ["matrix_from_triplets", "make_ksp", "set_default_options", "clear_options"]
+__all__ = ["matrix_from_triplets", "make_ksp", "set_default_options", "clear_options", "solver_chosen_by_user"]
 
 
 def matrix_from_triplets(comm: MPI.Comm, rows, cols, vals, local_sizes, global_sizes) -> PETSc.Mat:
@@ -53,6 +53,13 @@ def set_default_options(prefix: str, defaults: dict[str, object]) -> list[str]:
             opts[full] = "" if value is None else value
             inserted.append(full)
     return inserted
+
+
+def solver_chosen_by_user(prefix: str) -> bool:
+    """Whether the options database sets this solver's KSP or PC type (then the fast lattice
+    solvers step aside and the user's choice runs)."""
+    opts = PETSc.Options()
+    return opts.hasName(prefix + "ksp_type") or opts.hasName(prefix + "pc_type")
 
 
 def clear_options(names: list[str]) -> None:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._dolfinx import PETSc
-from .linalg import make_ksp
+from .linalg import make_ksp, solver_chosen_by_user
 from .system import FluidSystem
 
 __all__ = ["ProjectionStep"]
@@ -65,9 +65,8 @@ class ProjectionStep:
             self.S = S.copy()  # without the product's work data
             S.destroy()
             BD.destroy()
-            user_chose = any(PETSc.Options().hasName(prefix + k) for k in ("ksp_type", "pc_type"))
             self.fast = None
-            if fast and not user_chose:
+            if fast and not solver_chosen_by_user(prefix):
                 from .fastsolve import lattice_schur
 
                 self.fast = lattice_schur(s, self.S, pin=0)

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._dolfinx import PETSc
-from .linalg import make_ksp
+from .linalg import make_ksp, solver_chosen_by_user
 from .mumps_inverse import selected_inverse
 from .projection import DIRECT
 from .system import FluidSystem
@@ -108,8 +108,7 @@ class StokesSolver:
         # dissertation grid); the factorisation stays for the selected inverse entries and the
         # solves with many right-hand sides
         self.fast = None
-        user_chose = any(PETSc.Options().hasName(prefix + k) for k in ("ksp_type", "pc_type"))
-        if fast and not user_chose:
+        if fast and not solver_chosen_by_user(prefix):
             from .fastsolve import lattice_saddle
 
             self.fast = lattice_saddle(self)

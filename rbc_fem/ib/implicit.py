@@ -75,7 +75,8 @@ GMRES. Elsewhere (several ranks, the split step, a footprint beyond ``max_block`
 membranes have) it falls back to the Krylov route and says so in ``solve_note``.
 
 GMRES (right-preconditioned, so that it monitors the *true* residual) starts from the previous
-step's node velocity Uⁿ and stops when the residual is below both ``rtol`` (1e-2) times the start's residual and ``rtol_velocity`` (1e-3)
+step's node velocity Uⁿ and stops when the residual is below both ``rtol`` (1e-2) times the
+start's residual and ``rtol_velocity`` (1e-3)
 times the right-hand side's deviation from its mean, ‖U₀ - Ū₀‖ (:meth:`_converged`). The first
 measures the step's *change* of U; the second, Galilean invariant, keeps a poor start (U changing
 fast, e.g. an ellipse relaxing at 100x the explicit limit: 46 iterations in its second step)
@@ -289,10 +290,10 @@ class SemiImplicitIB:
         self.solve_note = f"direct solve not available ({why}): GMRES on mobility products"
 
     def _converged(self, ksp, its, rnorm):
-        """Stop when the residual (the true one: right preconditioning) is below rtol times the start's residual *and*
-        below rtol_velocity times the right-hand side's deviation from its mean (the cell's
-        translation removed): the step's change of U is resolved, and a poor start (U changing
-        fast) cannot loosen the tolerance beyond that of a zero start."""
+        """Stop when the residual (the true one: right preconditioning) is below rtol times the
+        start's residual *and* below rtol_velocity times the right-hand side's deviation from its
+        mean (the cell's translation removed): the step's change of U is resolved, and a poor start
+        (U changing fast) cannot loosen the tolerance beyond that of a zero start."""
         if its == 0:
             b = self._rhs.getArray(readonly=True).reshape(self.n, self.d)
             dev = (b - b.mean(axis=0)).reshape(-1)
