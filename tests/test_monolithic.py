@@ -114,6 +114,30 @@ def test_lattice_saddle_solver_equals_the_factored_solve(case):
     assert rel[0] < 1e-11 and rel[1] < 1e-9 and rel[2] < 1e-11
 
 
+def test_saddle_solves_go_on_where_mumps_cannot_factor():
+    """With the lattice solver MUMPS factors only on first need; where it cannot (here: its working
+    memory capped at 1 MB, ICNTL(23); in 3D, no memory for 830 k unknowns, INFOG(1) = -13) the
+    selected-inverse block is None and the many-right-hand-side solves go column by column through
+    the lattice solver, equal to MUMPS's to round-off."""
+    from rbc_fem._dolfinx import PETSc
+    from rbc_fem.fluid.stokes import StokesSolver
+
+    s = FluidSystem(rectangle(8, 4, 0.25), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
+    loads = 1e-12 * np.random.default_rng(4).standard_normal((s.new_velocity().getLocalSize(), 3))
+    reference = StokesSolver(s, 4e-5, fast=False).homogeneous_many(loads)
+    opts = PETSc.Options()
+    opts["rbc_stokes_mat_mumps_icntl_23"] = 1
+    try:
+        st = StokesSolver(s, 4e-5)
+        assert st.fast is not None and not st._factored()
+        assert st.homogeneous_block(np.arange(10)) is None
+        out = st.homogeneous_many(loads)
+    finally:
+        opts.delValue("rbc_stokes_mat_mumps_icntl_23")
+    assert np.abs(out - reference).max() < 1e-11 * np.abs(reference).max()
+    assert StokesSolver(s, 4e-5)._factored()  # the option gone: it factors
+
+
 def test_lattice_saddle_solver_declines_obstacles_and_closed_channels():
     """Channels without a periodic axis, and solvers with obstacles (Lagrange multipliers, not
     shift invariant), keep MUMPS."""

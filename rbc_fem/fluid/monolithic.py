@@ -146,6 +146,8 @@ class MonolithicStokes:
     def block_cost(self, n_dofs: int) -> float:
         """Cost of :meth:`homogeneous_block` on ``n_dofs`` dofs in single solves (the model above;
         deterministic, so that the rebuild schedule, and with it the run, is reproducible)."""
+        if not self.stokes._factored():
+            return float("inf")  # no block at all: the coupling builds M column by column
         nnz = self.stokes.ksp.getPC().getFactorMatrix().getMumpsInfog(29)
         nnz = nnz if nnz > 0 else -1e6 * nnz  # MUMPS reports large counts in millions, negated
         return max(1.0, self.BLOCK_COST * n_dofs ** 2 / nnz)

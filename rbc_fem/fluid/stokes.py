@@ -98,20 +98,33 @@ class StokesSolver:
         # the multipliers' zero block and the weakly regularised pressures in ω need pivoting:
         # MUMPS's default workspace estimate is then too small (INFOG(1) = -9 was seen)
         opts = DIRECT if constraints is None else {**DIRECT, "mat_mumps_icntl_14": 200}
-        self.ksp = make_ksp(s.comm, K, prefix, opts)
-        self.x, self.b, self.xg = K.createVecRight(), K.createVecLeft(), K.createVecRight()
-        self._lo = self.x.getOwnershipRange()[0]
-        self._iu = self.isu.getIndices() - self._lo  # local positions of the velocity block
-        self._fixed_local = self._fixed - self._lo
         # serial periodic lattices without obstacles: the exact Fourier solver for the solves
         # (:class:`.fastsolve.LatticeSaddle`, ~3x faster than MUMPS's triangular solves on the 2D
-        # dissertation grid); the factorisation stays for the selected inverse entries and the
-        # solves with many right-hand sides
+        # dissertation grid); MUMPS then factors only when its selected inverse entries or its
+        # many-right-hand-side solves are asked for (:meth:`_factored`) — in 3D it may not fit
         self.fast = None
         if fast and not solver_chosen_by_user(prefix):
             from .fastsolve import lattice_saddle
 
             self.fast = lattice_saddle(self)
+        self.ksp = make_ksp(s.comm, K, prefix, opts, setup=self.fast is None)
+        self._factor_ok = None if self.fast is not None else True
+        self.x, self.b, self.xg = K.createVecRight(), K.createVecLeft(), K.createVecRight()
+        self._lo = self.x.getOwnershipRange()[0]
+        self._iu = self.isu.getIndices() - self._lo  # local positions of the velocity block
+        self._fixed_local = self._fixed - self._lo
+
+    def _factored(self) -> bool:
+        """Whether the MUMPS factorisation exists (made on first need when the lattice solver does
+        the solves; False if MUMPS could not factor, e.g. INFOG(1) = -13, no memory for a 3D
+        saddle point of 830 k unknowns)."""
+        if self._factor_ok is None:
+            try:
+                self.ksp.setUp()
+                self._factor_ok = self.ksp.getPC().getFactorMatrix().getMumpsInfog(1) >= 0
+            except PETSc.Error:
+                self._factor_ok = False
+        return self._factor_ok
 
     def _solve_system(self) -> None:
         """x = K⁻¹ b: by the lattice solver where there is one, else by the KSP."""
@@ -195,6 +208,8 @@ class StokesSolver:
         (A⁻¹)[dofs, cols] of the saddle inverse, zero at Dirichlet dofs, from MUMPS's selected
         inverse entries (:func:`.mumps_inverse.selected_inverse`); None where that route is not
         available."""
+        if not self._factored():
+            return None
         dofs = np.asarray(dofs, dtype=np.int64)
         cols = dofs if cols is None else np.asarray(cols, dtype=np.int64)
         idx = self.isu.getIndices()
@@ -209,10 +224,20 @@ class StokesSolver:
         """:meth:`homogeneous` for the columns of ``loads`` (local reduced velocity x m), by one
         MUMPS solve with many right-hand sides per chunk of columns (``max_bytes`` for the dense
         right-hand side): 12 ms per column with 152 columns against 71 ms for one (2D
-        dissertation grid, 232 k unknowns)."""
+        dissertation grid, 232 k unknowns); column by column with the lattice solver where MUMPS
+        could not factor."""
         iu, fixed = self._iu, self._fixed_local
         n_loc, n_glob = self.b.getLocalSize(), self.b.getSize()
         m = loads.shape[1]
+        if not self._factored():
+            out = np.empty_like(loads)
+            for j in range(m):
+                self.b.zeroEntries()
+                self.b.array[iu] = loads[:, j]
+                self.b.array[fixed] = 0.0
+                self._solve_system()
+                out[:, j] = self.x.getArray(readonly=True)[iu]
+            return out
         chunk = max(1, min(m, int(max_bytes // (8 * n_glob))))
         out = np.empty_like(loads)
         for c0 in range(0, m, chunk):
