@@ -4,8 +4,9 @@ The ``dolfinx-solver-real`` wheel ships its own MPI and PETSc; ``import dolfinx_
 before ``import dolfinx``. Other installations (conda, apt, spack) do not have that module, and
 then nothing is done. Every module of rbc_fem imports DOLFINx through here.
 
-It also runs numpy's and scipy's BLAS on one thread per process (their OpenBLAS starts one per
-core), unless ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` is set. rbc_fem's
+It also runs numpy's and scipy's BLAS on one thread per process (each ships its own OpenBLAS,
+which starts one thread per core; scipy's, under SuperLU, LAPACK and ARPACK, is loaded here so that
+the cap reaches it), unless ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` is set. rbc_fem's
 own dense algebra is small (the membrane's d·n unknowns; the heavy solves are PETSc's and MUMPS's,
 whose BLAS runs one thread already), so threads gain nothing — cell_tumbling_2d on an idle 2-core
 machine: 22.6 ms per step on one thread, 22.9 on two — while spinning BLAS threads fight any other
@@ -38,6 +39,9 @@ def _limit_blas_threads() -> int | None:
         from threadpoolctl import threadpool_limits
     except ImportError:
         return None
+    # the cap reaches only libraries already loaded: scipy ships its own OpenBLAS (under SuperLU,
+    # LAPACK and ARPACK), loaded by scipy.linalg, so load it first
+    import scipy.linalg  # noqa: F401
     threadpool_limits(limits=1, user_api="blas")
     return 1
 
