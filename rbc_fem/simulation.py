@@ -283,9 +283,7 @@ class Simulation:
         return row
 
     def _max_speed(self) -> float:
-        u = self.fluid.u.getArray(readonly=True).reshape(-1, self.system.d)
-        local = float(np.sqrt(np.einsum("ij,ij->i", u, u).max(initial=0.0)))  # 4x faster than (u*u).sum(1)
-        return self.comm.allreduce(local, op=MPI.MAX)
+        return self.system.max_speed(self.fluid.u)
 
     def describe(self) -> str:
         return (f"{self.system.domain.description}; {describe_flow(self.flow)}; dt = {self.dt:.4g} s "

@@ -77,8 +77,7 @@ class AdvectionStep:
 
     def substep_count(self, u: PETSc.Vec) -> int:
         """Q = ceil(Δt ‖U‖_∞ / (courant · h_min)), ‖U‖ the largest nodal speed."""
-        a = u.getArray(readonly=True).reshape(-1, self.sys.d)
-        speed = self.sys.comm.allreduce(float(np.sqrt((a * a).sum(axis=1)).max(initial=0.0)), op=MPI.MAX)
+        speed = self.sys.max_speed(u)
         Q = max(1, math.ceil(self.dt * speed / (self.courant * self.h_min) - 1e-12))
         if Q > self.max_substeps:
             raise RuntimeError(

@@ -793,7 +793,7 @@ class PointConstraints:
     # -- set-up -----------------------------------------------------------------------------------
     def _build(self) -> None:
         s, d, comm = self.sys, self.d, self.comm
-        node_x = s.from_callable(lambda x: x[:d]).getArray(readonly=True).reshape(-1, d).copy()
+        node_x = s.node_coordinates()
         n_nodes = node_x.shape[0]
         red_lo = s.Ru.R.getOwnershipRangeColumn()[0] // d
         free_node = s.free_mask.reshape(-1, d).all(axis=1)

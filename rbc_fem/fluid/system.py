@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import ufl
 
-from .._dolfinx import PETSc, dolfinx
+from .._dolfinx import MPI, PETSc, dolfinx
 from ..domain import Domain
 from ..params import FluidParameters
 from .bcs import FlowConditions, Inflow, _evaluate
@@ -30,6 +30,8 @@ from .periodic import PeriodicMap, periodic_map
 from .spaces import P1isoP2, owned_dof_coordinates
 
 __all__ = ["FluidSystem"]
+
+_NO_TIME = object()  # FluidSystem's cached boundary data: held for no t yet
 
 fem = dolfinx.fem
 
@@ -124,6 +126,21 @@ class FluidSystem:
         fn.interpolate(f)
         return R.restrict_values(fn.x.petsc_vec)
 
+    def node_coordinates(self, space: str = "velocity") -> np.ndarray:
+        """Coordinates (n, d) of the reduced dofs' nodes: one row per velocity node (its d
+        components are consecutive dofs) or per pressure dof."""
+        d = self.d
+        if space == "velocity":
+            return self.from_callable(lambda x: x[:d]).getArray(readonly=True).reshape(-1, d).copy()
+        return np.column_stack([self.from_callable(lambda x, a=a: x[a], space="pressure").getArray(readonly=True)
+                                for a in range(d)])
+
+    def max_speed(self, u: PETSc.Vec) -> float:
+        """The largest nodal speed |u| of a reduced velocity over all ranks (einsum: 4× faster
+        than ``(u*u).sum(1)``; the guard and the advection's sub-step count ask every step)."""
+        a = u.getArray(readonly=True).reshape(-1, self.d)
+        return self.comm.allreduce(float(np.sqrt(np.einsum("ij,ij->i", a, a).max(initial=0.0))), op=MPI.MAX)
+
     def new_velocity(self) -> PETSc.Vec:
         return self.Ru.create_reduced_vec()
 
@@ -194,7 +211,7 @@ class FluidSystem:
         self.free_mask = np.ones(count.getLocalSize(), dtype=bool)
         self.free_mask[self.dirichlet_local] = False
         self._g = self.new_velocity()
-        self._g_time = None  # the t of the values in self._g
+        self._g_time = _NO_TIME  # the t of the values in self._g
 
     def dirichlet_values(self, t: float, out: PETSc.Vec | None = None) -> PETSc.Vec:
         """g(t) on the reduced space (zero away from Dirichlet dofs). Without ``out`` the result is

@@ -60,7 +60,7 @@ class LatticeCoupling:
         self.periodic = np.zeros(d, dtype=bool)
         self.periodic[list(system.flow.periodic)] = True
         self.grid = np.array([n if self.periodic[a] else n + 1 for a, n in enumerate(lat.shape)], dtype=np.int64)
-        coords = system.from_callable(lambda x: x[:d]).getArray(readonly=True).reshape(-1, d)
+        coords = system.node_coordinates()
         idx = lat.index_of(coords)  # owned reduced nodes are masters: indices in [0, grid)
         flat = np.ravel_multi_index(idx.T, self.grid)
         self.lookup = np.full(int(np.prod(self.grid)), -1, dtype=np.int64)
