@@ -117,19 +117,21 @@ def test_lattice_saddle_solver_equals_the_factored_solve(case):
 def test_saddle_solves_go_on_where_mumps_cannot_factor():
     """With the lattice solver MUMPS factors only on first need; where it cannot (here: its working
     memory capped at 1 MB, ICNTL(23); in 3D, no memory for 830 k unknowns, INFOG(1) = -13) the
-    selected-inverse block is None and the many-right-hand-side solves go column by column through
-    the lattice solver, equal to MUMPS's to round-off."""
+    selected-inverse block is None with the reason in ``factor_note``, and the many-right-hand-side
+    solves go through the lattice solver in chunks (11 columns: a full chunk of 8 and a partial
+    one), equal to MUMPS's to round-off."""
     from rbc_fem._dolfinx import PETSc
     from rbc_fem.fluid.stokes import StokesSolver
 
     s = FluidSystem(rectangle(8, 4, 0.25), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
-    loads = 1e-12 * np.random.default_rng(4).standard_normal((s.new_velocity().getLocalSize(), 3))
+    loads = 1e-12 * np.random.default_rng(4).standard_normal((s.new_velocity().getLocalSize(), 11))
     reference = StokesSolver(s, 4e-5, fast=False).homogeneous_many(loads)
     opts = PETSc.Options()
     opts["rbc_stokes_mat_mumps_icntl_23"] = 1
     try:
         st = StokesSolver(s, 4e-5)
         assert st.fast is not None and not st._factored()
+        assert "INFOG(1) = -19" in st.factor_note, st.factor_note  # -19: ICNTL(23) too small
         assert st.homogeneous_block(np.arange(10)) is None
         out = st.homogeneous_many(loads)
     finally:
@@ -138,19 +140,56 @@ def test_saddle_solves_go_on_where_mumps_cannot_factor():
     assert StokesSolver(s, 4e-5)._factored()  # the option gone: it factors
 
 
-def test_lattice_saddle_solver_declines_obstacles_and_closed_channels():
-    """Channels without a periodic axis, and solvers with obstacles (Lagrange multipliers, not
-    shift invariant), keep MUMPS."""
-    from rbc_fem.fluid.fastsolve import lattice_saddle
+def test_saddle_solves_with_a_solver_chosen_by_options():
+    """A user's Krylov solver for the monolithic step (``-rbc_stokes_ksp_type gmres`` on SuperLU_dist) replaces
+    both MUMPS and the lattice solver: no selected inverse (the reason says which solver), the
+    many-right-hand-side solves column by column through that KSP, equal to MUMPS's to its
+    tolerance."""
+    from rbc_fem._dolfinx import PETSc
+    from rbc_fem.fluid.stokes import StokesSolver
+
+    s = FluidSystem(rectangle(4, 2, 0.25), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
+    loads = 1e-12 * np.random.default_rng(4).standard_normal((s.new_velocity().getLocalSize(), 2))
+    reference = StokesSolver(s, 4e-5, fast=False).homogeneous_many(loads)
+    opts = PETSc.Options()
+    chosen = {"rbc_stokes_ksp_type": "gmres", "rbc_stokes_pc_type": "lu", "rbc_stokes_pc_factor_mat_solver_type": "superlu_dist",
+              "rbc_stokes_ksp_rtol": 1e-12, "rbc_stokes_ksp_atol": 1e-300}
+    for k, v in chosen.items():
+        opts[k] = v
+    try:
+        st = StokesSolver(s, 4e-5)
+        assert st.fast is None and not st._factored()
+        assert "gmres/lu" in st.factor_note, st.factor_note
+        assert st.homogeneous_block(np.arange(10)) is None
+        out = st.homogeneous_many(loads)
+    finally:
+        for k in chosen:
+            opts.delValue(k)
+    assert np.abs(out - reference).max() < 1e-8 * np.abs(reference).max()
+
+
+def test_lattice_saddle_solver_declines_what_it_cannot_solve():
+    """Closed channels, an outflow (no constant pressure to pin), an unstructured gmsh mesh and an
+    obstacle's Lagrange multipliers (not shift invariant) keep MUMPS."""
+    from rbc_fem._dolfinx import MPI
+    from rbc_fem.domain import rectangle_gmsh
+    from rbc_fem.fluid import Inflow, Outflow, parabolic_profile
+    from rbc_fem.fluid.dlm import Disc, PointConstraints
     from rbc_fem.fluid.stokes import StokesSolver
 
     closed = FluidSystem(rectangle(4, 4, 0.25), FLUID, FlowConditions(walls=[Wall(("xmin", "xmax", "ymin", "ymax"))]))
     assert StokesSolver(closed, 4e-5).fast is None
-    periodic = FluidSystem(rectangle(8, 4, 0.25), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
-    st = StokesSolver(periodic, 4e-5)
-    assert st.fast is not None
-    st.constraints = object()  # all lattice_saddle asks of the obstacles: that there are some
-    assert lattice_saddle(st) is None
+    prof = parabolic_profile(0, 1, 0.0, 4e-6, 1e-3, 2)
+    outflow = FluidSystem(rectangle(8, 4, 0.5), FLUID, FlowConditions(
+        walls=[Wall(("ymin", "ymax"))], inflows=[Inflow(("xmin",), prof)], outflows=[Outflow(("xmax",))]))
+    assert StokesSolver(outflow, 4e-5).fast is None
+    flow = FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))])
+    gmsh_mesh = FluidSystem(rectangle_gmsh(8, 4, 0.5, periodic_axes=(0,), comm=MPI.COMM_SELF), FLUID, flow)
+    assert StokesSolver(gmsh_mesh, 4e-5).fast is None
+    periodic = FluidSystem(rectangle(8, 4, 0.25), FLUID, flow)
+    assert StokesSolver(periodic, 4e-5).fast is not None
+    with_disc = StokesSolver(periodic, 4e-5, constraints=PointConstraints(periodic, Disc((4.0, 2.0), 1.0)))
+    assert with_disc.fast is None and with_disc._factored()
 
 
 def test_homogeneous_response_is_symmetric_and_batched_equals_single():
@@ -359,7 +398,8 @@ for solve in ("direct", "krylov"):
         ib.step()
     runs[solve] = (ib.solve, ib.solve_note, ib.X.copy())
 if MPI.COMM_WORLD.rank == 0:
-    print("ROUTE", runs["direct"][0], "|", runs["direct"][1], "|", float(np.abs(runs["direct"][2] - runs["krylov"][2]).max()))
+    print("ROUTE", runs["direct"][0], "|", runs["direct"][1], "|", float(np.abs(runs["direct"][2] - runs["krylov"][2]).max()),
+          "|", fl.stokes.fast is None and fl.stokes._factored())
 '''
 
 
@@ -372,6 +412,7 @@ def test_direct_solve_falls_back_to_krylov_on_two_ranks(tmp_path):
     shutil.copy(Path(__file__).parent / "conftest.py", tmp_path / "conftest.py")
     out = run_script(TWO_RANKS_DIRECT, tmp_path, ranks=2).stdout
     line = next(x for x in out.splitlines() if x.startswith("ROUTE"))
-    route, note, diff = (p.strip() for p in line[len("ROUTE"):].split("|"))
+    route, note, diff, mumps = (p.strip() for p in line[len("ROUTE"):].split("|"))
     # the same route: equal up to parallel MUMPS's run-to-run round-off (see test_scenes' restart test)
     assert route == "krylov" and "one rank" in note and float(diff) < 1e-12 * R0, line
+    assert mumps == "True", line  # the serial lattice solver declines the distributed matrix

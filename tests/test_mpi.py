@@ -50,7 +50,8 @@ X = np.concatenate(comm.allgather(x)); U = np.concatenate(comm.allgather(U))
 XQ = np.concatenate(comm.allgather(xq)); P = np.concatenate(comm.allgather(P))
 if comm.rank == 0:
     o = np.lexsort(np.round(X / 1e-9).T[::-1]); oq = np.lexsort(np.round(XQ / 1e-9).T[::-1])
-    json.dump({"u": U[o].tolist(), "p": P[oq].tolist()}, open(f"out_{comm.size}.json", "w"))
+    json.dump({"u": U[o].tolist(), "p": P[oq].tolist(),
+               "fast": [ls.projection.fast is not None, ls.diffusion.fast is not None]}, open(f"out_{comm.size}.json", "w"))
 '''
 
 
@@ -61,6 +62,8 @@ def test_serial_equals_two_ranks(tmp_path, case, route):
     run_script(SCRIPT, tmp_path, ranks=2, args=(case, route))
     a = json.loads((tmp_path / "out_1.json").read_text())
     b = json.loads((tmp_path / "out_2.json").read_text())
+    # the lattice solvers (serial only) run in the serial periodic cases and decline the distributed ones
+    assert a["fast"] == [route == "schur" and case != "channel2d", case != "channel2d"] and b["fast"] == [False, False]
     for key in ("u", "p"):
         x, y = np.array(a[key]), np.array(b[key])
         rel = np.abs(x - y).max() / np.abs(x).max()

@@ -1,4 +1,5 @@
-"""Fast lattice solvers for the fluid steps on uniform lattices (serial): diffusion and pressure.
+"""Fast lattice solvers for the fluid steps on uniform lattices (serial): the diffusion step, the
+projection's pressure equation and the monolithic step's saddle point.
 
 On the right-diagonal (2D) and Kuhn (3D) lattices the P1 stiffness matrix is the standard
 5-point / 7-point Laplacian stencil times h^{d-2}, and the lumped mass is h^d at every node. With
@@ -25,6 +26,10 @@ per wavenumber k over the remaining (wall-bounded) axes,
 inverted once (dense; the k = 0 block, singular with the constants, with β 11ᵀ/m added).
 :class:`LatticeSchur` solves S with the projection's pinned row by one forward and one inverse
 real FFT and a batched matrix-vector product — the same verification guards it.
+
+The monolithic step's saddle-point matrix has the same shift invariance (:class:`LatticeSaddle`:
+one sparse system per wavenumber, factored once by SuperLU). Both pinned solvers decline outflows
+(no null space to pin), obstacles (not shift invariant), several ranks and non-lattice meshes.
 """
 
 from __future__ import annotations
@@ -34,10 +39,18 @@ import scipy.fft as sfft
 
 from .._dolfinx import PETSc
 
-__all__ = ["LatticeHelmholtz", "lattice_helmholtz", "LatticeSchur", "lattice_schur"]
+__all__ = ["LatticeHelmholtz", "lattice_helmholtz", "LatticeSchur", "lattice_schur", "LatticeSaddle",
+           "lattice_saddle"]
 
 
-class LatticeHelmholtz:
+class _PythonPC:
+    """The petsc4py python-PC protocol of the lattice solvers: y = solve_array(x)."""
+
+    def apply(self, pc, x: PETSc.Vec, y: PETSc.Vec) -> None:
+        y.array[:] = self.solve_array(x.getArray(readonly=True))
+
+
+class LatticeHelmholtz(_PythonPC):
     """Exact solver of the scalar diffusion system on a lattice; PETSc python-PC context."""
 
     def __init__(self, perm, grid_shape, periodic_axes, dirichlet_axes, h, alpha, mu, d, is_dirichlet):
@@ -81,9 +94,6 @@ class LatticeHelmholtz:
         out[self.inner] = f
         return out.reshape(-1)[self.perm]
 
-    # petsc4py python-PC protocol
-    def apply(self, pc, x: PETSc.Vec, y: PETSc.Vec) -> None:
-        y.array[:] = self.solve_array(x.getArray(readonly=True))
 
 
 def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.ndarray):
@@ -93,7 +103,7 @@ def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.
     if dom.kind != "lattice" or s.comm.size > 1 or s.M is not None:
         return None
     d, lat = dom.gdim, dom.lattice
-    coords = s.from_callable(lambda x: x[:d]).getArray(readonly=True).reshape(-1, d)
+    coords = s.node_coordinates()
     idx = np.rint((coords - lat.origin) / lat.spacing).astype(np.int64)
     periodic = tuple(s.flow.periodic)
     shape, dax = [], []
@@ -114,65 +124,108 @@ def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.
     if np.unique(perm).size != perm.size or perm.size != int(np.prod(shape)):
         return None
     solver = LatticeHelmholtz(perm, shape, periodic, dax, lat.spacing, alpha, s.fluid.mu, d, is_dir)
-    x = As.createVecRight()
+    return solver if _reproduces(solver, As) else None
+
+
+def _reproduces(solver, A: PETSc.Mat, pin: int | None = None, parts=(slice(None),), rtol=(1e-8,)) -> bool:
+    """The set-up check of every lattice solver: ``solver.solve_array(A x) = x`` for a random x,
+    to ``rtol[i]`` of max|x| in each of ``parts[i]`` (index sets of unknowns solved to different
+    accuracy). A wrong shift structure or an unsupported boundary gives errors of order one, far
+    above any of the tolerances. With ``pin``, A is the matrix *before* row and column ``pin``
+    were replaced by the identity's (the pinned product is A x̃ with x̃[pin] = 0, then
+    b[pin] = x[pin]: no copy of A)."""
+    x = A.createVecRight()
     x.array[:] = np.random.default_rng(7).standard_normal(x.getLocalSize())
-    b = As.createVecLeft()
-    As.mult(x, b)
-    err = np.abs(solver.solve_array(b.getArray(readonly=True)) - x.getArray(readonly=True)).max()
-    return solver if err < 1e-8 else None
+    xa = x.getArray(readonly=True).copy()
+    if pin is not None:
+        x.array[pin] = 0.0
+    b = A.createVecLeft()
+    A.mult(x, b)
+    ba = b.getArray(readonly=True).copy()
+    if pin is not None:
+        ba[pin] = xa[pin]
+    err = np.abs(solver.solve_array(ba) - xa)
+    return all(err[q].max() <= tol * max(1.0, np.abs(xa[q]).max()) for q, tol in zip(parts, rtol, strict=True))
 
 
 def _entries_of_rows(A: PETSc.Mat, rows: np.ndarray):
     """(row, column, value) of every stored entry in ``rows`` of a serial AIJ matrix: the
-    reference slab's couplings, from which the shift-invariant solvers build their blocks."""
-    indptr, cols, vals = A.getValuesCSR()
-    starts, stops = indptr[rows], indptr[rows + 1]
-    take = np.concatenate([np.arange(a, b) for a, b in zip(starts, stops)])
-    return np.repeat(rows, stops - starts), cols[take], vals[take]
+    reference slab's couplings, from which the shift-invariant solvers build their blocks (row by
+    row: the slab is a small part of A, whose CSR arrays are not copied)."""
+    got = [A.getRow(int(r)) for r in rows]
+    counts = np.array([c.size for c, _ in got], dtype=np.int64)
+    cols = np.concatenate([c for c, _ in got]).astype(np.int64)
+    vals = np.concatenate([v for _, v in got])
+    return np.repeat(np.asarray(rows, dtype=np.int64), counts), cols, vals
 
 
-class LatticeSchur:
-    """Exact solver of the pinned pressure matrix S of the projection step; PETSc python-PC context.
+def _rfft_grid(n_per: list[int]) -> list[int]:
+    """The wavenumber grid of a real FFT over the periodic axes (the last one halved)."""
+    return n_per[:-1] + [n_per[-1] // 2 + 1]
 
-    ``perm`` maps reduced pressure dofs to the row-major positions of the T_2h node grid
-    ``shape`` (periodic axes first, in ``periodic_axes`` order, then the others); ``inv_hat``
-    holds the inverses of Ŝ_k (at k = 0 of Ŝ_0 + β 11ᵀ/m), shape (*k_shape, m, m). Row ``pin``
-    of the matrix is the identity row and column that removes the constants (2.32).
+
+class _PinnedLatticeSolver(_PythonPC):
+    """The shared frame of :class:`LatticeSchur` and :class:`LatticeSaddle`: the pinned row of the
+    physical system (2.32), the gather onto the slab grid and the real FFTs along the periodic axes.
+
+    ``perm`` maps the system's unknowns to row-major positions of ``(*n_per, m)``: the periodic
+    (slab) indices, then the m unknowns of one slab. Row ``pin`` of the matrix is the identity row
+    and column that removes the constants; ``pressure`` are the unknowns whose constants it removes.
+    ``solve_array`` takes one right-hand side (n,) or several columns (n, c).
     """
 
-    def __init__(self, perm, shape, n_periodic: int, inv_hat: np.ndarray, pin: int):
-        self.perm, self.shape, self.npa = perm, tuple(shape), n_periodic
-        self.inv_hat, self.pin = inv_hat, pin
-        self.paxes = tuple(range(n_periodic))
-        self.m = int(np.prod(self.shape[n_periodic:]))
+    def __init__(self, perm, n_per, m: int, pin: int, pressure=slice(None)):
+        self.perm, self.n_per, self.m = perm, tuple(n_per), m
+        self.pin, self.pressure = pin, pressure
+        self.paxes = tuple(range(len(self.n_per)))
+
+    def _solve_hat(self, f: np.ndarray) -> np.ndarray:
+        """The per-wavenumber solves on f of shape (*k_shape, m, c)."""
+        raise NotImplementedError
 
     def solve_array(self, b: np.ndarray) -> np.ndarray:
-        """x with S_pin x = b: S w = y, y = b with row ``pin`` replaced so that Σ y = 0, w[pin] = 0."""
-        y = np.asarray(b, dtype=float).copy()
-        b_pin = y[self.pin]
+        """x with A_pin x = b: A w = y, where y is b with row ``pin`` replaced by the value that
+        makes it compatible (Σ over ``pressure`` = 0), and x = w - w[pin] on ``pressure``,
+        x[pin] = b[pin]."""
+        b = np.asarray(b, dtype=float)
+        y = b.reshape(b.shape[0], -1).copy()
         y[self.pin] = 0.0
-        y[self.pin] = -y.sum()  # the free residual of the pinned row: makes y compatible
-        g = np.empty(y.size)
+        y[self.pin] = -y[self.pressure].sum(axis=0)
+        g = np.empty_like(y)
         g[self.perm] = y
-        g = g.reshape(self.shape[: self.npa] + (self.m,))
-        f = sfft.rfftn(g, axes=self.paxes)
-        f = np.matmul(self.inv_hat, f[..., None])[..., 0]
-        w = sfft.irfftn(f, s=self.shape[: self.npa], axes=self.paxes).reshape(-1)[self.perm]
-        w -= w[self.pin]
-        w[self.pin] = b_pin
-        return w
+        f = sfft.rfftn(g.reshape(self.n_per + (self.m, -1)), axes=self.paxes)
+        f = self._solve_hat(f)
+        w = sfft.irfftn(f, s=self.n_per, axes=self.paxes).reshape(y.shape)[self.perm]
+        w[self.pressure] -= w[self.pin].copy()
+        w[self.pin] = b.reshape(w.shape[0], -1)[self.pin]
+        return w.reshape(b.shape)
 
-    # petsc4py python-PC protocol
-    def apply(self, pc, x: PETSc.Vec, y: PETSc.Vec) -> None:
-        y.array[:] = self.solve_array(x.getArray(readonly=True))
+
+
+class LatticeSchur(_PinnedLatticeSolver):
+    """Exact solver of the pinned pressure matrix S of the projection step; PETSc python-PC context.
+
+    The unknowns are the pressure dofs on the nodes of T_2h (slab: one line of nodes across the
+    wall-bounded axes; periodic axes first, in ``flow.periodic`` order). ``inv_hat`` holds the
+    inverses of Ŝ_k (at k = 0 of Ŝ_0 + β 11ᵀ/m), shape (*k_shape, m, m).
+    """
+
+    def __init__(self, perm, n_per, inv_hat: np.ndarray, pin: int):
+        super().__init__(perm, n_per, inv_hat.shape[-1], pin)
+        self.inv_hat = inv_hat
+
+    def _solve_hat(self, f):
+        return np.matmul(self.inv_hat, f)
 
 
 def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
-    """A verified :class:`LatticeSchur` for the unpinned pressure matrix ``S``, or None.
+    """A verified :class:`LatticeSchur` for the pressure matrix ``S`` (before its row ``pin`` is
+    pinned), or None.
 
-    None unless the domain is a lattice with at least one periodic axis, the run is serial,
-    every pressure dof sits on a node of T_2h, the per-wavenumber blocks take at most
-    ``max_bytes`` and the solver reproduces the pinned matrix's solution of a random problem.
+    None unless the domain is a lattice with at least one periodic axis and no outflow (p has the
+    constants as null space), the run is serial, every pressure dof sits on a node of T_2h, the
+    per-wavenumber blocks take at most ``max_bytes`` and the solver reproduces the pinned
+    matrix's solution of a random problem.
     """
     s = system
     dom = s.domain
@@ -180,11 +233,7 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     if dom.kind != "lattice" or s.comm.size > 1 or not periodic or not s.pressure_has_nullspace:
         return None
     d, lat = dom.gdim, dom.lattice
-    H = 2.0 * lat.spacing
-    coords = np.column_stack([
-        s.from_callable(lambda x, a=a: x[a], space="pressure").getArray(readonly=True) for a in range(d)
-    ])
-    rel = (coords - lat.origin) / H
+    rel = (s.node_coordinates("pressure") - lat.origin) / (2.0 * lat.spacing)
     idx = np.rint(rel).astype(np.int64)
     if np.abs(rel - idx).max() > 1e-6:
         return None
@@ -196,8 +245,8 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
         if a in periodic:
             idx[:, j] %= cells[a]
     npa, m = len(periodic), int(np.prod(shape[len(periodic):]))
-    nper = shape[:npa]
-    k_shape = nper[:-1] + [nper[-1] // 2 + 1]
+    n_per = shape[:npa]
+    k_shape = _rfft_grid(n_per)
     if int(np.prod(k_shape)) * m * m * 16 > max_bytes:
         return None
     perm = np.ravel_multi_index(idx.T, shape)
@@ -217,7 +266,7 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     lin = jr * m + jc
     for q, dq in enumerate(shifts):
         A = np.bincount(lin[which == q], weights=v[which == q], minlength=m * m).reshape(m, m)
-        phase = sum(K[a] * (dq[a] / nper[a]) for a in range(npa))
+        phase = sum(K[a] * (dq[a] / n_per[a]) for a in range(npa))
         S_hat += np.exp(2j * np.pi * phase)[..., None, None] * A
     # k = 0: Ŝ_0 has the constants as its null space; inverting Ŝ_0 + β 11ᵀ/m instead solves
     # every compatible right-hand side up to a constant, which the gauge w[pin] = 0 removes
@@ -226,20 +275,11 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     beta = float(np.mean(S.getDiagonal().getArray(readonly=True)))  # > 0; Ŝ_0 = 0 when every axis is periodic
     S_hat[0] += beta / m
     inv_hat = np.linalg.inv(S_hat).reshape(tuple(k_shape) + (m, m))
-    solver = LatticeSchur(perm, shape, npa, inv_hat, pin)
-    # verify against the pinned matrix itself
-    Sp = S.copy()
-    Sp.zeroRowsColumns(np.array([pin], dtype=PETSc.IntType), diag=1.0)
-    x = Sp.createVecRight()
-    x.array[:] = np.random.default_rng(7).standard_normal(x.getLocalSize())
-    b = Sp.createVecLeft()
-    Sp.mult(x, b)
-    Sp.destroy()
-    err = np.abs(solver.solve_array(b.getArray(readonly=True)) - x.getArray(readonly=True)).max()
-    return solver if err < 1e-8 * max(1.0, np.abs(x.array).max()) else None
+    solver = LatticeSchur(perm, n_per, inv_hat, pin)
+    return solver if _reproduces(solver, S, pin=pin) else None
 
 
-class LatticeSaddle:
+class LatticeSaddle(_PinnedLatticeSolver):
     """Exact solver of the monolithic step's pinned saddle-point matrix on a periodic lattice.
 
     The matrix of :class:`.stokes.StokesSolver` (velocity rows of αm + K with the walls' identity
@@ -249,29 +289,17 @@ class LatticeSaddle:
     a coarse cell's width, the coarse pressure nodes; 725 on the 2D dissertation grid), symmetrically
     scaled (velocity rows by 1/√diag, pressure rows to order-one couplings) and factored once as a
     single block-diagonal SuperLU factorisation; at k = 0 one pressure unknown is pinned (the
-    constants). The pinned row of the physical system is handled as in :class:`LatticeSchur`.
+    constants). The pinned row of the physical system is handled by :class:`_PinnedLatticeSolver`.
     """
 
-    def __init__(self, perm, shape, n_periodic, m, scale, lu, pin, pin_inner, pressure):
-        self.perm, self.shape, self.npa, self.m = perm, tuple(shape), n_periodic, m
-        self.scale, self.lu, self.pin, self.pin_inner = scale, lu, pin, pin_inner
-        self.pressure = pressure  # positions of the pressure unknowns
-        self.paxes = tuple(range(n_periodic))
+    def __init__(self, perm, n_per, m, scale, lu, pin, pin_inner, pressure):
+        super().__init__(perm, n_per, m, pin, pressure)
+        self.scale, self.lu, self.pin_inner = scale[:, None], lu, pin_inner
 
-    def solve_array(self, b: np.ndarray) -> np.ndarray:
-        y = np.asarray(b, dtype=float).copy()
-        b_pin = y[self.pin]
-        y[self.pin] = 0.0
-        y[self.pin] = -y[self.pressure].sum()  # the free residual of the pinned row: compatible
-        g = np.empty(y.size)
-        g[self.perm] = y
-        f = sfft.rfftn(g.reshape(self.shape[: self.npa] + (self.m,)), axes=self.paxes) * self.scale
-        f.reshape(-1, self.m)[0, self.pin_inner] = 0.0  # k = 0: the pinned pressure unknown
-        f = self.lu.solve(f.reshape(-1)).reshape(f.shape) * self.scale
-        w = sfft.irfftn(f, s=self.shape[: self.npa], axes=self.paxes).reshape(-1)[self.perm]
-        w[self.pressure] -= w[self.pin]
-        w[self.pin] = b_pin
-        return w
+    def _solve_hat(self, f):
+        f = f * self.scale
+        f.reshape(-1, self.m, f.shape[-1])[0, self.pin_inner] = 0.0  # k = 0: the pinned pressure unknown
+        return self.lu.solve(f.reshape(-1, f.shape[-1])).reshape(f.shape) * self.scale
 
 
 def lattice_saddle(stokes, max_unknowns: int = 20000):
@@ -293,12 +321,10 @@ def lattice_saddle(stokes, max_unknowns: int = 20000):
     n = stokes.K.getSize()[0]
     X = np.empty((n, d))
     kind = np.empty(n, dtype=np.int64)
-    xu = np.column_stack([s.from_callable(lambda x, a=a: np.vstack([x[a]] * d)).getArray(readonly=True)[::d]
-                          for a in range(d)])
+    xu = s.node_coordinates()
     for c in range(d):
         X[iu[c::d]], kind[iu[c::d]] = xu, c
-    X[ip] = np.column_stack([s.from_callable(lambda x, a=a: x[a], space="pressure").getArray(readonly=True)
-                             for a in range(d)])
+    X[ip] = s.node_coordinates("pressure")
     kind[ip] = d
     fine = (X - lat.origin) / h
     fidx = np.rint(fine).astype(np.int64)
@@ -326,11 +352,16 @@ def lattice_saddle(stokes, max_unknowns: int = 20000):
     perm = np.ravel_multi_index(slab.T, ncell) * m + inner
     if np.unique(perm).size != n or n != m * int(np.prod(ncell)):
         return None
-    # the unpinned matrix (walls fixed) and its slab-0 rows
-    Ku = stokes.K0.copy()
-    Ku.zeroRowsColumns(iu[s.dirichlet_local].astype(PETSc.IntType), diag=1.0)
-    r_of, c_of, v = _entries_of_rows(Ku, ref)
-    Ku.destroy()
+    # the slab-0 rows of the unpinned matrix with the walls fixed: K0's, walls' rows and columns
+    # replaced by the identity's (as StokesSolver does, without copying the matrix)
+    wall = np.zeros(n, dtype=bool)
+    wall[iu[s.dirichlet_local]] = True
+    r_of, c_of, v = _entries_of_rows(stokes.K0, ref)
+    keep = ~wall[r_of] & ~wall[c_of]
+    wall_ref = ref[wall[ref]]
+    r_of = np.concatenate([r_of[keep], wall_ref])
+    c_of = np.concatenate([c_of[keep], wall_ref])
+    v = np.concatenate([v[keep], np.ones(wall_ref.size)])
     ri, ci = inner[r_of], inner[c_of]
     delta = (slab[c_of] - slab[r_of]) % np.array(ncell)
     # symmetric scaling per inner unknown (translation invariant)
@@ -350,9 +381,9 @@ def lattice_saddle(stokes, max_unknowns: int = 20000):
     scale[is_p] = 1.0 / coupling[is_p]
     v = v * scale[ri] * scale[ci]
     # one sparse block per wavenumber on the rfft grid, factored together
-    k_shape = ncell[:-1] + [ncell[-1] // 2 + 1]
-    K = np.stack([g.reshape(-1) for g in np.meshgrid(*[np.arange(q) for q in k_shape], indexing="ij")], axis=1)
-    pin = int(ip[0])
+    K = np.stack([g.reshape(-1) for g in np.meshgrid(*[np.arange(q) for q in _rfft_grid(ncell)], indexing="ij")],
+                 axis=1)
+    pin = int(stokes.pin)
     pin_inner = int(inner[pin])
     blocks = []
     for kv in K:
@@ -365,13 +396,7 @@ def lattice_saddle(stokes, max_unknowns: int = 20000):
             A = A.tocsr()
         blocks.append(A)
     lu = spla.splu(sp.block_diag(blocks, format="csc"))
-    solver = LatticeSaddle(perm, list(ncell) + [m], len(periodic), m, scale, lu, pin, pin_inner, ip)
-    x = stokes.K.createVecRight()
-    x.array[:] = np.random.default_rng(7).standard_normal(n)
-    b = stokes.K.createVecLeft()
-    stokes.K.mult(x, b)
-    w = solver.solve_array(b.getArray(readonly=True))
-    xa = x.getArray(readonly=True)
-    err_u = np.abs(w[iu] - xa[iu]).max()
-    err_p = np.abs(w[ip] - xa[ip]).max()
-    return solver if (err_u < 1e-10 and err_p < 1e-6) else None
+    solver = LatticeSaddle(perm, ncell, m, scale, lu, pin, pin_inner, ip)
+    # K is the pinned matrix itself. The pressures' round-off grows with the grid (measured with
+    # this check: 2e-11 / 2e-10 / 3e-9 at 3.5 k / 10 k / 232 k unknowns, velocities ≤ 5e-13)
+    return solver if _reproduces(solver, stokes.K, parts=(iu, ip), rtol=(1e-10, 1e-6)) else None

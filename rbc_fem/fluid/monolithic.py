@@ -48,9 +48,6 @@ class MonolithicStokes:
     """Time stepper of the fluid by one saddle-point solve per Δt (no splitting)."""
 
     scheme = "monolithic"
-    #: cost of one column of :meth:`homogeneous_responses` relative to one :meth:`homogeneous_response`
-    #: (MUMPS with many right-hand sides; measured 12 vs 71 ms on the 2D dissertation grid, rounded up)
-    batched_cost = 0.25
     #: cost model of :meth:`homogeneous_block` in single solves: BLOCK_COST·|S|²/nnz(factors). A
     #: triangular solve streams the factors (≈ 1.3 ns per entry here); the selected inverse costs
     #: ≈ 0.3 µs per entry of the |S|² block. Measured (this machine, quiet core; |S| = footprint dofs):
@@ -134,6 +131,19 @@ class MonolithicStokes:
         self.timings["stokes_homogeneous"] += time.perf_counter() - c0
         return out
 
+    @property
+    def batched_cost(self) -> float:
+        """Cost of one column of :meth:`homogeneous_responses` relative to one
+        :meth:`homogeneous_response`: MUMPS with many right-hand sides, 12 against 71 ms (2D
+        dissertation grid, rounded up to 0.25); without a factorisation the lattice solver's
+        chunks, 13 against 27 ms (0.5)."""
+        return 0.25 if self.stokes._factored() else 0.5
+
+    @property
+    def block_note(self) -> str:
+        """Why :meth:`homogeneous_block` returns None ("" where it does not)."""
+        return self.stokes.factor_note
+
     def homogeneous_block(self, dofs: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray | None:
         """The homogeneous map restricted to the velocity ``dofs`` (rows) and ``cols`` (default
         ``dofs``; MUMPS selected inverse entries, one rank), or None: then the coupling uses
@@ -146,8 +156,6 @@ class MonolithicStokes:
     def block_cost(self, n_dofs: int) -> float:
         """Cost of :meth:`homogeneous_block` on ``n_dofs`` dofs in single solves (the model above;
         deterministic, so that the rebuild schedule, and with it the run, is reproducible)."""
-        if not self.stokes._factored():
-            return float("inf")  # no block at all: the coupling builds M column by column
         nnz = self.stokes.ksp.getPC().getFactorMatrix().getMumpsInfog(29)
         nnz = nnz if nnz > 0 else -1e6 * nnz  # MUMPS reports large counts in millions, negated
         return max(1.0, self.BLOCK_COST * n_dofs ** 2 / nnz)

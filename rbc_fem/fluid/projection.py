@@ -53,11 +53,12 @@ class ProjectionStep:
         Dinv.reciprocal()
         Dinv.array[s.dirichlet_local] = 0.0
         self.D = Dinv
-        rank0 = s.comm.rank == 0
-        self._pin_rows = np.array([0] if rank0 else [], dtype=PETSc.IntType)
+        self.pin = 0  # the pinned pressure row (2.32), global index: on rank 0
+        self._pin_rows = np.array([self.pin] if s.comm.rank == 0 else [], dtype=PETSc.IntType)
         self.p = s.new_pressure()
         self.iterations = 0
         self._rhs, self._w = s.new_pressure(), s.new_velocity()
+        self.fast = None  # the Fourier solver of S (route "schur" only)
         if route == "schur":
             BD = s.B.copy()
             BD.diagonalScale(None, self.D)
@@ -65,11 +66,10 @@ class ProjectionStep:
             self.S = S.copy()  # without the product's work data
             S.destroy()
             BD.destroy()
-            self.fast = None
             if fast and not solver_chosen_by_user(prefix):
                 from .fastsolve import lattice_schur
 
-                self.fast = lattice_schur(s, self.S, pin=0)
+                self.fast = lattice_schur(s, self.S, pin=self.pin)
             if s.pressure_has_nullspace:
                 _pin(self.S, self._pin_rows)
             defaults = DIRECT if self.fast is None else {"ksp_type": "preonly", "pc_type": "python"}

@@ -90,8 +90,10 @@ class StokesSolver:
         self.K0 = nest.convert("aij")  # unconstrained, for the lifting
         K = self.K0.copy()
         rows = [self.isu.getIndices()[s.dirichlet_local]]
-        if s.pressure_has_nullspace and s.comm.rank == 0:
-            rows.append(self.isp.getIndices()[:1])
+        # the pinned pressure row (2.32): the first pressure unknown of rank 0 (global index)
+        self.pin = int(self.isp.getIndices()[0]) if s.pressure_has_nullspace and s.comm.rank == 0 else None
+        if self.pin is not None:
+            rows.append(np.array([self.pin]))
         self._fixed = np.concatenate(rows).astype(PETSc.IntType)
         K.zeroRowsColumns(self._fixed, diag=1.0)
         self.K = K
@@ -108,22 +110,34 @@ class StokesSolver:
 
             self.fast = lattice_saddle(self)
         self.ksp = make_ksp(s.comm, K, prefix, opts, setup=self.fast is None)
-        self._factor_ok = None if self.fast is not None else True
+        self._factor_ok, self.factor_note = None, ""
         self.x, self.b, self.xg = K.createVecRight(), K.createVecLeft(), K.createVecRight()
         self._lo = self.x.getOwnershipRange()[0]
         self._iu = self.isu.getIndices() - self._lo  # local positions of the velocity block
         self._fixed_local = self._fixed - self._lo
 
     def _factored(self) -> bool:
-        """Whether the MUMPS factorisation exists (made on first need when the lattice solver does
-        the solves; False if MUMPS could not factor, e.g. INFOG(1) = -13, no memory for a 3D
-        saddle point of 830 k unknowns)."""
+        """Whether the KSP holds a MUMPS factorisation of K (with the lattice solver made here, on
+        first need). False, with the reason in ``factor_note``, for another solver chosen by
+        options or where MUMPS could not factor (e.g. INFOG(1) = -13: no memory for the 3D saddle
+        point of 830 k unknowns)."""
         if self._factor_ok is None:
+            pc = self.ksp.getPC()
+            if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
+                self.factor_note = f"the Stokes solver is {self.ksp.getType()}/{pc.getType()}, not a MUMPS factorisation"
+                self._factor_ok = False
+                return False
             try:
                 self.ksp.setUp()
-                self._factor_ok = self.ksp.getPC().getFactorMatrix().getMumpsInfog(1) >= 0
             except PETSc.Error:
-                self._factor_ok = False
+                pass
+            try:
+                info = pc.getFactorMatrix().getMumpsInfog(1)
+            except PETSc.Error:
+                info = None
+            self._factor_ok = info is not None and info >= 0
+            if not self._factor_ok:
+                self.factor_note = f"MUMPS could not factor the saddle point ({self.K.getSize()[0]} unknowns, INFOG(1) = {info})"
         return self._factor_ok
 
     def _solve_system(self) -> None:
@@ -138,8 +152,7 @@ class StokesSolver:
     def _obstacle_pressure_regularisation(self, constraints, delta: float) -> PETSc.Vec:
         """-(δ/μ) m_p on the diagonal of the pressure block at coarse nodes inside ω (φ < 0)."""
         s = self.sys
-        xp = np.stack([s.from_callable(lambda x, a=a: x[a], space="pressure").getArray(readonly=True)
-                       for a in range(s.d)], axis=1)
+        xp = s.node_coordinates("pressure")
         inside = constraints.signed_distances(xp).min(axis=0) < 0.0
         reg = s.mp.copy()
         reg.scale(-delta / s.fluid.mu)
@@ -224,20 +237,13 @@ class StokesSolver:
         """:meth:`homogeneous` for the columns of ``loads`` (local reduced velocity x m), by one
         MUMPS solve with many right-hand sides per chunk of columns (``max_bytes`` for the dense
         right-hand side): 12 ms per column with 152 columns against 71 ms for one (2D
-        dissertation grid, 232 k unknowns); column by column with the lattice solver where MUMPS
-        could not factor."""
+        dissertation grid, 232 k unknowns). Without a factorisation (:meth:`_factored`) by
+        :meth:`_homogeneous_unfactored`."""
         iu, fixed = self._iu, self._fixed_local
         n_loc, n_glob = self.b.getLocalSize(), self.b.getSize()
         m = loads.shape[1]
         if not self._factored():
-            out = np.empty_like(loads)
-            for j in range(m):
-                self.b.zeroEntries()
-                self.b.array[iu] = loads[:, j]
-                self.b.array[fixed] = 0.0
-                self._solve_system()
-                out[:, j] = self.x.getArray(readonly=True)[iu]
-            return out
+            return self._homogeneous_unfactored(loads)
         chunk = max(1, min(m, int(max_bytes // (8 * n_glob))))
         out = np.empty_like(loads)
         for c0 in range(0, m, chunk):
@@ -254,4 +260,27 @@ class StokesSolver:
             out[:, c0:c0 + k] = Xm.getDenseArray(readonly=True)[iu, :]
             Bm.destroy()
             Xm.destroy()
+        return out
+
+    #: columns per lattice solve in :meth:`_homogeneous_unfactored`: 13 ms per column at 8 against
+    #: 27 ms for one and 32 ms at 16 (the block solves leave the cache; 2D dissertation grid)
+    LATTICE_CHUNK = 8
+
+    def _homogeneous_unfactored(self, loads: np.ndarray) -> np.ndarray:
+        """:meth:`homogeneous_many` without a MUMPS factorisation: the lattice solver on chunks of
+        columns, else (another solver chosen by options) column by column through the KSP."""
+        iu, fixed = self._iu, self._fixed_local
+        out = np.empty_like(loads)
+        if self.fast is None:
+            load, resp = self.sys.new_velocity(), self.sys.new_velocity()
+            for j in range(loads.shape[1]):
+                load.array[:] = loads[:, j]
+                out[:, j] = self.homogeneous(load, resp).getArray(readonly=True)
+            return out
+        for c0 in range(0, loads.shape[1], self.LATTICE_CHUNK):
+            cols = slice(c0, c0 + self.LATTICE_CHUNK)
+            rhs = np.zeros((self.b.getLocalSize(), loads[:, cols].shape[1]))
+            rhs[iu] = loads[:, cols]
+            rhs[fixed] = 0.0
+            out[:, cols] = self.fast.solve_array(rhs)[iu]
         return out

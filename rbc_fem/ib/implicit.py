@@ -218,7 +218,9 @@ class SemiImplicitIB:
     when it has paid for itself or every ``precondition_every`` steps) or "direct" (the exact
     mobility from a block held on the footprint dilated by ``margin`` lattice spacings, at most
     ``max_block`` dofs, ``translate``d along periodic axes; falls back to "krylov" where not
-    available, see ``solve_note``). See the module docstring for both."""
+    available, see ``solve_note``). See the module docstring for both. The class defaults to
+    "krylov", the route every fluid step supports; scenes default to "direct"
+    (``cell.implicit_solve``)."""
 
     def __init__(self, fluid: MonolithicStokes | LieSplitting, membrane, X0: np.ndarray, *, rtol: float = 1e-2,
                  rtol_velocity: float = 1e-3,
@@ -433,7 +435,8 @@ class SemiImplicitIB:
         if block is None:
             block = self.fluid.homogeneous_block(dofs)
         if block is None:
-            self._fall_back("the fluid solver has no selected inverse entries (MUMPS)")
+            why = getattr(self.fluid, "block_note", "") or "no MUMPS factorisation"
+            self._fall_back(f"the fluid solver has no selected inverse entries: {why}")
             return False
         self._held_dofs, self._held_block = dofs, block
         self._held_shift, self._held_centroid = np.zeros(self.d, dtype=np.int64), self.X.mean(axis=0)
