@@ -269,12 +269,16 @@ def check_dlm(r: Run):
     # inside the geometric disc)
     discs = [(np.array(o["center_um"]) * 1e-6, o["radius_um"] * 1e-6) for o in r.case.doc["obstacles"]]
     depth = max(float(max(R - np.linalg.norm(X - c, axis=1).min(), 0.0)) for X in r.X for c, R in discs)
-    E = r.col("E_total")
+    E, u = r.col("E_total"), r.col("max_u")
     dev = shape_change(r.X[-1], r.X[0]) / (R0_UM * 1e-6)
     report(r, energy_gain=E[-1] / E[0], shape_change_R0=dev, max_depth_in_discs_um=depth * 1e6,
-           front_x_um=r.X[-1][:, 0].max() * 1e6)
+           front_x_um=r.X[-1][:, 0].max() * 1e6, max_u_growth=u[1:].max() / u[1])
     assert E[-1] > 5 * E[0] and dev > 1e-3
     assert depth < 0.5 * H_UM * 1e-6
+    # no membrane noise in the fluid: after the start-up (the first record: the flow through the
+    # gap settles, max|u| ×1.6 then ×0.4 in the 3 µm gap) the largest speed does not grow (the
+    # unstable Lie-step run at 10× reached max|u| ×5)
+    assert u[1:].max() < 1.2 * u[1]
 
 
 def check_drift(r: Run):
