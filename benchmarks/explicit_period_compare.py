@@ -64,14 +64,12 @@ def main():
     system, model, X0 = bench.setup()
     print(f"# explicit (Δt = 1e-8 s): {len(legs)} leg(s), {len(t_ex)} records to t = {t_ex[-1] * 1e3:.3f} ms "
           f"(turned {np.degrees(th_ex[0] - th_ex[-1]):.2f}° of 180°)")
-    rows, runs = [], {}
+    rows = []
     for dt in sorted(args.dt, reverse=True):
         r = bench.run("semi-implicit", system, model, X0, dt, t_end=t_ex[-1], record_every_s=2e-4,
                       fluid="monolithic", solve="direct")
-        runs[dt] = r
         th = np.interp(t_ex, r["t"], unwrap_axis_angle(r["theta"]))
-        d = np.degrees(np.abs(th - th_ex))
-        rows.append((dt, r, th, d))
+        rows.append((dt, r, th, np.degrees(np.abs(th - th_ex))))
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print("| t (ms) | θ explicit (°) | " + " | ".join(f"θ semi-implicit {dt:g} s (°)" for dt, *_ in rows) + " |")
     print("|---|---|" + "---|" * len(rows))
@@ -81,12 +79,11 @@ def main():
     print()
     print("| semi-implicit Δt (s) | ms/step | max Δθ (°) | max Δθ / 180° | period explicit (ms) | period semi-implicit (ms) |")
     print("|---|---|---|---|---|---|")
-    T_ex = bench.period_of(t_ex, th_ex) if abs(th_ex[0] - th_ex[-1]) >= np.pi else float("nan")
+    T_ex = bench.period_of(t_ex, th_ex)  # nan until the explicit legs have turned 180°
     for dt, r, th, d in rows:
-        T = bench.period_of(r["t"], r["theta"]) if np.isfinite(T_ex) else float("nan")
-        print(f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | "
-              f"{T_ex * 1e3:.3f} | {T * 1e3:.3f} |" if np.isfinite(T_ex) else
-              f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | (not yet a whole turn) | – |")
+        periods = (f"{T_ex * 1e3:.3f} | {bench.period_of(r['t'], r['theta']) * 1e3:.3f}" if np.isfinite(T_ex)
+                   else "(not yet a whole turn) | –")
+        print(f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | {periods} |")
     print(f"# peak RSS {rss:.0f} MiB")
 
 
