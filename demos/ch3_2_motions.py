@@ -26,8 +26,8 @@
 # h = 0.125 µm, explicit coupling, Δt = 1e-8 s).
 #
 # `[mpiexec -n 2] python demos/ch3_2_motions.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
-# (quick: eight cases, ≈ 10 min CPU in all with the semi-implicit coupling's direct solve; with
-# `mpiexec -n 2` on this 2-core machine each rank runs every other case, 5.3 min wall)
+# (quick: eight cases, ≈ 8.4 min CPU in all with the semi-implicit coupling's direct solve; with
+# `mpiexec -n 2` on this 2-core machine each rank runs every other case, 4.5 min wall)
 
 # +
 import time
@@ -64,7 +64,7 @@ DT_MAX = base["time"]["dt"]                 # the profile's largest stable step 
 # or without a θ oscillation: both kinds are accepted there, and the θ amplitude is reported.
 # α = 0 has no memory to swing against: it must tank-tread with a steady θ.
 #
-# The quick profile runs all eight cases (≈ 10 min of CPU; 5.3 min with `mpiexec -n 2`).
+# The quick profile runs all eight cases (≈ 8.4 min of CPU; 4.5 min with `mpiexec -n 2`).
 #
 # The time step: Δt = min(profile Δt, 0.02/γ̇). The profile's Δt (quick: 1e-5 s, see the scene
 # file) or the dissertation's 1e-8 s; 0.02/γ̇ keeps γ̇Δt ≤ 0.02 at the higher shear rates. The
