@@ -1,4 +1,6 @@
-"""Benchmark: cost of one Lie-splitting step (2.37)-(2.40) on the dissertation grids.
+"""Benchmark: cost of one fluid step on the dissertation grids: the Lie splitting (2.37)-(2.40)
+and the monolithic unsteady-Stokes step (``--step monolithic``, :mod:`rbc_fem.fluid.monolithic`,
+the semi-implicit coupling's fluid step; at the semi-implicit Δt = 4e-5 s).
 
 Cases
 -----
@@ -12,6 +14,7 @@ resident memory of the process (max over ranks). Run serially and under MPI::
 
     python benchmarks/fluid_step.py --case 2d
     mpiexec -n 2 python benchmarks/fluid_step.py --case 2d
+    python benchmarks/fluid_step.py --case 3d --step monolithic
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import numpy as np
 from rbc_fem._dolfinx import MPI
 from rbc_fem.domain import box, rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
+from rbc_fem.fluid.monolithic import MonolithicStokes
 from rbc_fem.params import FluidParameters
 
 
@@ -52,6 +56,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", choices=("2d", "3d"), default="2d")
     ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--step", choices=("lie", "monolithic"), default="lie")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
     t0 = time.perf_counter()
@@ -61,12 +66,6 @@ def main():
     nu = system.fluid.nu
     nvel = system.Ru.n_reduced_global
     npres = system.Rp.n_reduced_global
-    if comm.rank == 0:
-        print(f"# {dom.description}; ranks = {comm.size}; velocity unknowns {nvel}, pressure {npres}; "
-              f"dt = {dt:g} s, ν dt/h² = {nu * dt / dom.h**2:.3g}; system set-up {t_setup:.2f} s")
-        print("| projection | advection | set-up s | ms/step | projection % | advection % | diffusion % | "
-              "diffusion its/step | peak RSS MiB |")
-        print("|---|---|---|---|---|---|---|---|---|")
     # linear shear plus a 5 % perturbation that the first projection makes divergence free, so
     # that every sub-step has real work (a steady linear shear would make them trivial)
     H, k = dom.lengths[1], 2 * np.pi / dom.lengths[0]
@@ -75,6 +74,16 @@ def main():
         y = x[1] - dom.lower[1]
         ux = gamma * (y - 0.5 * H) + 0.05 * gamma * H * np.sin(k * x[0]) * np.sin(np.pi * y / H)
         return np.vstack([ux] + [0 * x[0]] * (dom.gdim - 1))
+
+    if args.step == "monolithic":
+        monolithic(system, 4e-5, initial, args.steps, t_setup)
+        return
+    if comm.rank == 0:
+        print(f"# {dom.description}; ranks = {comm.size}; velocity unknowns {nvel}, pressure {npres}; "
+              f"dt = {dt:g} s, ν dt/h² = {nu * dt / dom.h**2:.3g}; system set-up {t_setup:.2f} s")
+        print("| projection | advection | set-up s | ms/step | projection % | advection % | diffusion % | "
+              "diffusion its/step | peak RSS MiB |")
+        print("|---|---|---|---|---|---|---|---|---|")
 
     for route in ("schur", "uzawa"):
         for adv in (True, False):
@@ -99,6 +108,32 @@ def main():
                 print(f"| {route} | {'on' if adv else 'off'} | {t_ls:.2f} | {1e3 * wall:.1f} | "
                       f"{share.get('projection', 0):.0f} | {share.get('advection', 0):.0f} | "
                       f"{share.get('diffusion', 0):.0f} | {its / args.steps:.1f} | {rss:.0f} |", flush=True)
+
+
+def monolithic(system, dt, initial, steps, t_setup):
+    """ms per step of the monolithic step (one saddle-point solve; serial periodic lattices: the
+    Fourier solver fastsolve.LatticeSaddle, else MUMPS) and the peak memory."""
+    comm = system.comm
+    t1 = time.perf_counter()
+    ms = MonolithicStokes(system, dt)
+    t_ms = time.perf_counter() - t1
+    ms.set_velocity(initial)
+    ms.step()  # warm-up
+    comm.Barrier()
+    t2 = time.perf_counter()
+    for _ in range(steps):
+        ms.step()
+    comm.Barrier()
+    wall = (time.perf_counter() - t2) / steps
+    rss = peak_rss_mib(comm)
+    if comm.rank == 0:
+        n = ms.stokes.K.getSize()[0]
+        solver = "Fourier (LatticeSaddle)" if ms.stokes.fast is not None else "MUMPS"
+        print(f"# {system.domain.description}; ranks = {comm.size}; saddle point {n} unknowns; dt = {dt:g} s; "
+              f"system set-up {t_setup:.2f} s")
+        print("| step | solver | set-up s | ms/step | peak RSS MiB |")
+        print("|---|---|---|---|---|")
+        print(f"| monolithic | {solver} | {t_ms:.2f} | {1e3 * wall:.1f} | {rss:.0f} |", flush=True)
 
 
 if __name__ == "__main__":
