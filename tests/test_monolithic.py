@@ -416,3 +416,25 @@ def test_direct_solve_falls_back_to_krylov_on_two_ranks(tmp_path):
     # the same route: equal up to parallel MUMPS's run-to-run round-off (see test_scenes' restart test)
     assert route == "krylov" and "one rank" in note and float(diff) < 1e-12 * R0, line
     assert mumps == "True", line  # the serial lattice solver declines the distributed matrix
+
+
+@pytest.mark.parametrize("solve", ["direct", "krylov"])
+def test_a_finished_coupling_is_freed(solve):
+    """PETSc keeps the shell matrix's context and the KSP's convergence test in C, where Python's
+    garbage collector cannot see a cycle: with strong references back to the coupling, every
+    finished run kept its fluid solver alive (0.7 GiB per run on the 2D dissertation grid, so a
+    task farm of cases grew by that much per case)."""
+    import gc
+    import weakref
+
+    s, m, X0 = _shear_cell()
+    fl = MonolithicStokes(s, 2e-5)
+    fl.set_velocity(lambda x: np.vstack([500.0 * x[1], 0 * x[0]]))
+    ib = SemiImplicitIB(fl, m, X0, solve=solve)
+    for _ in range(2):
+        ib.step()
+    assert ib.solve == solve and (solve == "direct" or ib.iterations > 0)
+    gone = weakref.ref(ib), weakref.ref(fl)
+    del ib, fl
+    gc.collect()
+    assert all(r() is None for r in gone)

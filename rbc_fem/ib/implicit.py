@@ -123,6 +123,7 @@ The direct solve has no tolerance and is the accurate route where it is availabl
 from __future__ import annotations
 
 import time
+import weakref
 
 import numpy as np
 
@@ -136,13 +137,28 @@ __all__ = ["SemiImplicitIB"]
 
 
 class _Operator:
-    """Shell matrix of I + Δt M K on the membrane's d·n degrees of freedom."""
+    """Shell matrix of I + Δt M K on the membrane's d·n degrees of freedom.
+
+    It holds its owner weakly: PETSc keeps the context (and the KSP the convergence test) in C,
+    where Python's garbage collector cannot see the cycle owner → KSP → context → owner, so a
+    strong reference kept every finished coupling with its fluid solver alive (0.7 GiB per run on
+    the 2D dissertation grid, growing with each case of a task farm)."""
 
     def __init__(self, owner):
-        self.o = owner
+        self.o = weakref.proxy(owner)
 
     def mult(self, mat, x, y):
         y.array[:] = self.o.apply_operator(x.getArray(readonly=True))
+
+
+def _weak_method(method):
+    """``method`` without a strong reference to its object (see :class:`_Operator`)."""
+    ref = weakref.WeakMethod(method)
+
+    def call(*args):
+        return ref()(*args)
+
+    return call
 
 
 class _ResponseRecord:
@@ -282,7 +298,7 @@ class SemiImplicitIB:
                              "pc_type": "python", "ksp_pc_side": "right"},
                             pc_context=self._pc, setup=False)
         self.rtol, self.rtol_velocity = self.ksp.getTolerances()[0], rtol_velocity
-        self.ksp.setConvergenceTest(self._converged)
+        self.ksp.setConvergenceTest(_weak_method(self._converged))
         self._rhs, self._sol = self._mat.createVecs()
         if solve == "direct" and not (self.coupling.comm.size == 1 and hasattr(fluid, "homogeneous_block")):
             self._fall_back("it needs one rank and a fluid step with homogeneous_block (monolithic)")
