@@ -173,16 +173,16 @@ def test_lattice_saddle_solver_declines_what_it_cannot_solve():
     obstacle's Lagrange multipliers (not shift invariant) keep MUMPS."""
     from rbc_fem._dolfinx import MPI
     from rbc_fem.domain import rectangle_gmsh
-    from rbc_fem.fluid import Inflow, Outflow, parabolic_profile
+    from rbc_fem.fluid import Outflow
     from rbc_fem.fluid.dlm import Disc, PointConstraints
     from rbc_fem.fluid.stokes import StokesSolver
 
     closed = FluidSystem(rectangle(4, 4, 0.25), FLUID, FlowConditions(walls=[Wall(("xmin", "xmax", "ymin", "ymax"))]))
     assert StokesSolver(closed, 4e-5).fast is None
-    prof = parabolic_profile(0, 1, 0.0, 4e-6, 1e-3, 2)
+    # periodic along x, so that only the outflow (no constants to pin) stands in the way
     outflow = FluidSystem(rectangle(8, 4, 0.5), FLUID, FlowConditions(
-        walls=[Wall(("ymin", "ymax"))], inflows=[Inflow(("xmin",), prof)], outflows=[Outflow(("xmax",))]))
-    assert StokesSolver(outflow, 4e-5).fast is None
+        periodic=(0,), walls=[Wall(("ymin",))], outflows=[Outflow(("ymax",))]))
+    assert not outflow.pressure_has_nullspace and StokesSolver(outflow, 4e-5).fast is None
     flow = FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))])
     gmsh_mesh = FluidSystem(rectangle_gmsh(8, 4, 0.5, periodic_axes=(0,), comm=MPI.COMM_SELF), FLUID, flow)
     assert StokesSolver(gmsh_mesh, 4e-5).fast is None

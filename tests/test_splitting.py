@@ -280,8 +280,10 @@ def test_lattice_schur_equals_the_factored_pressure_solve(case):
 
 
 def test_lattice_schur_declines_what_it_cannot_solve():
-    """No periodic axis, or an outflow (no constant null space): the projection keeps MUMPS."""
+    """No periodic axis, or an outflow (no constant null space; here on a channel periodic along x,
+    so that nothing else stands in the way): the projection keeps MUMPS."""
     walls = FlowConditions(walls=[Wall(("xmin", "xmax", "ymin", "ymax"))])
     assert ProjectionStep(FluidSystem(rectangle(4, 4, 0.25), FLUID, walls), 1e-7).fast is None
-    s, _ = _channel_with_outflow()
-    assert ProjectionStep(s, 1e-7).fast is None
+    s = FluidSystem(rectangle(8, 4, 0.5), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin",))],
+                                                                outflows=[Outflow(("ymax",))]))
+    assert not s.pressure_has_nullspace and ProjectionStep(s, 1e-7).fast is None

@@ -29,7 +29,8 @@ real FFT and a batched matrix-vector product — the same verification guards it
 
 The monolithic step's saddle-point matrix has the same shift invariance (:class:`LatticeSaddle`:
 one sparse system per wavenumber, factored once by SuperLU). Both pinned solvers decline outflows
-(no null space to pin), obstacles (not shift invariant), several ranks and non-lattice meshes.
+(no null space to pin), several ranks and non-lattice meshes; the saddle solver also obstacles
+(their multipliers are not shift invariant; the projection's S does not see them).
 """
 
 from __future__ import annotations
@@ -95,7 +96,6 @@ class LatticeHelmholtz(_PythonPC):
         return out.reshape(-1)[self.perm]
 
 
-
 def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.ndarray):
     """A verified :class:`LatticeHelmholtz` for the scalar diffusion matrix ``As``, or None."""
     s = system
@@ -104,7 +104,7 @@ def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.
         return None
     d, lat = dom.gdim, dom.lattice
     coords = s.node_coordinates()
-    idx = np.rint((coords - lat.origin) / lat.spacing).astype(np.int64)
+    idx = lat.index_of(coords)
     periodic = tuple(s.flow.periodic)
     shape, dax = [], []
     is_dir = np.zeros(coords.shape[0], dtype=bool)
@@ -129,7 +129,7 @@ def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.
 
 def _reproduces(solver, A: PETSc.Mat, pin: int | None = None, parts=(slice(None),), rtol=(1e-8,)) -> bool:
     """The set-up check of every lattice solver: ``solver.solve_array(A x) = x`` for a random x,
-    to ``rtol[i]`` of max|x| in each of ``parts[i]`` (index sets of unknowns solved to different
+    to ``rtol[i]`` times max(1, max|x|) in each of ``parts[i]`` (index sets of unknowns solved to different
     accuracy). A wrong shift structure or an unsupported boundary gives errors of order one, far
     above any of the tolerances. With ``pin``, A is the matrix *before* row and column ``pin``
     were replaced by the identity's (the pinned product is A x̃ with x̃[pin] = 0, then
@@ -201,7 +201,6 @@ class _PinnedLatticeSolver(_PythonPC):
         return w.reshape(b.shape)
 
 
-
 class LatticeSchur(_PinnedLatticeSolver):
     """Exact solver of the pinned pressure matrix S of the projection step; PETSc python-PC context.
 
@@ -233,10 +232,10 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     if dom.kind != "lattice" or s.comm.size > 1 or not periodic or not s.pressure_has_nullspace:
         return None
     d, lat = dom.gdim, dom.lattice
-    rel = (s.node_coordinates("pressure") - lat.origin) / (2.0 * lat.spacing)
-    idx = np.rint(rel).astype(np.int64)
-    if np.abs(rel - idx).max() > 1e-6:
+    fidx = lat.index_of(s.node_coordinates("pressure"))
+    if (fidx % 2).any():  # not every pressure dof on a node of T_2h
         return None
+    idx = fidx // 2
     cells = [n // 2 for n in lat.shape]
     order = list(periodic) + [a for a in range(d) if a not in periodic]
     shape = [cells[a] if a in periodic else cells[a] + 1 for a in order]
@@ -316,7 +315,6 @@ def lattice_saddle(stokes, max_unknowns: int = 20000):
             or stokes.constraints is not None):
         return None
     d, lat = dom.gdim, dom.lattice
-    h = lat.spacing
     iu, ip = stokes.isu.getIndices(), stokes.isp.getIndices()
     n = stokes.K.getSize()[0]
     X = np.empty((n, d))
@@ -326,10 +324,7 @@ def lattice_saddle(stokes, max_unknowns: int = 20000):
         X[iu[c::d]], kind[iu[c::d]] = xu, c
     X[ip] = s.node_coordinates("pressure")
     kind[ip] = d
-    fine = (X - lat.origin) / h
-    fidx = np.rint(fine).astype(np.int64)
-    if np.abs(fine - fidx).max() > 1e-6:
-        return None
+    fidx = lat.index_of(X)
     others = [a for a in range(d) if a not in periodic]
     ncell = [lat.shape[a] // 2 for a in periodic]
     slab = np.column_stack([(fidx[:, a] // 2) % nc for a, nc in zip(periodic, ncell)])

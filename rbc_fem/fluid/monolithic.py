@@ -134,15 +134,19 @@ class MonolithicStokes:
     @property
     def batched_cost(self) -> float:
         """Cost of one column of :meth:`homogeneous_responses` relative to one
-        :meth:`homogeneous_response`: MUMPS with many right-hand sides, 12 against 71 ms (2D
-        dissertation grid, rounded up to 0.25); without a factorisation the lattice solver's
-        chunks, 13 against 27 ms (0.5)."""
-        return 0.25 if self.stokes._factored() else 0.5
+        :meth:`homogeneous_response` (2D dissertation grid): MUMPS with many right-hand sides,
+        12 ms per column, against a MUMPS solve (71 ms; rounded up to 0.25) or a lattice solve
+        (27 ms: 0.45); without a factorisation the lattice solver's chunks (13 against 27 ms: 0.5)
+        or, with a solver chosen by options, column by column (1)."""
+        st = self.stokes
+        if st._factored():
+            return 0.25 if st.fast is None else 0.45
+        return 0.5 if st.fast is not None else 1.0
 
     @property
     def block_note(self) -> str:
-        """Why :meth:`homogeneous_block` returns None ("" where it does not)."""
-        return self.stokes.factor_note
+        """Why :meth:`homogeneous_block` returned None ("" where it did not)."""
+        return self.stokes.block_note
 
     def homogeneous_block(self, dofs: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray | None:
         """The homogeneous map restricted to the velocity ``dofs`` (rows) and ``cols`` (default

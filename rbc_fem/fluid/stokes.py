@@ -111,6 +111,7 @@ class StokesSolver:
             self.fast = lattice_saddle(self)
         self.ksp = make_ksp(s.comm, K, prefix, opts, setup=self.fast is None)
         self._factor_ok, self.factor_note = None, ""
+        self.block_note = ""  # why homogeneous_block returned None
         self.x, self.b, self.xg = K.createVecRight(), K.createVecLeft(), K.createVecRight()
         self._lo = self.x.getOwnershipRange()[0]
         self._iu = self.isu.getIndices() - self._lo  # local positions of the velocity block
@@ -128,14 +129,13 @@ class StokesSolver:
                 self._factor_ok = False
                 return False
             try:
-                self.ksp.setUp()
-            except PETSc.Error:
-                pass
-            try:
-                info = pc.getFactorMatrix().getMumpsInfog(1)
-            except PETSc.Error:
-                info = None
-            self._factor_ok = info is not None and info >= 0
+                self.ksp.setUp()  # a failed factorisation is recorded in the PC, not raised
+            except PETSc.Error as e:  # before any factor exists: nothing to ask MUMPS
+                self._factor_ok = False
+                self.factor_note = f"the MUMPS set-up failed ({e})"
+                return False
+            info = pc.getFactorMatrix().getMumpsInfog(1)
+            self._factor_ok = pc.getFailedReason() == 0 and info >= 0
             if not self._factor_ok:
                 self.factor_note = f"MUMPS could not factor the saddle point ({self.K.getSize()[0]} unknowns, INFOG(1) = {info})"
         return self._factor_ok
@@ -222,12 +222,14 @@ class StokesSolver:
         inverse entries (:func:`.mumps_inverse.selected_inverse`); None where that route is not
         available."""
         if not self._factored():
+            self.block_note = self.factor_note
             return None
         dofs = np.asarray(dofs, dtype=np.int64)
         cols = dofs if cols is None else np.asarray(cols, dtype=np.int64)
         idx = self.isu.getIndices()
         block = selected_inverse(self.ksp, idx[dofs], None if cols is dofs else idx[cols])
         if block is None:
+            self.block_note = "MUMPS's selected inverse entries are not available (mumps_inverse.selected_inverse)"
             return None
         block[np.isin(dofs, self.sys.dirichlet_local), :] = 0.0
         block[:, np.isin(cols, self.sys.dirichlet_local)] = 0.0

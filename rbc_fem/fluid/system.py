@@ -132,6 +132,8 @@ class FluidSystem:
         d = self.d
         if space == "velocity":
             return self.from_callable(lambda x: x[:d]).getArray(readonly=True).reshape(-1, d).copy()
+        if space != "pressure":
+            raise ValueError(f"space = {space!r}; accepted: 'velocity', 'pressure'")
         return np.column_stack([self.from_callable(lambda x, a=a: x[a], space="pressure").getArray(readonly=True)
                                 for a in range(d)])
 

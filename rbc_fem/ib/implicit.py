@@ -49,7 +49,8 @@ beyond those of the first step after the last rebuild add up to its cost in sing
   ``MonolithicStokes.block_cost``: 6 solves on the 2D dissertation grid, 0.46 s);
 * otherwise one homogeneous solve per membrane degree of freedom (d·n columns, batched where
   the fluid step solves many right-hand sides at once; cost d·n times ``batched_cost``: Lie 1,
-  monolithic 1/4, MUMPS with many right-hand sides, 12 against 71 ms per column there).
+  monolithic 1/4 to 1 by solver, MUMPS with many right-hand sides 12 against 71 ms per column
+  there).
 
 M is symmetric positive semi-definite because spreading is the exact transpose of interpolation,
 so the operator is a well-conditioned perturbation of the identity.
@@ -148,15 +149,21 @@ class _Operator:
         self.o = weakref.proxy(owner)
 
     def mult(self, mat, x, y):
-        y.array[:] = self.o.apply_operator(x.getArray(readonly=True))
+        try:
+            y.array[:] = self.o.apply_operator(x.getArray(readonly=True))
+        except ReferenceError:
+            raise RuntimeError("the SemiImplicitIB of this operator was freed") from None
 
 
 def _weak_method(method):
     """``method`` without a strong reference to its object (see :class:`_Operator`)."""
-    ref = weakref.WeakMethod(method)
+    ref, name = weakref.WeakMethod(method), method.__qualname__  # (not `method`: it holds its object)
 
     def call(*args):
-        return ref()(*args)
+        bound = ref()
+        if bound is None:
+            raise RuntimeError(f"the object of {name} was freed")
+        return bound(*args)
 
     return call
 
