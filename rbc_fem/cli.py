@@ -4,7 +4,8 @@
         (without SCENE: the bundled default scene)
     rbc-fem scenes
 
-Exit status: 0 done, 2 invalid scene or arguments, 3 stopped by the run-time guard.
+Exit status: 0 done, 2 invalid scene or arguments, 3 stopped by the run-time guard, 128 + the
+signal's number (143 SIGTERM, 130 SIGINT) interrupted after writing a checkpoint.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ def _cmd_scenes(args) -> int:
 
 def _cmd_run(args) -> int:
     from ._dolfinx import MPI
+    from .interrupt import RunInterrupted
     from .scene import SceneError, load_scene
     from .simulation import run_scene
 
@@ -45,6 +47,10 @@ def _cmd_run(args) -> int:
     except SceneError as e:
         say(f"rbc-fem: {e}", file=sys.stderr)
         return 2
+    except RunInterrupted as e:
+        say(f"rbc-fem: {e}; checkpoint written: continue with --restart {e.summary['output']}/checkpoint.npz",
+            file=sys.stderr)
+        return e.exit_code
     say(f"  domain            {s['domain']}, {s['ranks']} rank(s)")
     say(f"  unknowns          velocity {s['velocity_unknowns']}, pressure {s['pressure_unknowns']}")
     say(f"  steps             {s['steps']} to t = {s['t_end_s']:.6g} s, dt = {s['dt_s']:.4g} s, "

@@ -349,9 +349,12 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
     the run continues from a checkpoint to ``t_end`` (or ``steps`` more steps), bit for bit;
     ``continue_from`` continues from a checkpoint of a *different* scene on the same domain (the
     next leg of a go-and-stop run with its own Δt), measuring conservation against ``reference_X``
-    (default: this scene's initial cell).
+    (default: this scene's initial cell). SIGTERM or SIGINT during the time loop stop the run after
+    the current step: checkpoint, diagnostics and summary are written, then
+    :class:`~rbc_fem.interrupt.RunInterrupted` is raised (:mod:`rbc_fem.interrupt`).
     """
     from .guard import Guard, GuardStop
+    from .interrupt import Interrupt, RunInterrupted
 
     t_start = time.perf_counter()
     sim = Simulation(scene, comm)
@@ -393,30 +396,37 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
         if mwriter:
             mwriter.write(sim.t, sim.cell.X, force=sim.cell.F, velocity=sim.cell.U)
 
-    loop = 0.0
+    loop, done = 0.0, n_steps
+    interrupt = Interrupt(comm)
     try:
         write_outputs()
         t_loop = time.perf_counter()
-        for k in range(1, n_steps + 1):
-            try:
-                sim.step()
-            except RuntimeError as e:  # a solver that diverged (e.g. the semi-implicit GMRES)
-                if guard is None:
-                    raise
-                stop = guard.solver_failure(e)
-                break
-            if guard is not None:
-                stop = guard.check()
-                if stop is not None:
+        with interrupt:
+            for k in range(1, n_steps + 1):
+                try:
+                    sim.step()
+                except RuntimeError as e:  # a solver that diverged (e.g. the semi-implicit GMRES)
+                    if guard is None:
+                        raise
+                    stop = guard.solver_failure(e)
                     break
-            if k % o["every"] == 0 or k == n_steps:
-                write_outputs()
-            if o["checkpoint_every"] and sim.n % o["checkpoint_every"] == 0:
-                sim.checkpoint(out / "checkpoint.npz")
-            if bar is not None:
-                bar.update(1)
-                if k % 10 == 0:
-                    bar.set_postfix_str(f"t = {sim.t * 1e3:.5g} ms")
+                if guard is not None:
+                    stop = guard.check()
+                    if stop is not None:
+                        break
+                if k % o["every"] == 0 or k == n_steps:
+                    write_outputs()
+                if o["checkpoint_every"] and sim.n % o["checkpoint_every"] == 0:
+                    sim.checkpoint(out / "checkpoint.npz")
+                if bar is not None:
+                    bar.update(1)
+                    if k % 10 == 0:
+                        bar.set_postfix_str(f"t = {sim.t * 1e3:.5g} ms")
+                if k < n_steps and interrupt.requested(k):  # SIGTERM / SIGINT: stop, with a checkpoint of step k
+                    done = k
+                    if k % o["every"]:
+                        write_outputs()
+                    break
         loop = time.perf_counter() - t_loop
     finally:
         if bar is not None:
@@ -431,8 +441,9 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
             log(f"rbc-fem: STOPPED at step {stop.step} (t = {stop.t:.6g} s): {stop.message}")
     else:
         sim.checkpoint(out / "checkpoint.npz")
-    summary = _summary(sim, scene, out, n_steps if stop is None else stop.step, loop, time.perf_counter() - t_start)
-    summary["status"] = "completed" if stop is None else "stopped by guard"
+    summary = _summary(sim, scene, out, stop.step if stop is not None else done, loop, time.perf_counter() - t_start)
+    summary["status"] = ("stopped by guard" if stop is not None else
+                         f"interrupted by {interrupt.name}" if done < n_steps else "completed")
     if stop is not None:
         summary["guard"] = stop.as_dict()
     if sim.cell is not None:
@@ -449,6 +460,8 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
                 plot_run(table.rows, out, scene.name, marked=sim.marked, shapes=shapes or None)
             except ImportError as e:  # matplotlib is an optional extra
                 log(f"rbc-fem: no plots ({e})")
+    if stop is None and done < n_steps:
+        raise RunInterrupted(interrupt.name, summary)
     return summary
 
 

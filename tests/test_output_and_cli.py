@@ -1,6 +1,7 @@
 """XDMF output (checked with h5py and the XML), scene validation and the CLI."""
 
 import json
+import os
 import xml.etree.ElementTree as ET
 
 import h5py
@@ -13,7 +14,7 @@ from rbc_fem.io.xdmf import FluidWriter
 from rbc_fem.params import FluidParameters
 from rbc_fem.scene import SceneError, load_scene, validate
 
-from conftest import ROOT, run_script
+from conftest import ROOT, mpiexec, run_script
 
 
 def test_xdmf_time_series(tmp_path):
@@ -131,3 +132,55 @@ def test_cell_scene_runs_with_either_coupling(tmp_path):
     raw["cell"]["coupling"] = "implicit"
     with pytest.raises(SceneError, match=r"cell.coupling = 'implicit' is not accepted; accepted: 'explicit'"):
         validate(raw, "cell")
+
+
+@pytest.mark.parametrize("sig,ranks", [("SIGTERM", 1), ("SIGINT", 1), pytest.param("SIGTERM", 2, marks=pytest.mark.mpi)])
+def test_a_signal_stops_the_run_with_a_checkpoint_that_restarts_bit_for_bit(tmp_path, sig, ranks):
+    """SIGTERM (a batch system's time limit) or SIGINT (Ctrl-C) during the time loop: the run
+    finishes its step, writes checkpoint, diagnostics and summary ("interrupted by …") and exits
+    with 128 + the signal number; ``--restart`` from that checkpoint ends on exactly the state of a
+    run that was never interrupted (bit for bit; on 2 ranks to parallel MUMPS's run-to-run
+    round-off). Under mpiexec (which forwards the signal) the ranks stop together at a multiple of
+    50 steps."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scene = tmp_path / "long.toml"
+    scene.write_text((ROOT / "rbc_fem" / "scenes" / "poiseuille_startup_2d.toml").read_text()
+                     .replace("h_um = 0.25", "h_um = 0.5").replace("t_end = 1e-4", "t_end = 1e-3")
+                     .replace("xdmf = true", "xdmf = false"))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cli = [sys.executable, "-m", "rbc_fem.cli", "run", str(scene), "--quiet"]
+    if ranks > 1:
+        cli = [mpiexec(), "-n", str(ranks), *cli]
+    proc = subprocess.Popen(cli + ["--out", "cut"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    diag = tmp_path / "cut" / "diagnostics.csv"
+    t0 = time.monotonic()
+    while not (diag.exists() and len(diag.read_text().splitlines()) >= 4):  # a few records in
+        assert proc.poll() is None and time.monotonic() - t0 < 120, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + getattr(signal, sig), err
+    assert f"interrupted by {sig}" in err and "--restart" in err
+    summary = json.loads((tmp_path / "cut" / "summary.json").read_text())
+    assert summary["status"] == f"interrupted by {sig}" and 0 < summary["steps"] < 10000
+    with np.load(tmp_path / "cut" / "checkpoint.npz") as z:
+        assert int(z["r0/n"]) == summary["steps"] and int(z["ranks"]) == ranks
+    assert ranks == 1 or summary["steps"] % 50 == 0
+    rows = diag.read_text().splitlines()
+    assert rows[-1].split(",")[0] == str(summary["steps"])  # the last record is the stopped step
+    subprocess.run(cli + ["--out", "rest", "--restart", "cut/checkpoint.npz"], cwd=tmp_path, env=env, check=True)
+    subprocess.run(cli + ["--out", "straight"], cwd=tmp_path, env=env, check=True)
+    with np.load(tmp_path / "rest" / "checkpoint.npz") as a, np.load(tmp_path / "straight" / "checkpoint.npz") as b:
+        assert int(a["r0/n"]) == int(b["r0/n"]) == 10000
+        for k in (f"r{r}/{v}" for r in range(ranks) for v in ("u", "p")):
+            if ranks == 1:
+                assert np.array_equal(a[k], b[k]), k
+            else:  # parallel MUMPS (the projection) is not reproducible from run to run: round-off,
+                # against the flow's scales (u_max; for p, which is round-off itself here, G W = 24 Pa)
+                scale = 0.025 if k.endswith("/u") else 24.0
+                assert np.abs(a[k] - b[k]).max() <= 1e-10 * scale, k

@@ -1,0 +1,70 @@
+"""SIGTERM and SIGINT during a run: stop after the current step with a checkpoint, not between two.
+
+Batch systems send SIGTERM before their time limit (SLURM: ``KillWait`` seconds before SIGKILL),
+and users press Ctrl-C; a long run (the explicit reference period of issue 5 writes a checkpoint
+every 100 000 steps, ~18 minutes) would otherwise lose everything since its last checkpoint.
+:func:`rbc_fem.simulation.run_scene` holds an :class:`Interrupt` around its time loop: the first
+signal only sets a flag; the loop finishes the step, writes ``checkpoint.npz`` and
+``summary.json`` (status ``"interrupted by SIGTERM"``) and raises :class:`RunInterrupted`, and
+``rbc-fem run`` exits with 128 + the signal number (143, 130). ``--restart`` continues bit for
+bit. A second SIGINT raises KeyboardInterrupt at once.
+
+Under MPI the ranks agree on stopping by one collective every ``every`` steps (mpiexec forwards the
+signal to every rank, but not at the same step).
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+__all__ = ["Interrupt", "RunInterrupted"]
+
+
+class RunInterrupted(Exception):
+    """A run stopped by a signal after writing its checkpoint and summary."""
+
+    def __init__(self, signal_name: str, summary: dict):
+        self.signal_name, self.summary = signal_name, summary
+        self.exit_code = 128 + int(signal.Signals[signal_name])
+        super().__init__(f"interrupted by {signal_name} at step {summary['steps']} (t = {summary['t_end_s']:.6g} s)")
+
+
+class Interrupt:
+    """Context manager: SIGTERM/SIGINT set :attr:`name`; :meth:`requested` says when to stop."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self, comm, every: int = 50):
+        self.comm, self.every = comm, int(every)
+        self.name: str | None = None
+        self._old = {}
+
+    def __enter__(self) -> Interrupt:
+        if threading.current_thread() is threading.main_thread():  # handlers live in the main thread only
+            for s in self.SIGNALS:
+                self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old.clear()
+
+    def _handle(self, signum, frame) -> None:
+        if self.name is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt  # a second Ctrl-C: stop now
+        self.name = self.name or signal.Signals(signum).name
+
+    def requested(self, step: int) -> bool:
+        """Whether the run stops after ``step``: at once on one rank; on several, at the next
+        multiple of ``every`` steps, all ranks together (the signal's name from the first rank
+        that got one)."""
+        if self.comm.size == 1:
+            return self.name is not None
+        if step % self.every:
+            return False
+        names = [n for n in self.comm.allgather(self.name) if n]
+        if names:
+            self.name = names[0]
+        return bool(names)
