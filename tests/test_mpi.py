@@ -77,7 +77,10 @@ import rbc_fem._dolfinx as d
 import scipy.sparse.linalg  # noqa: F401  (SuperLU and ARPACK: scipy's own OpenBLAS)
 from threadpoolctl import threadpool_info
 blas = {i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
-assert any("scipy.libs" in f for f in blas), blas  # scipy's own OpenBLAS (numpy's is in numpy.libs)
+import glob, os, scipy
+# a scipy wheel ships its own OpenBLAS (numpy's is in numpy.libs): it must be among the capped ones
+own = glob.glob(os.path.join(os.path.dirname(os.path.dirname(scipy.__file__)), "scipy.libs", "*openblas*"))
+assert not own or any("scipy.libs" in f for f in blas), blas
 blas = list(blas.values())
 comm = d.MPI.COMM_WORLD
 rows = comm.gather((comm.size, d.blas_threads, max(blas), os.cpu_count()), root=0)
