@@ -87,20 +87,25 @@ the cell's translation (2.4 cm/s, against deformation and tank-treading speeds o
 measured in the §3.5 quick scene (α = 0.05, Δt = 2.5e-6 s), the old default (zero start, 1e-3
 of ‖U₀‖) left the converged trajectory within 10 ms (y_c off by 0.35 µm, θ by 7°) and went on to
 a different motion; the default here stays within 5e-4 µm of a rtol = 1e-6 run over 29 ms. On
-the dissertation grid in shear (80 × 20 µm, h = 1/8 µm, γ̇ = 500 1/s, Δt = 1e-5 s, 150 steps),
-the node positions against a 1e-8 run and the mobility products per step (GMRES iterations
-plus the amortised d·n-product preconditioner rebuilds), measured on the Lie step with left
-preconditioning (the earlier default):
+the dissertation grid in shear (80 × 20 µm, h = 1/8 µm, γ̇ = 500 1/s, Δt = 1e-5 s, 150 steps, the
+Lie step), the node positions against a run converged to 1e-10 and the mobility products per step
+(GMRES iterations plus the amortised d·n-product preconditioner rebuilds; the reference took
+28.0), right-preconditioned (``python benchmarks/gmres_tolerance.py``; 2026-12-15, the other core
+busy):
 
-======================================  ==================  ====================
-start, tolerance                        max |X - X_ref|/R0  products per step
-======================================  ==================  ====================
-zero, 1e-3 of ‖U₀‖ (the old default)    4.8e-4              12.2
-Uⁿ, 1e-3 of ‖U₀‖                        9.3e-4              8.6
-Uⁿ, 1e-2 of the start's residual        7.1e-5              11.1
-Uⁿ, 1e-3 of the start's residual        2.3e-6              14.8
-Uⁿ, the default (both criteria)         7.1e-5              11.1
-======================================  ==================  ====================
+======================================================  ==================  ====================
+start, tolerance                                        max |X - X_ref|/R0  products per step
+======================================================  ==================  ====================
+zero, the default tolerances                            2.2e-6              16.5
+Uⁿ, 1e-2 of the start's residual only                   3.3e-5              12.6
+Uⁿ, 1e-3 of the start's residual only                   8.4e-7              16.5
+Uⁿ, 1e-3 of ‖U₀ - Ū₀‖ (and below the start's residual)  1.0e-5              13.2
+Uⁿ, the default (both criteria)                         1.0e-5              13.2
+======================================================  ==================  ====================
+
+(The velocity criterion is the one that stops the default here; 263 ms per step against 558 for
+the reference. With left preconditioning, before 2026-12-15, the default gave 7.1e-5 at 11.1
+products and the old default, a zero start and 1e-3 of ‖U₀‖, 4.8e-4 at 12.2.)
 
 Why the true residual: with left preconditioning GMRES's test reads (I + Δt M_lag K)⁻¹ r, which
 measures the error of U only while M_lag is close to the current mobility. A lagged
