@@ -7,7 +7,8 @@ every 100 000 steps, ~18 minutes) would otherwise lose everything since its last
 signal only sets a flag; the loop finishes the step, writes ``checkpoint.npz`` and
 ``summary.json`` (status ``"interrupted by SIGTERM"``) and raises :class:`RunInterrupted`, and
 ``rbc-fem run`` exits with 128 + the signal number (143, 130). ``--restart`` continues bit for
-bit. A second SIGINT raises KeyboardInterrupt at once.
+bit. A second SIGINT raises KeyboardInterrupt at once. A signal the process ignores (SIGINT in a
+background job of a non-interactive shell) stays ignored.
 
 Under MPI the ranks agree on stopping by one collective every ``every`` steps (mpiexec forwards the
 signal to every rank, but not at the same step).
@@ -43,7 +44,8 @@ class Interrupt:
     def __enter__(self) -> Interrupt:
         if threading.current_thread() is threading.main_thread():  # handlers live in the main thread only
             for s in self.SIGNALS:
-                self._old[s] = signal.signal(s, self._handle)
+                if signal.getsignal(s) is not signal.SIG_IGN:  # an ignored signal stays ignored
+                    self._old[s] = signal.signal(s, self._handle)
         return self
 
     def __exit__(self, *exc) -> None:

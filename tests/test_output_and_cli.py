@@ -155,8 +155,11 @@ def test_a_signal_stops_the_run_with_a_checkpoint_that_restarts_bit_for_bit(tmp_
     cli = [sys.executable, "-m", "rbc_fem.cli", "run", str(scene), "--quiet"]
     if ranks > 1:
         cli = [mpiexec(), "-n", str(ranks), *cli]
+    # the child starts with SIGINT at its default even where this process ignores it (a background
+    # job of a non-interactive shell): an ignored signal stays ignored by design
     proc = subprocess.Popen(cli + ["--out", "cut"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     diag = tmp_path / "cut" / "diagnostics.csv"
     t0 = time.monotonic()
     while not (diag.exists() and len(diag.read_text().splitlines()) >= 4):  # a few records in
