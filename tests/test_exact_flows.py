@@ -130,3 +130,27 @@ def test_go_and_stop_walls_follow_the_schedule():
         ls2.step()
     ref = s2.from_callable(lambda x: np.vstack([couette(x[1], 0, W, -U, U), 0 * x[0]]))
     assert np.abs(ls2.u.getArray() - ref.getArray()).max() < 1e-9 * U
+
+
+def test_boundary_data_follow_each_schedule_change():
+    """The shared g(t) = Σ s_i(t) G_i is rebuilt whenever a schedule's value changes (and only
+    then): walls on a go-and-stop schedule plus a ramped one, asked at times going back and forth."""
+    from rbc_fem.fluid import GoAndStop, Ramp
+
+    U = 5e-3
+    dom = rectangle(2, 4, 0.5)
+    flow = FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-U, 0), GoAndStop(1.0)),
+                                                Wall(("ymax",), (U, 0), Ramp(2.0))])
+    s = FluidSystem(dom, FLUID, flow)
+
+    def fresh(t):  # the same values into a new vector (the unshared path)
+        return s.dirichlet_values(t, out=s.new_velocity()).getArray().copy()
+
+    seen = {}
+    for t in [0.0, 0.5, 0.5, 1.5, 3.0, 4.0, 0.5, 0.0]:
+        g = s.dirichlet_values(t).getArray().copy()
+        assert np.array_equal(g, fresh(t)), t
+        seen[t] = np.abs(g).max()
+    assert seen[0.0] == U and seen[0.5] == U           # bottom wall moving, top ramping up
+    assert seen[1.5] == 0.75 * U and seen[4.0] == U    # bottom stopped; top at 3/4, then full
+    assert s.dirichlet_values(3.0) is s.dirichlet_values(4.0)  # the same shared vector

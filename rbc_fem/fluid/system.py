@@ -31,7 +31,6 @@ from .spaces import P1isoP2, owned_dof_coordinates
 
 __all__ = ["FluidSystem"]
 
-_NO_TIME = object()  # FluidSystem's cached boundary data: held for no t yet
 
 fem = dolfinx.fem
 
@@ -213,20 +212,20 @@ class FluidSystem:
         self.free_mask = np.ones(count.getLocalSize(), dtype=bool)
         self.free_mask[self.dirichlet_local] = False
         self._g = self.new_velocity()
-        self._g_time = _NO_TIME  # the t of the values in self._g
+        self._g_factors = None  # the schedules' values s(t) of the data held in self._g
 
     def dirichlet_values(self, t: float, out: PETSc.Vec | None = None) -> PETSc.Vec:
-        """g(t) on the reduced space (zero away from Dirichlet dofs). Without ``out`` the result is
-        a shared vector, kept for the next call at the same t (a step asks for it twice): read it,
-        do not write to it."""
+        """g(t) = Σ s_i(t) G_i on the reduced space (zero away from Dirichlet dofs). Without ``out``
+        the result is a shared vector, rebuilt only when a schedule's value s_i(t) changes (walls
+        that move steadily: never after the first step): read it, do not write to it."""
+        factors = tuple(schedule(t) for schedule, _ in self.dirichlet_terms)
         if out is None:
-            if self._g_time == t:
+            if factors == self._g_factors:
                 return self._g
-            self._g_time = t
+            self._g_factors = factors
         out = out if out is not None else self._g
         out.zeroEntries()
-        for schedule, G in self.dirichlet_terms:
-            s = schedule(t)
+        for s, (_, G) in zip(factors, self.dirichlet_terms):
             if s != 0.0:
                 out.axpy(s, G)
         return out
