@@ -11,8 +11,9 @@ Issue 5's last check: "the tumbling period and inclination history of both agree
 This script reads the legs' ``diagnostics.csv`` (θ every 0.2 ms), runs the semi-implicit coupling
 (direct solve, monolithic step) from the same start over the same span at ``--dt``, and prints θ at
 the common record times, the largest difference (relative to the 180° of a tumbling period: the
-2 % criterion is 3.6°), and, once the explicit history covers a whole turn, both periods. Also the
-semi-implicit run's wall time per step and the peak memory of the process.
+2 % criterion is 3.6°), and both periods once the explicit history covers a whole turn (before
+that: the time to turn as far as it has, in whole degrees). Also the semi-implicit run's wall time
+per step and the peak memory of the process.
 
     python benchmarks/explicit_period_compare.py                       # output/explicit_period/leg*
     python benchmarks/explicit_period_compare.py --dt 2e-5 1e-5 --legs DIR1 DIR2
@@ -77,13 +78,19 @@ def main():
         print(f"| {t_ex[k] * 1e3:.1f} | {np.degrees(th_ex[k]):.4f} | "
               + " | ".join(f"{np.degrees(th[k]):.4f}" for _, _, th, _ in rows) + " |")
     print()
-    print("| semi-implicit Δt (s) | ms/step | max Δθ (°) | max Δθ / 180° | period explicit (ms) | period semi-implicit (ms) |")
-    print("|---|---|---|---|---|---|")
-    T_ex = bench.period_of(t_ex, th_ex)  # nan until the explicit legs have turned 180°
+    # the period once the explicit legs have turned 180°; before that the time to turn as far as they
+    # have (in whole degrees), which the semi-implicit runs (over the same span) have turned too
+    turned = np.degrees(np.abs(th_ex[-1] - th_ex[0]))
+    angle = 180.0 if turned >= 180.0 else float(np.floor(turned))
+    what = "period" if angle == 180.0 else f"time to turn {angle:.0f}°"
+    T_ex = bench.time_to_turn(t_ex, th_ex, np.radians(angle))
+    print(f"| semi-implicit Δt (s) | ms/step | max Δθ (°) | max Δθ / 180° | {what}, explicit (ms) "
+          f"| {what}, semi-implicit (ms) | difference |")
+    print("|---|---|---|---|---|---|---|")
     for dt, r, th, d in rows:
-        periods = (f"{T_ex * 1e3:.3f} | {bench.period_of(r['t'], r['theta']) * 1e3:.3f}" if np.isfinite(T_ex)
-                   else "(not yet a whole turn) | –")
-        print(f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | {periods} |")
+        T = bench.time_to_turn(r["t"], r["theta"], np.radians(angle))
+        print(f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | {T_ex * 1e3:.3f} "
+              f"| {T * 1e3:.3f} | {(T - T_ex) / T_ex:+.3%} |")
     print(f"# peak RSS {rss:.0f} MiB")
 
 

@@ -21,10 +21,6 @@ import time
 
 import numpy as np
 
-from rbc_fem.fluid import LieSplitting
-from rbc_fem.fluid.monolithic import MonolithicStokes
-from rbc_fem.ib.implicit import SemiImplicitIB
-
 import semi_implicit_tumbling as bench
 
 OFF = 1e300
@@ -39,9 +35,8 @@ CASES = [
 
 
 def run(system, model, X0, fluid, dt, steps, guess, rtol, rtol_velocity):
-    ls = MonolithicStokes(system, dt) if fluid == "monolithic" else LieSplitting(system, dt, advection=False)
-    ls.set_velocity(lambda x: np.vstack([bench.GAMMA * x[1], 0 * x[0]]))
-    ib = SemiImplicitIB(ls, model, X0, solve="krylov", initial_guess=guess, rtol=rtol, rtol_velocity=rtol_velocity)
+    ib = bench.coupling("semi-implicit", system, model, X0, dt, fluid, "krylov",
+                        initial_guess=guess, rtol=rtol, rtol_velocity=rtol_velocity)
     t0 = time.perf_counter()
     for _ in range(steps):
         ib.step()

@@ -64,12 +64,22 @@ def setup(comm=MPI.COMM_WORLD):
     return system, rest.model(), rest.X @ np.array([[c, s], [-s, c]])
 
 
-def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4, fluid="lie", solve="krylov"):
+def coupling(kind, system, model, X0, dt, fluid="lie", solve="krylov", **options):
+    """The benchmark's coupled step at ``dt``: the fluid step (``fluid``: "lie" or "monolithic") from
+    the shear profile, with the semi-implicit coupling (``solve``; ``options`` go to
+    :class:`SemiImplicitIB`) or the explicit one (midpoint kinematics)."""
     # Re = 0.04: advection is negligible here
     ls = (MonolithicStokes(system, dt) if fluid == "monolithic" else LieSplitting(system, dt, advection=False))
     ls.set_velocity(lambda x: np.vstack([GAMMA * x[1], 0 * x[0]]))
-    ib = (SemiImplicitIB(ls, model, X0, solve=solve) if kind == "semi-implicit"
-          else ExplicitIB(ls, model, X0, midpoint=True))
+    if kind == "semi-implicit":
+        return SemiImplicitIB(ls, model, X0, solve=solve, **options)
+    if options:
+        raise ValueError(f"options {sorted(options)} are for the semi-implicit coupling only")
+    return ExplicitIB(ls, model, X0, midpoint=True)
+
+
+def run(kind, system, model, X0, dt, t_end=None, steps=None, record_every_s=2e-4, fluid="lie", solve="krylov"):
+    ib = coupling(kind, system, model, X0, dt, fluid, solve)
     rec = max(1, int(round(record_every_s / dt)))
     t, th, Xs = [0.0], [inclination_angle(X0)], [X0 - X0.mean(axis=0)]
     t0 = time.perf_counter()
@@ -139,9 +149,16 @@ def observed_order(dts, d1, d2, lo=0.05, hi=6.0):
     return 0.5 * (lo + hi)
 
 
-def period_of(t, theta):
+def time_to_turn(t, theta, angle):
+    """The first time at which the long axis has turned by ``angle`` (rad) from θ(t[0]), by linear
+    interpolation between records; nan if it has not turned that far (the turn is monotone here)."""
     u = np.abs(unwrap_axis_angle(theta) - theta[0])
-    return float(np.interp(np.pi, u, t)) if u.max() >= np.pi else float("nan")
+    return float(np.interp(angle, u, t)) if u.max() >= angle else float("nan")
+
+
+def period_of(t, theta):
+    """The tumbling period: the time for the long axis to turn by 180°."""
+    return time_to_turn(t, theta, np.pi)
 
 
 def main():
