@@ -55,6 +55,15 @@ beyond those of the first step after the last rebuild add up to its cost in sing
 M is symmetric positive semi-definite because spreading is the exact transpose of interpolation,
 so the operator is a well-conditioned perturbation of the identity.
 
+Any membrane plugs in (2D ring, 3D triangulated surface: the coupling asks only ``forces(X)`` and
+``hessian(X, terms, psd=True)``), provided its K leaves rigid motions alone, K U = 0 for
+translations and rotations: the Gauss–Newton part JᵀWJ of rotation-invariant quantities
+(lengths, angles, areas, volume) does. A geometric term kept for stretched springs only,
+k(1 - L/l)(I - ttᵀ) where l > L, is positive semi-definite too but brakes a rotating membrane
+under tension: a stiff sphere in 3D shear spun 8.5 % slower at 100x the explicit limit than at
+10x (``tests/test_ib_implicit_3d.py``, which checks the property for both membranes and runs
+the coupling in 3D).
+
 **The direct solve** (``solve="direct"``, scene key ``cell.implicit_solve``): on one rank with the
 monolithic step, the mobility is known *exactly* from a block of the saddle inverse,
 M = J A⁻¹ Jᵀ = Lᵀ A⁻¹[S, S] L on the current footprint S. The block is held on a dilated
@@ -72,8 +81,10 @@ takes ≈ 0.1 s). When the footprint leaves S⁺, only the columns of the new do
 invariant under such shifts (blocks equal to 4e-15 relative; under one-node shifts they differ by
 12 %). A cell carried along the channel (§3.5 quick, ≈ h per step) then needs a new block only when
 its shape or lateral position changes: 3 blocks in 300 steps, 8.5 ms per step against 19.5 ms for
-GMRES. Elsewhere (several ranks, the split step, a footprint beyond ``max_block`` dofs, as 3D
-membranes have) it falls back to the Krylov route and says so in ``solve_note``.
+GMRES. Elsewhere (several ranks, the split step, a footprint beyond ``max_block`` dofs) it falls
+back to the Krylov route and says so in ``solve_note``. In 3D footprints grow fast: a sphere of
+R = 1.5 µm at h = 1/2 µm has 4.2 k dofs (direct), of R = 2 µm 6.2 k (Krylov); the dissertation's
+cell (area ≈ 135 µm², h = 1/4 µm) ≈ 38 k (a shell 6h thick), a 12 GB block.
 
 GMRES (right-preconditioned, so that it monitors the *true* residual) starts from the previous
 step's node velocity Uⁿ and stops when the residual is below both ``rtol`` (1e-2) times the
