@@ -79,9 +79,11 @@ def main():
               + " | ".join(f"{np.degrees(th[k]):.4f}" for _, _, th, _ in rows) + " |")
     print()
     # the period once the explicit legs have turned 180°; before that the time to turn as far as they
-    # have (in whole degrees), which the semi-implicit runs (over the same span) have turned too
+    # have (in whole degrees; nan for a semi-implicit run that has not turned that far by then)
     turned = np.degrees(np.abs(th_ex[-1] - th_ex[0]))
     angle = 180.0 if turned >= 180.0 else float(np.floor(turned))
+    if angle < 1.0:
+        raise SystemExit(f"the explicit legs have turned {turned:.2f}°: nothing to compare yet")
     what = "period" if angle == 180.0 else f"time to turn {angle:.0f}°"
     T_ex = bench.time_to_turn(t_ex, th_ex, np.radians(angle))
     print(f"| semi-implicit Δt (s) | ms/step | max Δθ (°) | max Δθ / 180° | {what}, explicit (ms) "

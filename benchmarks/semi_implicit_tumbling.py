@@ -68,6 +68,8 @@ def coupling(kind, system, model, X0, dt, fluid="lie", solve="krylov", **options
     """The benchmark's coupled step at ``dt``: the fluid step (``fluid``: "lie" or "monolithic") from
     the shear profile, with the semi-implicit coupling (``solve``; ``options`` go to
     :class:`SemiImplicitIB`) or the explicit one (midpoint kinematics)."""
+    if fluid not in ("lie", "monolithic"):
+        raise ValueError(f"fluid = {fluid!r}; accepted: 'lie', 'monolithic'")
     # Re = 0.04: advection is negligible here
     ls = (MonolithicStokes(system, dt) if fluid == "monolithic" else LieSplitting(system, dt, advection=False))
     ls.set_velocity(lambda x: np.vstack([GAMMA * x[1], 0 * x[0]]))
@@ -151,9 +153,12 @@ def observed_order(dts, d1, d2, lo=0.05, hi=6.0):
 
 def time_to_turn(t, theta, angle):
     """The first time at which the long axis has turned by ``angle`` (rad) from θ(t[0]), by linear
-    interpolation between records; nan if it has not turned that far (the turn is monotone here)."""
-    u = np.abs(unwrap_axis_angle(theta) - theta[0])
-    return float(np.interp(angle, u, t)) if u.max() >= angle else float("nan")
+    interpolation between records on the running maximum of the turn (as
+    :func:`rbc_fem.analysis.rotation_periods`); nan if it has not turned that far."""
+    u = unwrap_axis_angle(theta)
+    sign = -1.0 if u[-1] < u[0] else 1.0
+    s = np.maximum.accumulate(sign * (u - u[0]))
+    return float(np.interp(angle, s, t)) if s[-1] >= angle else float("nan")
 
 
 def period_of(t, theta):

@@ -153,4 +153,9 @@ def test_boundary_data_follow_each_schedule_change():
         seen[t] = np.abs(g).max()
     assert seen[0.0] == U and seen[0.5] == U           # bottom wall moving, top ramping up
     assert seen[1.5] == 0.75 * U and seen[4.0] == U    # bottom stopped; top at 3/4, then full
-    assert s.dirichlet_values(3.0) is s.dirichlet_values(4.0)  # the same shared vector
+    # rebuilt only when a factor changes: a mark written into the shared vector (a probe; callers
+    # only read it) survives t = 3 -> 4 (both factors 0 and 1) and is gone at t = 0.5
+    shared = s.dirichlet_values(3.0)
+    shared.array[s.dirichlet_local[0]] = 123.0
+    assert s.dirichlet_values(4.0).array[s.dirichlet_local[0]] == 123.0
+    assert s.dirichlet_values(0.5).array[s.dirichlet_local[0]] != 123.0

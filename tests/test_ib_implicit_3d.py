@@ -4,8 +4,9 @@
 The coupling asks a membrane for ``forces(X)`` and ``hessian(X, terms, psd)`` only. Until the 3D
 membrane of Chapter 4 exists, a test double stands in for it: linear springs on the edges of a
 subdivided icosahedron, E = ½ k Σ (|e| - L)², with rest lengths those of the sphere (a
-triangulated convex polyhedron is rigid, so its only rest states are the sphere's rigid motions).
-Its stiffness k = 0.3 N/m (30x the dissertation's local-area k_a) puts the explicit limit on this
+triangulated convex polyhedron is rigid, so its only convex rest states are the sphere's rigid
+motions).
+Its stiffness k = 0.3 N/m (30x the dissertation's local-area k_a = 1e-2 N/m of (2.19)) puts the explicit limit on this
 grid (h = 1/2 µm) at ≈ 1e-7 s (:func:`rbc_fem.ib.stability.explicit_dt_estimate`).
 
 The coupling needs K, the positive semi-definite Hessian it linearises the forces with, to vanish
@@ -13,7 +14,7 @@ on rigid motions: the Gauss–Newton part JᵀWJ of rotation-invariant quantitie
 areas) does, as in :meth:`rbc_fem.membrane.SpringRing2D.hessian`. A first version of the double
 kept the geometric term of stretched edges, k(1 - L/l)(I - ttᵀ) where l > L: under tension it
 resists rotation, and the sphere in shear (below) rotated 8.5 % slower at 100x the explicit limit
-than at 10x (0.857 against 0.937 of γ̇/2); without it, 0.9463 against 0.9461."""
+than at 10x (0.857 against 0.937 of γ̇/2); without it, 0.9463 against 0.9461 (and 0.9457 at 20x)."""
 
 import numpy as np
 import pytest
@@ -29,7 +30,7 @@ from rbc_fem.params import FluidParameters
 
 from conftest import rates, serial_and_two_ranks
 
-R = 1.5e-6  # on level 2 (162 nodes, edges 0.45 µm < h): the footprint (4.2 k dofs) fits the direct solve
+R = 1.5e-6  # on level 2 (162 nodes, edges 0.38-0.49 µm < h): the footprint (4.2 k dofs) fits the direct solve
 
 
 def icosphere(level: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -217,10 +218,10 @@ def test_semi_implicit_3d_relaxes_stably_at_100x_the_explicit_limit():
 
 def test_semi_implicit_3d_sphere_in_shear_at_100x_the_explicit_limit():
     """The stiff sphere in shear (γ̇ = 2000 1/s, 0.5 strain) spins like a rigid sphere: at 100x the
-    explicit limit (γ̇Δt = 0.02) and at 20x, with both solves, its rotation rate agrees to 0.2 %
+    explicit limit (γ̇Δt = 0.02) and at 20x, with both solves, its rotation rate agrees to 0.1 %
     (measured: 0.9463, 0.9460 and 0.9457 of γ̇/2) and is that of a confined sphere, below γ̇/2
     (walls 2.7 R from the centre, periodic images 5.3 R apart); volume within 0.1 %, edges within
-    0.2 % (measured 8e-4: Ca = μγ̇R/k = 1.2e-8), the centroid stays put."""
+    0.2 % (measured 8e-4: Ca = μγ̇R/k = 1.2e-5), the centroid stays put."""
     g = 2000.0
     s = _box(shear_rate=g)
     S, T = icosphere(2, R)
@@ -245,7 +246,7 @@ def test_semi_implicit_3d_sphere_in_shear_at_100x_the_explicit_limit():
         assert np.all(np.isfinite(ib.X)) and abs(vol) < 1e-3 and strain < 2e-3
         assert np.abs(ib.X.mean(axis=0)).max() < 1e-6 * R
     assert abs(omega[100, "direct"] - omega[100, "krylov"]) < 1e-3
-    assert abs(omega[100, "direct"] / omega[20, "direct"] - 1) < 2e-3
+    assert abs(omega[100, "direct"] / omega[20, "direct"] - 1) < 1e-3
     assert 0.9 < omega[20, "direct"] < 1.0
 
 
