@@ -47,3 +47,24 @@ def serial_and_two_ranks(code: str, tmp_path: Path, name: str = "X", args=()) ->
     run_script(code, tmp_path, ranks=1, args=args)
     run_script(code, tmp_path, ranks=2, args=args)
     return tuple(np.array(json.loads((tmp_path / f"{name}_{n}.json").read_text())) for n in (1, 2))
+
+
+def semi_implicit_vs_explicit(system, model, X0, T: float, ref_dt: float, dts, **options) -> list[float]:
+    """Node positions at time T of the semi-implicit coupling at each Δt in ``dts`` against the
+    explicit scheme at ``ref_dt`` (both on the Lie step, no advection, from rest): the errors
+    max|X - X_ref| relative to the reference's displacement max|X_ref - X0|. ``options`` go to
+    SemiImplicitIB (tight GMRES tolerances, so that the errors are the time step's)."""
+    from rbc_fem.fluid import LieSplitting
+    from rbc_fem.ib.explicit import ExplicitIB
+    from rbc_fem.ib.implicit import SemiImplicitIB
+
+    ref = ExplicitIB(LieSplitting(system, ref_dt, advection=False), model, X0)
+    for _ in range(int(round(T / ref_dt))):
+        ref.step()
+    errs = []
+    for dt in dts:
+        ib = SemiImplicitIB(LieSplitting(system, dt, advection=False), model, X0, **options)
+        for _ in range(int(round(T / dt))):
+            ib.step()
+        errs.append(float(np.abs(ib.X - ref.X).max() / np.abs(ref.X - X0).max()))
+    return errs

@@ -5,12 +5,11 @@ import pytest
 
 from rbc_fem.domain import rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
-from rbc_fem.ib.explicit import ExplicitIB
 from rbc_fem.ib.implicit import SemiImplicitIB
 from rbc_fem.membrane import Ring2DParameters, SpringRing2D, get_rest_shape, signed_area
 from rbc_fem.params import FluidParameters
 
-from conftest import rates, serial_and_two_ranks
+from conftest import rates, semi_implicit_vs_explicit, serial_and_two_ranks
 
 R0 = 2.8e-6
 DT_EXPLICIT = 3.3e-8  # measured explicit limit at h = 1/8 µm, midpoint off (issue 5; benchmarks/stable_dt.py: 2.3e-8 with midpoint)
@@ -35,16 +34,8 @@ def test_reproduces_the_explicit_scheme_as_dt_goes_to_zero():
     rest = get_rest_shape(Ring2DParameters(alpha=0.5), 0.481)
     m = rest.model()
     X0 = rest.X * np.array([1.05, 1 / 1.05])
-    T = 2e-6
-    ref = ExplicitIB(LieSplitting(s, 2.5e-9, advection=False), m, X0)
-    for _ in range(int(round(T / 2.5e-9))):
-        ref.step()
-    dts, errs = [2.5e-8, 1.25e-8, 6.25e-9], []
-    for dt in dts:
-        ib = SemiImplicitIB(LieSplitting(s, dt, advection=False), m, X0, rtol=1e-8)
-        for _ in range(int(round(T / dt))):
-            ib.step()
-        errs.append(np.abs(ib.X - ref.X).max() / np.abs(ref.X - X0).max())
+    dts = [2.5e-8, 1.25e-8, 6.25e-9]
+    errs = semi_implicit_vs_explicit(s, m, X0, 2e-6, 2.5e-9, dts, rtol=1e-8)
     print("semi-implicit vs explicit, relative position errors", errs, "rates", rates(dts, errs))
     assert rates(dts, errs)[-1] >= 0.9 and errs[-1] < 0.01
 

@@ -28,7 +28,7 @@ from rbc_fem.ib.implicit import SemiImplicitIB
 from rbc_fem.ib.stability import explicit_dt_estimate, membrane_stiffness
 from rbc_fem.params import FluidParameters
 
-from conftest import rates, serial_and_two_ranks
+from conftest import rates, semi_implicit_vs_explicit, serial_and_two_ranks
 
 R = 1.5e-6  # on level 2 (162 nodes, edges 0.38-0.49 µm < h): the footprint (4.2 k dofs) fits the direct solve
 
@@ -177,16 +177,8 @@ def test_semi_implicit_3d_reproduces_the_explicit_scheme_as_dt_goes_to_zero():
     h = 1/2 µm; measured errors 1.0 %, 0.53 %, 0.28 % of the displacement, rates 0.94, 0.93)."""
     s = _box()
     X0, m, _ = _cell(k=0.05)
-    T = 2e-6
-    ref = ExplicitIB(LieSplitting(s, 1.25e-9, advection=False), m, X0)
-    for _ in range(int(round(T / 1.25e-9))):
-        ref.step()
-    dts, errs = [5e-8, 2.5e-8, 1.25e-8], []
-    for dt in dts:
-        ib = SemiImplicitIB(LieSplitting(s, dt, advection=False), m, X0, rtol=1e-8, rtol_velocity=1e-8)
-        for _ in range(int(round(T / dt))):
-            ib.step()
-        errs.append(np.abs(ib.X - ref.X).max() / np.abs(ref.X - X0).max())
+    dts = [5e-8, 2.5e-8, 1.25e-8]
+    errs = semi_implicit_vs_explicit(s, m, X0, 2e-6, 1.25e-9, dts, rtol=1e-8, rtol_velocity=1e-8)
     print("3D semi-implicit vs explicit, relative position errors", errs, "rates", rates(dts, errs))
     assert rates(dts, errs)[-1] >= 0.9 and errs[-1] < 0.005
 
