@@ -1,101 +1,32 @@
 """The semi-implicit coupling in 3D: the same code with a triangulated membrane (issue 5, item 1:
 "dimension-generic, so the 3D membrane plugs in unchanged").
 
-The coupling asks a membrane for ``forces(X)`` and ``hessian(X, terms, psd)`` only. Until the 3D
-membrane of Chapter 4 exists, a test double stands in for it: linear springs on the edges of a
-subdivided icosahedron, E = ½ k Σ (|e| - L)², with rest lengths those of the sphere (a
-triangulated convex polyhedron is rigid, so its only convex rest states are the sphere's rigid
-motions).
-Its stiffness k = 0.3 N/m (30x the dissertation's local-area k_a = 1e-2 N/m of (2.19)) puts the explicit limit on this
-grid (h = 1/2 µm) at ≈ 1e-7 s (:func:`rbc_fem.ib.stability.explicit_dt_estimate`).
+The membrane is the test double of ``spring_sphere.py`` (edge springs on a subdivided
+icosahedron) until the 3D membrane of Chapter 4 exists. Its stiffness k = 0.3 N/m (30x the
+dissertation's local-area k_a = 1e-2 N/m of (2.19)) puts the explicit limit on the 8 µm box at
+h = 1/2 µm at ≈ 4e-8 s (:func:`rbc_fem.ib.stability.explicit_dt_estimate`, calibrated in 3D with
+this double: ``tests/test_ib_stability.py``).
 
 The coupling needs K, the positive semi-definite Hessian it linearises the forces with, to vanish
 on rigid motions: the Gauss–Newton part JᵀWJ of rotation-invariant quantities (lengths, angles,
 areas) does, as in :meth:`rbc_fem.membrane.SpringRing2D.hessian`. A first version of the double
 kept the geometric term of stretched edges, k(1 - L/l)(I - ttᵀ) where l > L: under tension it
-resists rotation, and the sphere in shear (below) rotated 8.5 % slower at 100x the explicit limit
-than at 10x (0.857 against 0.937 of γ̇/2); without it, 0.9463 against 0.9461 (and 0.9457 at 20x)."""
+resists rotation, and the sphere in shear (below, γ̇ = 2000 1/s) rotated 8.5 % slower at
+Δt = 1.05e-5 s than at 1.05e-6 s (0.857 against 0.937 of γ̇/2); without it, 0.9463 against
+0.9461."""
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
-from rbc_fem.domain import box
-from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
 from rbc_fem.fluid.monolithic import MonolithicStokes
-from rbc_fem.ib.explicit import ExplicitIB
 from rbc_fem.ib.implicit import SemiImplicitIB
 from rbc_fem.ib.stability import explicit_dt_estimate, membrane_stiffness
 from rbc_fem.params import FluidParameters
 
 from conftest import rates, semi_implicit_vs_explicit, serial_and_two_ranks
+from spring_sphere import EdgeSprings, enclosed_volume, icosphere, shear_box
 
 R = 1.5e-6  # on level 2 (162 nodes, edges 0.38-0.49 µm < h): the footprint (4.2 k dofs) fits the direct solve
-
-
-def icosphere(level: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (n, 3) and triangles (m, 3) of an icosahedron subdivided ``level`` times onto the sphere."""
-    p = (1 + 5**0.5) / 2
-    V = np.array([[-1, p, 0], [1, p, 0], [-1, -p, 0], [1, -p, 0], [0, -1, p], [0, 1, p], [0, -1, -p],
-                  [0, 1, -p], [p, 0, -1], [p, 0, 1], [-p, 0, -1], [-p, 0, 1]], dtype=float)
-    T = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
-                  [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
-                  [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
-    for _ in range(level):
-        e = np.sort(np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1)
-        edges, inv = np.unique(e, axis=0, return_inverse=True)
-        mid = V.shape[0] + inv.reshape(3, -1).T  # midpoints of (01), (12), (20) of each triangle
-        V = np.vstack([V, 0.5 * (V[edges[:, 0]] + V[edges[:, 1]])])
-        a, b, c = T.T
-        ab, bc, ca = mid.T
-        T = np.concatenate([np.stack(t, axis=1) for t in ([a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca])])
-    V *= radius / np.linalg.norm(V, axis=1, keepdims=True)
-    return V, T
-
-
-class EdgeSprings:
-    """Test double of a 3D membrane: E = ½ k Σ_e (|x_j - x_i| - L_e)² over the edges (i, j)."""
-
-    def __init__(self, edges: np.ndarray, rest_lengths: np.ndarray, k: float):
-        self.edges, self.L, self.k = edges, rest_lengths, k
-        self.n = int(edges.max()) + 1
-
-    @classmethod
-    def on_sphere(cls, X: np.ndarray, T: np.ndarray, k: float) -> "EdgeSprings":
-        e = np.unique(np.sort(np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1), axis=0)
-        return cls(e, np.linalg.norm(X[e[:, 1]] - X[e[:, 0]], axis=1), k)
-
-    def _geometry(self, X):
-        d = X[self.edges[:, 1]] - X[self.edges[:, 0]]
-        l = np.linalg.norm(d, axis=1)
-        return d, l
-
-    def energy(self, X) -> float:
-        _, l = self._geometry(X)
-        return 0.5 * self.k * float(np.sum((l - self.L) ** 2))
-
-    def forces(self, X) -> np.ndarray:
-        d, l = self._geometry(X)
-        f = (self.k * (l - self.L) / l)[:, None] * d  # pulls i towards j when stretched
-        F = np.zeros_like(X)
-        np.add.at(F, self.edges[:, 0], f)
-        np.add.at(F, self.edges[:, 1], -f)
-        return F
-
-    def hessian(self, X, terms=("stretch",), psd: bool = False) -> sp.csr_array:
-        """∂²E/∂X² in the dof order (x_0, y_0, z_0, x_1, ...): per edge k[ttᵀ + (1 - L/l)(I - ttᵀ)]
-        in the pattern [[H, -H], [-H, H]]; ``psd``: the Gauss–Newton part k ttᵀ only, as
-        :meth:`rbc_fem.membrane.SpringRing2D.hessian` does (``terms`` ignored: one term)."""
-        d, l = self._geometry(X)
-        t = d / l[:, None]
-        tt = t[:, :, None] * t[:, None, :]
-        g = np.zeros_like(l) if psd else 1.0 - self.L / l
-        H = self.k * (tt + g[:, None, None] * (np.eye(3)[None] - tt))
-        blocks = np.einsum("pq,nab->npaqb", np.array([[1.0, -1.0], [-1.0, 1.0]]), H).reshape(-1, 6, 6)
-        dofs = np.concatenate([3 * self.edges[:, [0]] + np.arange(3), 3 * self.edges[:, [1]] + np.arange(3)], axis=1)
-        rows = np.repeat(dofs, 6, axis=1).ravel()
-        cols = np.tile(dofs, (1, 6)).ravel()
-        return sp.coo_array((blocks.ravel(), (rows, cols)), shape=(3 * self.n, 3 * self.n)).tocsr()
 
 
 def _cell(level=2, k=0.3):
@@ -103,18 +34,6 @@ def _cell(level=2, k=0.3):
     model = EdgeSprings.on_sphere(S, T, k)
     a = 1.15  # a volume-preserving stretch along x: relaxes back to the sphere
     return S * np.array([a, a**-0.5, a**-0.5]), model, T
-
-
-def _box(h=0.5, shear_rate=0.0):
-    """8 µm cube, periodic in x and z, walls at y = ±4 µm moving at ±γ̇·4 µm along x."""
-    uw = shear_rate * 4e-6
-    walls = [Wall(("ymax",), (uw, 0.0, 0.0)), Wall(("ymin",), (-uw, 0.0, 0.0))]
-    return FluidSystem(box((8, 8, 8), h, origin_um=(-4, -4, -4)), FluidParameters(),
-                       FlowConditions(periodic=(0, 2), walls=walls))
-
-
-def _volume(X, T):
-    return float(np.einsum("ij,ij->i", X[T[:, 0]], np.cross(X[T[:, 1]], X[T[:, 2]])).sum() / 6)
 
 
 def _explicit_estimate(model, X, s):
@@ -175,7 +94,7 @@ def test_semi_implicit_3d_reproduces_the_explicit_scheme_as_dt_goes_to_zero():
     """Node positions after T = 2 µs of a stretched sphere relaxing (k = 0.05 N/m), against the
     explicit scheme at Δt = 1.25e-9 s: first order in Δt (the 2D test's counterpart, Lie step,
     h = 1/2 µm; measured errors 1.0 %, 0.53 %, 0.28 % of the displacement, rates 0.94, 0.93)."""
-    s = _box()
+    s = shear_box()
     X0, m, _ = _cell(k=0.05)
     dts = [5e-8, 2.5e-8, 1.25e-8]
     errs = semi_implicit_vs_explicit(s, m, X0, 2e-6, 1.25e-9, dts, rtol=1e-8, rtol_velocity=1e-8)
@@ -183,44 +102,40 @@ def test_semi_implicit_3d_reproduces_the_explicit_scheme_as_dt_goes_to_zero():
     assert rates(dts, errs)[-1] >= 0.9 and errs[-1] < 0.005
 
 
-def test_semi_implicit_3d_relaxes_stably_at_100x_the_explicit_limit():
-    """The explicit scheme at 3x its a-priori limit blows up within 40 steps; the semi-implicit
-    coupling (monolithic step, both solves) at 100x relaxes the stretched sphere: energy down
-    100-fold, volume kept to 0.1 % (§4.2.1's bound on level 2), the two solves agreeing."""
-    s = _box()
+def test_semi_implicit_3d_relaxes_stably_at_250x_the_explicit_limit():
+    """The semi-implicit coupling (monolithic step, both solves) at 250x the explicit estimate (which
+    is stable, and twice it is not: tests/test_ib_stability.py) relaxes the stretched sphere: energy
+    down 100-fold, volume kept to 0.1 % (§4.2.1's bound on level 2), the two solves agreeing."""
+    s = shear_box()
     X0, m, T = _cell()
-    est = _explicit_estimate(m, X0, s)
-    ex = ExplicitIB(LieSplitting(s, 3 * est, advection=False), m, X0)
-    for _ in range(40):
-        ex.step()
-    assert not (np.abs(ex.X - X0).max() < R), "the explicit scheme did not blow up at 3x its estimate"
+    dt = 250 * _explicit_estimate(m, X0, s)
     X, E0 = {}, m.energy(X0)
     for solve in ("direct", "krylov"):
-        ib = SemiImplicitIB(MonolithicStokes(s, 100 * est), m, X0, solve=solve)
+        ib = SemiImplicitIB(MonolithicStokes(s, dt), m, X0, solve=solve)
         for _ in range(30):
             ib.step()
         assert ib.solve == solve, ib.solve_note  # the route that ran, not only the one asked for
         X[solve] = ib.X
-        vol = _volume(ib.X, T) / _volume(X0, T) - 1
-        print(f"{solve}: dt = {100 * est:.2e} s, E/E0 {m.energy(ib.X) / E0:.2e}, volume {vol:.2e}, "
+        vol = enclosed_volume(ib.X, T) / enclosed_volume(X0, T) - 1
+        print(f"{solve}: dt = {dt:.2e} s, E/E0 {m.energy(ib.X) / E0:.2e}, volume {vol:.2e}, "
               f"blocks {ib.blocks_held}, products/step {ib.mobility_products / 30:.1f}")
         assert np.all(np.isfinite(ib.X)) and m.energy(ib.X) < 0.01 * E0 and abs(vol) < 1e-3
     assert np.abs(X["direct"] - X["krylov"]).max() < 1e-3 * R
 
 
-def test_semi_implicit_3d_sphere_in_shear_at_100x_the_explicit_limit():
-    """The stiff sphere in shear (γ̇ = 2000 1/s, 0.5 strain) spins like a rigid sphere: at 100x the
-    explicit limit (γ̇Δt = 0.02) and at 20x, with both solves, its rotation rate agrees to 0.1 %
+def test_semi_implicit_3d_sphere_in_shear_at_250x_the_explicit_limit():
+    """The stiff sphere in shear (γ̇ = 2000 1/s, 0.5 strain) spins like a rigid sphere: at 250x the
+    explicit estimate (γ̇Δt = 0.02) and at 50x, with both solves, its rotation rate agrees to 0.1 %
     (measured: 0.9463, 0.9460 and 0.9457 of γ̇/2) and is that of a confined sphere, below γ̇/2
     (walls 2.7 R from the centre, periodic images 5.3 R apart); volume within 0.1 %, edges within
     0.2 % (measured 8e-4: Ca = μγ̇R/k = 1.2e-5), the centroid stays put."""
     g = 2000.0
-    s = _box(shear_rate=g)
+    s = shear_box(shear_rate=g)
     S, T = icosphere(2, R)
     m = EdgeSprings.on_sphere(S, T, 0.3)
     est = _explicit_estimate(m, S, s)
     omega = {}
-    for factor, solve in [(100, "direct"), (100, "krylov"), (20, "direct")]:
+    for factor, solve in [(250, "direct"), (250, "krylov"), (50, "direct")]:
         dt = factor * est
         fl = MonolithicStokes(s, dt)
         fl.set_velocity(lambda x: np.vstack([g * x[1], 0 * x[0], 0 * x[0]]))
@@ -231,15 +146,15 @@ def test_semi_implicit_3d_sphere_in_shear_at_100x_the_explicit_limit():
         Y = ib.X - ib.X.mean(axis=0)
         w = -np.sum(Y[:, 0] * ib.U[:, 1] - Y[:, 1] * ib.U[:, 0]) / np.sum(Y[:, 0] ** 2 + Y[:, 1] ** 2) / (g / 2)
         omega[factor, solve] = w
-        vol = _volume(ib.X, T) / _volume(S, T) - 1
+        vol = enclosed_volume(ib.X, T) / enclosed_volume(S, T) - 1
         strain = np.abs(np.linalg.norm(ib.X[m.edges[:, 1]] - ib.X[m.edges[:, 0]], axis=1) / m.L - 1).max()
         print(f"{factor}x {solve}: γ̇Δt = {g * dt:.3f}, ω / (γ̇/2) = {w:.4f}, volume {vol:.1e}, "
               f"edge strain {strain:.1e}, centroid {np.abs(ib.X.mean(axis=0)).max() / R:.1e} R")
         assert np.all(np.isfinite(ib.X)) and abs(vol) < 1e-3 and strain < 2e-3
         assert np.abs(ib.X.mean(axis=0)).max() < 1e-6 * R
-    assert abs(omega[100, "direct"] - omega[100, "krylov"]) < 1e-3
-    assert abs(omega[100, "direct"] / omega[20, "direct"] - 1) < 1e-3
-    assert 0.9 < omega[20, "direct"] < 1.0
+    assert abs(omega[250, "direct"] - omega[250, "krylov"]) < 1e-3
+    assert abs(omega[250, "direct"] / omega[50, "direct"] - 1) < 1e-3
+    assert 0.9 < omega[50, "direct"] < 1.0
 
 
 SCRIPT = r'''
@@ -248,11 +163,12 @@ sys.path.insert(0, sys.argv[1])
 from rbc_fem._dolfinx import MPI
 from rbc_fem.fluid.monolithic import MonolithicStokes
 from rbc_fem.ib.implicit import SemiImplicitIB
-from test_ib_implicit_3d import EdgeSprings, _box, icosphere, R
+from spring_sphere import EdgeSprings, icosphere, shear_box
+R = 1.5e-6
 S, T = icosphere(2, R)
 m = EdgeSprings.on_sphere(S, T, 0.3)
 g = 2000.0
-fl = MonolithicStokes(_box(shear_rate=g), 1e-5)
+fl = MonolithicStokes(shear_box(shear_rate=g), 1e-5)
 fl.set_velocity(lambda x: np.vstack([g * x[1], 0 * x[0], 0 * x[0]]))
 ib = SemiImplicitIB(fl, m, S * np.array([1.1, 1 / 1.1, 1.0]) + np.array([0.3e-6, 0.2e-6, -0.1e-6]),
                     rtol=1e-10, rtol_velocity=1e-10)

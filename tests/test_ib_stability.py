@@ -30,3 +30,34 @@ def test_estimate_is_stable_and_three_times_it_is_not():
         out[factor] = np.all(np.isfinite(ib.X)) and abs(model.area(ib.X) / model.area(X0) - 1) < 1e-3
     print("estimate", est, "stable at 1x, 3x:", out)
     assert out[1.0] and not out[3.0]
+
+
+def test_3d_estimate_is_stable_and_twice_it_is_not():
+    """In 3D (the test membrane of spring_sphere.py: edge springs, k = 0.3 N/m, level 2, in shear
+    at γ̇ = 2000 1/s, h = 1/2 µm, midpoint kinematics) the calibrated estimate is stable over 2000
+    steps and twice it blows up (the uncalibrated model's Δt, 2.5x the estimate, blew up at step
+    300-440; see rbc_fem.ib.stability)."""
+    from spring_sphere import EdgeSprings, enclosed_volume, icosphere, shear_box
+
+    R = 1.5e-6
+
+    fluid = FluidParameters()
+    g = 2000.0
+    s = shear_box(shear_rate=g)
+    S, T = icosphere(2, R)
+    model = EdgeSprings.on_sphere(S, T, 0.3)
+    X0 = S * np.array([1.05, 1 / 1.05, 1.0])
+    est = explicit_dt_estimate(membrane_stiffness(model, X0), s.domain.h, fluid.rho, fluid.mu, 3)
+    out = {}
+    for factor in (1.0, 2.0):
+        ls = LieSplitting(s, factor * est, advection=False)
+        ls.set_velocity(lambda x: np.vstack([g * x[1], 0 * x[0], 0 * x[0]]))
+        ib = ExplicitIB(ls, model, X0, midpoint=True)
+        for n in range(2000):
+            ib.step()
+            if not np.all(np.abs(ib.X) < 4e-6):  # left the box's 8 µm: blown up
+                break
+        vol = enclosed_volume(ib.X, T) / _volume(X0, T) - 1
+        out[factor] = bool(np.all(np.abs(ib.X) < 4e-6) and abs(vol) < 1e-3)
+        print(f"3D estimate {est:.3g} s, {factor}x: {n + 1} steps, volume {vol:.1e}, stable {out[factor]}")
+    assert out[1.0] and not out[2.0]

@@ -16,6 +16,16 @@ midpoint kinematics, 300 steps in shear flow, stable = no guard stop with area �
 (h = 0.25 µm), 0.92 (h = 0.125 µm); with a 10× stiffer k_l = 5e-7 N, 0.92, 1.09, 1.30 — not
 conservative for stiff membranes on fine meshes, which is why ``dt = "auto"`` applies
 ``numerics.dt_safety`` = 0.5 (stable in all 12 configurations, margin >= 1.55).
+
+In 3D the model is not conservative by itself: with a triangulated membrane (edge springs on a
+subdivided icosahedron, the test double of ``tests/test_ib_implicit_3d.py``; explicit coupling,
+midpoint kinematics, shear at γ̇ = 2000 1/s, 1000-2000 steps) the runs were stable at 0.4 of the
+model's Δt and not at 0.5 (k = 0.3 N/m, h = 1/2 µm, level 2, and h = 1/4 µm, level 3: blow-up
+at step 300 to 440, or a slow one, volume -16 % in 2000 steps), stable at 0.5 and not at 0.6
+(k = 0.03 N/m, h = 1/2 µm); at 0.8 all three blew up within 50 steps. So in 3D the estimate is
+the model's Δt times ``CALIBRATION[3]`` = 0.4 (estimate / measured 0.8-1.0), and ``dt_safety``
+keeps its margin of >= 2 there (the 2D model is used as it is: ``CALIBRATION[2]`` = 1). The 3D
+membrane of Chapter 4 (its area and bending terms) is to be checked against it.
 """
 
 from __future__ import annotations
@@ -35,12 +45,19 @@ def membrane_stiffness(model, X: np.ndarray) -> float:
     return float(sla.eigsh(H, k=1, which="LA", return_eigenvectors=False)[0])
 
 
+#: the measured largest stable Δt over the model's, per dimension (see the module docstring)
+CALIBRATION = {2: 1.0, 3: 0.4}
+
+
 def explicit_dt_estimate(stiffness: float, h: float, rho: float, mu: float, d: int) -> float:
-    """Largest Δt with λ S Δt² <= 2ρh^d + 2μκh^{d-2}Δt (see the module docstring), in s."""
+    """``CALIBRATION[d]`` times the largest Δt with λ S Δt² <= 2ρh^d + 2μκh^{d-2}Δt (see the module
+    docstring), in s."""
+    if d not in CALIBRATION:
+        raise ValueError(f"d = {d!r}: the estimate is for 2D and 3D membranes")
     S = (3.0 / 8.0) ** d
     kappa = 2.0 * d
     a, b, c = stiffness * S, 2.0 * mu * kappa * h ** (d - 2), 2.0 * rho * h**d
-    return (b + np.sqrt(b * b + 4.0 * a * c)) / (2.0 * a)
+    return CALIBRATION[d] * (b + np.sqrt(b * b + 4.0 * a * c)) / (2.0 * a)
 
 
 def auto_time_step(sim) -> tuple[float, str]:
