@@ -57,7 +57,7 @@ def test_3d_estimate_is_stable_and_twice_it_is_not():
             ib.step()
             if not np.all(np.abs(ib.X) < 4e-6):  # left the box's 8 µm: blown up
                 break
-        vol = enclosed_volume(ib.X, T) / _volume(X0, T) - 1
+        vol = enclosed_volume(ib.X, T) / enclosed_volume(X0, T) - 1
         out[factor] = bool(np.all(np.abs(ib.X) < 4e-6) and abs(vol) < 1e-3)
         print(f"3D estimate {est:.3g} s, {factor}x: {n + 1} steps, volume {vol:.1e}, stable {out[factor]}")
     assert out[1.0] and not out[2.0]
