@@ -13,7 +13,8 @@ This script reads the legs' ``diagnostics.csv`` (θ every 0.2 ms), runs the semi
 the common record times, the largest difference (relative to the 180° of a tumbling period: the
 2 % criterion is 3.6°), and both periods once the explicit history covers a whole turn (before
 that: the time to turn as far as it has, in whole degrees). Also the semi-implicit run's wall time
-per step and the peak memory of the process.
+per step and the peak memory of the process, and at the legs' checkpoint times (their last steps)
+the largest node distance and shape distance (orientation removed) between the two runs.
 
     python benchmarks/explicit_period_compare.py                       # output/explicit_period/leg*
     python benchmarks/explicit_period_compare.py --dt 2e-5 1e-5 --legs DIR1 DIR2
@@ -28,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rbc_fem.analysis import unwrap_axis_angle
+from rbc_fem.analysis import inclination_angle, unwrap_axis_angle
 
 import semi_implicit_tumbling as bench
 
@@ -47,6 +48,35 @@ def explicit_history(legs: list[Path]) -> tuple[np.ndarray, np.ndarray]:
     if len(t) < 2:
         raise SystemExit(f"fewer than two records in {[str(p) for p in legs]}")
     return np.array(t), np.array(th)
+
+
+def explicit_shapes(legs: list[Path]) -> list[tuple[float, np.ndarray]]:
+    """(t, X) of each leg's checkpoint (its last step; serial runs: rank 0 holds the membrane)."""
+    out = []
+    for leg in legs:
+        try:
+            with np.load(leg / "checkpoint.npz") as d:
+                out.append((float(d["r0/t"]), np.array(d["r0/X"])))
+        except (OSError, KeyError, ValueError) as e:  # a leg without (or still writing) its checkpoint
+            print(f"# {leg}: no checkpoint shape ({e})")
+    return out
+
+
+def shape_rows(shapes, r) -> list[tuple[float, float, float]]:
+    """(t, node distance, shape distance) in R0 between the explicit checkpoints and the semi-implicit
+    run's records at the same times: the centred node positions (phase of the rotation included),
+    and the polygons with orientation and position removed (:func:`semi_implicit_tumbling.shape_error`)."""
+    rows = []
+    for t, X in shapes:
+        j = np.flatnonzero(np.abs(r["t"] - t) < 1e-9)
+        if j.size == 0:
+            continue
+        Y, Z = X - X.mean(axis=0), r["X"][j[0]]
+        node = np.abs(Y - Z).max() / bench.R0
+        shape = bench.polygon_distance(bench.aligned(Y, inclination_angle(Y)),
+                                       bench.aligned(Z, r["theta"][j[0]])) / bench.R0
+        rows.append((t, node, shape))
+    return rows
 
 
 def main():
@@ -93,6 +123,15 @@ def main():
         T = bench.time_to_turn(r["t"], r["theta"], np.radians(angle))
         print(f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | {T_ex * 1e3:.3f} "
               f"| {T * 1e3:.3f} | {(T - T_ex) / T_ex:+.3%} |")
+    shapes = explicit_shapes(legs)
+    if shapes:
+        print()
+        print("| t (ms) | " + " | ".join(f"nodes / shape vs {dt:g} s (R0)" for dt, *_ in rows) + " |")
+        print("|---|" + "---|" * len(rows))
+        per_dt = [dict((t, (a, b)) for t, a, b in shape_rows(shapes, r)) for _, r, _, _ in rows]
+        for t in sorted(set().union(*per_dt)):
+            print(f"| {t * 1e3:.1f} | " + " | ".join(
+                f"{d[t][0]:.1e} / {d[t][1]:.1e}" if t in d else "–" for d in per_dt) + " |")
     print(f"# peak RSS {rss:.0f} MiB")
 
 
