@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import zipfile
 import resource
 from pathlib import Path
 
@@ -57,7 +58,7 @@ def explicit_shapes(legs: list[Path]) -> list[tuple[float, np.ndarray]]:
         try:
             with np.load(leg / "checkpoint.npz") as d:
                 out.append((float(d["r0/t"]), np.array(d["r0/X"])))
-        except (OSError, KeyError, ValueError) as e:  # a leg without (or still writing) its checkpoint
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as e:  # none, or damaged
             print(f"# {leg}: no checkpoint shape ({e})")
     return out
 
@@ -69,7 +70,8 @@ def shape_rows(shapes, r) -> list[tuple[float, float, float]]:
     rows = []
     for t, X in shapes:
         j = np.flatnonzero(np.abs(r["t"] - t) < 1e-9)
-        if j.size == 0:
+        if j.size == 0:  # a leg stopped by a signal ends off the record grid
+            print(f"# checkpoint at t = {t * 1e3:.4f} ms is not a record time of the semi-implicit run: skipped")
             continue
         Y, Z = X - X.mean(axis=0), r["X"][j[0]]
         node = np.abs(Y - Z).max() / bench.R0
@@ -97,6 +99,8 @@ def main():
           f"(turned {np.degrees(th_ex[0] - th_ex[-1]):.2f}° of 180°)")
     rows = []
     for dt in sorted(args.dt, reverse=True):
+        if abs(2e-4 / dt - round(2e-4 / dt)) > 1e-9:
+            raise SystemExit(f"--dt {dt:g}: must divide the record interval 2e-4 s (the explicit legs' records)")
         r = bench.run("semi-implicit", system, model, X0, dt, t_end=t_ex[-1], record_every_s=2e-4,
                       fluid="monolithic", solve="direct")
         th = np.interp(t_ex, r["t"], unwrap_axis_angle(r["theta"]))

@@ -14,7 +14,11 @@ from rbc_fem.domain import box
 from rbc_fem.fluid import FlowConditions, FluidSystem, Wall
 from rbc_fem.params import FluidParameters
 
-__all__ = ["icosphere", "EdgeSprings", "shear_box", "enclosed_volume"]
+__all__ = ["icosphere", "EdgeSprings", "shear_box", "enclosed_volume", "RADIUS"]
+
+#: the sphere of the 3D tests (level 2: 162 nodes, edges 0.38-0.49 µm < h = 1/2 µm); its footprint
+#: (4.2 k dofs) fits the direct solve
+RADIUS = 1.5e-6
 
 
 def icosphere(level: int, radius: float) -> tuple[np.ndarray, np.ndarray]:

@@ -24,9 +24,7 @@ from rbc_fem.ib.stability import explicit_dt_estimate, membrane_stiffness
 from rbc_fem.params import FluidParameters
 
 from conftest import rates, semi_implicit_vs_explicit, serial_and_two_ranks
-from spring_sphere import EdgeSprings, enclosed_volume, icosphere, shear_box
-
-R = 1.5e-6  # on level 2 (162 nodes, edges 0.38-0.49 µm < h): the footprint (4.2 k dofs) fits the direct solve
+from spring_sphere import RADIUS as R, EdgeSprings, enclosed_volume, icosphere, shear_box
 
 
 def _cell(level=2, k=0.3):
@@ -163,8 +161,7 @@ sys.path.insert(0, sys.argv[1])
 from rbc_fem._dolfinx import MPI
 from rbc_fem.fluid.monolithic import MonolithicStokes
 from rbc_fem.ib.implicit import SemiImplicitIB
-from spring_sphere import EdgeSprings, icosphere, shear_box
-R = 1.5e-6
+from spring_sphere import RADIUS as R, EdgeSprings, icosphere, shear_box
 S, T = icosphere(2, R)
 m = EdgeSprings.on_sphere(S, T, 0.3)
 g = 2000.0

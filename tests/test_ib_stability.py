@@ -35,11 +35,9 @@ def test_estimate_is_stable_and_three_times_it_is_not():
 def test_3d_estimate_is_stable_and_twice_it_is_not():
     """In 3D (the test membrane of spring_sphere.py: edge springs, k = 0.3 N/m, level 2, in shear
     at γ̇ = 2000 1/s, h = 1/2 µm, midpoint kinematics) the calibrated estimate is stable over 2000
-    steps and twice it blows up (the uncalibrated model's Δt, 2.5x the estimate, blew up at step
-    300-440; see rbc_fem.ib.stability)."""
-    from spring_sphere import EdgeSprings, enclosed_volume, icosphere, shear_box
-
-    R = 1.5e-6
+    steps and twice it blows up (1.25-1.5x the estimate, 0.5-0.6 of the uncalibrated model's Δt,
+    blew up at steps 300-440 or lost 16 % of the volume in 2000 steps; see rbc_fem.ib.stability)."""
+    from spring_sphere import RADIUS as R, EdgeSprings, enclosed_volume, icosphere, shear_box
 
     fluid = FluidParameters()
     g = 2000.0

@@ -60,8 +60,8 @@ Any membrane plugs in (2D ring, 3D triangulated surface: the coupling asks only 
 translations and rotations: the Gauss–Newton part JᵀWJ of rotation-invariant quantities
 (lengths, angles, areas, volume) does. A geometric term kept for stretched springs only,
 k(1 - L/l)(I - ttᵀ) where l > L, is positive semi-definite too but brakes a rotating membrane
-under tension: a stiff sphere in 3D shear spun 8.5 % slower at Δt = 1e-5 s (γ̇Δt = 0.02) than
-at 1e-6 s (``tests/test_ib_implicit_3d.py``, which checks the property for both membranes and runs
+under tension: a stiff sphere in 3D shear spun 8.5 % slower at Δt = 1.05e-5 s (γ̇Δt = 0.02)
+than at 1.05e-6 s (``tests/test_ib_implicit_3d.py``, which checks the property for both membranes and runs
 the coupling in 3D).
 
 **The direct solve** (``solve="direct"``, scene key ``cell.implicit_solve``): on one rank with the

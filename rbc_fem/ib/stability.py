@@ -22,8 +22,8 @@ subdivided icosahedron, the test double of ``tests/spring_sphere.py``; explicit 
 midpoint kinematics, shear at γ̇ = 2000 1/s, 1000-2000 steps) the runs were stable at 0.4 of the
 model's Δt and not at 0.5 with k = 0.3 N/m (h = 1/2 µm, level 2: volume -16 % in 2000 steps at
 0.5, blow-up at step 439 at 0.6; h = 1/4 µm, level 3: blow-up at step 300 at 0.5), stable at 0.5
-and not at 0.6 with k = 0.03 N/m (h = 1/2 µm); at 0.8 all three blew up within 50 steps. So in 3D the estimate is
-the model's Δt times ``CALIBRATION[3]`` = 0.4 (estimate / measured 0.67-1.0), and ``dt_safety``
+and not at 0.6 with k = 0.03 N/m (h = 1/2 µm); at 0.8 all three blew up within 50 steps. So in
+3D the estimate is the model's Δt times ``CALIBRATION[3]`` = 0.4 (estimate / measured 0.67-1.0), and ``dt_safety``
 keeps its margin of >= 2 there (the 2D model is used as it is: ``CALIBRATION[2]`` = 1). The 3D
 membrane of Chapter 4 (its area and bending terms) is to be checked against it.
 """
