@@ -187,3 +187,37 @@ def test_semi_implicit_3d_serial_equals_two_ranks(tmp_path):
     d = np.abs(a - b).max() / R
     print("3D: max position difference / R", d, "displacement / R", np.abs(a - icosphere(2, R)[0]).max() / R)
     assert d < 1e-9
+
+
+def test_semi_implicit_3d_next_to_a_dlm_ball():
+    """The sphere in shear (γ̇ = 2000 1/s, 250x the explicit estimate, 0.5 strain) one mesh size
+    from a DLM ball (r = 0.8 µm, centred 2.8 µm above the sphere's centre), both solves: stable,
+    volume within 0.1 %, the fluid held at the ball's points, the membrane kept out of the ball,
+    the two solves agreeing; the ball deflects the cell (it moves against the flow above it)."""
+    from rbc_fem.fluid.dlm import Ball, PointConstraints
+
+    g, c = 2000.0, np.array([0.0, 2.8e-6, 0.0])
+    s = shear_box(shear_rate=g)
+    cons = PointConstraints(s, [Ball(c * 1e6, 0.8)])
+    S, T = icosphere(2, R)
+    m = EdgeSprings.on_sphere(S, T, 0.3)
+    dt = 250 * _explicit_estimate(m, S, s)
+    X = {}
+    for solve in ("direct", "krylov"):
+        fl = MonolithicStokes(s, dt, constraints=cons)
+        fl.set_velocity(lambda x: np.vstack([g * x[1], 0 * x[0], 0 * x[0]]))
+        ib = SemiImplicitIB(fl, m, S, solve=solve)
+        for _ in range(int(np.ceil(0.5 / g / dt))):
+            ib.step()
+        assert ib.solve == solve, ib.solve_note
+        X[solve] = ib.X
+        vol = enclosed_volume(ib.X, T) / enclosed_volume(S, T) - 1
+        held = cons.max_violation(fl.u) / (g * 4e-6)
+        gap = np.linalg.norm(ib.X - c, axis=1).min() - 0.8e-6
+        xc = ib.X.mean(axis=0)
+        print(f"{solve}: volume {vol:.1e}, max |u| at the ball's points {held:.1e} of the wall speed, "
+              f"gap {gap * 1e6:.3f} µm, centroid {xc * 1e6} µm")
+        assert np.all(np.isfinite(ib.X)) and abs(vol) < 1e-3
+        assert held < 1e-8 and gap > 0.25e-6
+        assert xc[0] < -0.1e-6  # held back by the ball (pushed along -x by the flow below it)
+    assert np.abs(X["direct"] - X["krylov"]).max() < 1e-3 * R
