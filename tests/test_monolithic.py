@@ -46,6 +46,24 @@ def test_steady_poiseuille_is_reproduced_at_the_nodes():
     assert np.abs(st.u.getArray()[1::2]).max() < 1e-9 * exact.max()
 
 
+def test_moving_walls_follow_their_schedule():
+    """Walls on a go-and-stop schedule: at Δt = 1 s (the steady state in one step) the flow is the
+    exact Couette profile while they move, and nearly at rest one step after they stop (the
+    lifting of the wall data, kept while the data are unchanged, is rebuilt when they change)."""
+    from rbc_fem.fluid import GoAndStop
+
+    U, stop = 5e-3, GoAndStop(2.5)
+    s = FluidSystem(rectangle(4, 4, 0.25), FLUID,
+                    FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-U, 0.0), stop), Wall(("ymax",), (U, 0.0), stop)]))
+    st = MonolithicStokes(s, 1.0)
+    for _ in range(2):
+        st.step()
+    y, ux = _ux_at_nodes(s, st.u)
+    assert np.abs(ux - (-U + 2 * U * y / 4e-6)).max() < 1e-9 * U  # Couette, t = 2 s
+    st.step()  # t = 3 s: the walls have stopped; one step keeps 1/(1 + νΔtπ²/W²) ≈ 1.4e-6 of the flow
+    assert np.abs(st.u.getArray()).max() < 1e-5 * U  # (with the walls' old lifting: O(U))
+
+
 def test_start_up_flow_first_order_in_time_at_large_nu_dt_over_h2():
     """The start-up of Poiseuille flow at t = W²/(20ν) with Δt from T/4 to T/32 (νΔt/h² from 20
     to 2.5, where the Lie splitting's error is of order one): first order against a Δt = T/512

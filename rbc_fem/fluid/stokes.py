@@ -115,6 +115,8 @@ class StokesSolver:
         self.x, self.b, self.xg = K.createVecRight(), K.createVecLeft(), K.createVecRight()
         self._lo = self.x.getOwnershipRange()[0]
         self._iu = self.isu.getIndices() - self._lo  # local positions of the velocity block
+        self._ip = self.isp.getIndices() - self._lo  # and of the pressure block
+        self._lift_version = None  # the FluidSystem.dirichlet_version of the lifting in self._lift
         self._fixed_local = self._fixed - self._lo
 
     def _factored(self) -> bool:
@@ -180,16 +182,17 @@ class StokesSolver:
                 w.pointwiseMult(u_old, s.m)
             bu.axpy(self.alpha, w)
         g = s.dirichlet_values(t)
-        iu = self.isu.getIndices() - self._lo
-        ip = self.isp.getIndices() - self._lo
-        self.xg.zeroEntries()
-        self.xg.array[iu] = g.getArray(readonly=True)
+        iu, ip = self._iu, self._ip
+        lift = self._lift
+        if self._lift_version != s.dirichlet_version:  # the lifting K0 x_g, kept while g is unchanged
+            self.xg.zeroEntries()
+            self.xg.array[iu] = g.getArray(readonly=True)
+            self.K0.mult(self.xg, lift)
+            self._lift_version = s.dirichlet_version
         self.b.zeroEntries()
         self.b.array[iu] = bu.getArray(readonly=True)
-        lift = self._lift
-        self.K0.mult(self.xg, lift)
         self.b.axpy(-1.0, lift)
-        fixed_local = self._fixed - self._lo
+        fixed_local = self._fixed_local
         self.b.array[fixed_local] = self.xg.getArray(readonly=True)[fixed_local]
         self._solve_system()
         u, p = out if out is not None else (s.new_velocity(), s.new_pressure())

@@ -213,6 +213,9 @@ class FluidSystem:
         self.free_mask[self.dirichlet_local] = False
         self._g = self.new_velocity()
         self._g_factors = None  # the schedules' values s(t) of the data held in self._g
+        #: incremented whenever the shared g(t) of :meth:`dirichlet_values` is rebuilt, so that
+        #: data derived from it (a solver's lifting K g) can be kept while it is unchanged
+        self.dirichlet_version = 0
 
     def dirichlet_values(self, t: float, out: PETSc.Vec | None = None) -> PETSc.Vec:
         """g(t) = Σ s_i(t) G_i on the reduced space (zero away from Dirichlet dofs). Without ``out``
@@ -223,6 +226,7 @@ class FluidSystem:
             if factors == self._g_factors:
                 return self._g
             self._g_factors = factors
+            self.dirichlet_version += 1
         out = out if out is not None else self._g
         out.zeroEntries()
         for s, (_, G) in zip(factors, self.dirichlet_terms):
