@@ -112,7 +112,7 @@ def main():
 
 def monolithic(system, dt, initial, steps, t_setup):
     """ms per step of the monolithic step (one saddle-point solve; serial periodic lattices: the
-    Fourier solver fastsolve.LatticeSaddle, else MUMPS) and the peak memory."""
+    Fourier solvers of fastsolve.lattice_saddle, else MUMPS) and the peak memory."""
     comm = system.comm
     t1 = time.perf_counter()
     ms = MonolithicStokes(system, dt)
@@ -128,7 +128,7 @@ def monolithic(system, dt, initial, steps, t_setup):
     rss = peak_rss_mib(comm)
     if comm.rank == 0:
         n = ms.stokes.K.getSize()[0]
-        solver = "Fourier (LatticeSaddle)" if ms.stokes.fast is not None else "MUMPS"
+        solver = f"Fourier ({type(ms.stokes.fast).__name__})" if ms.stokes.fast is not None else "MUMPS"
         print(f"# {system.domain.description}; ranks = {comm.size}; saddle point {n} unknowns; dt = {dt:g} s; "
               f"system set-up {t_setup:.2f} s")
         print("| step | solver | set-up s | ms/step | peak RSS MiB |")

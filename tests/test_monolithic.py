@@ -97,14 +97,22 @@ def _shear_cell(h=0.25, gamma=500.0):
     return s, rest.model(), rest.X @ np.array([[c, sn], [-sn, c]])
 
 
+@pytest.mark.parametrize("route", ["schur", "slab"])
 @pytest.mark.parametrize("case", ["2d", "3d"])
-def test_lattice_saddle_solver_equals_the_factored_solve(case):
-    """The Fourier solver of the monolithic step (fastsolve.LatticeSaddle: one sparse system per
-    wavenumber of the periodic axes) gives MUMPS's (u, p) and homogeneous responses to round-off,
-    with moving walls, a body force and an old velocity; its set-up check would return None for a
-    wrong shift structure, failing the first assertion."""
+def test_lattice_saddle_solver_equals_the_factored_solve(case, route, monkeypatch):
+    """The Fourier solvers of the monolithic step — fastsolve.LatticeStokesSchur (the pressure
+    Schur complement B A⁻¹ Bᵀ by one dense block per wavenumber, A⁻¹ by FFT/DST; the default) and
+    fastsolve.LatticeSaddle (one sparse system per wavenumber; where the Schur route declines) —
+    give MUMPS's (u, p) and homogeneous responses to round-off, with moving walls, a body force and
+    an old velocity; their set-up check would return None for a wrong shift structure, failing the
+    first assertion."""
     from rbc_fem.domain import box
+    from rbc_fem.fluid import fastsolve
     from rbc_fem.fluid.stokes import StokesSolver
+
+    if route == "slab":
+        monkeypatch.setattr(fastsolve, "lattice_stokes_schur", lambda stokes: None)
+    expected = {"schur": fastsolve.LatticeStokesSchur, "slab": fastsolve.LatticeSaddle}[route]
 
     if case == "2d":
         s = FluidSystem(rectangle(12, 6, 0.25), FLUID, FlowConditions(
@@ -122,13 +130,13 @@ def test_lattice_saddle_solver_equals_the_factored_solve(case):
     out = {}
     for fast in (True, False):
         st = StokesSolver(s, 4e-5, fast=fast)
-        assert (st.fast is not None) == fast
+        assert isinstance(st.fast, expected) if fast else st.fast is None
         u, p = st.solve(F, 1e-4, u_old=uo)
         hu = s.new_velocity()
         st.homogeneous(F, hu)
         out[fast] = [u.array.copy(), p.array.copy(), hu.array.copy()]
     rel = [np.abs(a - b).max() / np.abs(b).max() for a, b in zip(out[True], out[False])]
-    print(case, "fast vs MUMPS: u, p, homogeneous u", rel)
+    print(case, route, "fast vs MUMPS: u, p, homogeneous u", rel)
     assert rel[0] < 1e-11 and rel[1] < 1e-9 and rel[2] < 1e-11
 
 

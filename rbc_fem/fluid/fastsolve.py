@@ -27,8 +27,12 @@ inverted once (dense; the k = 0 block, singular with the constants, with β 11�
 :class:`LatticeSchur` solves S with the projection's pinned row by one forward and one inverse
 real FFT and a batched matrix-vector product — the same verification guards it.
 
-The monolithic step's saddle-point matrix has the same shift invariance (:class:`LatticeSaddle`:
-one sparse system per wavenumber, factored once by SuperLU). Both pinned solvers decline outflows
+The monolithic step's saddle-point matrix has the same shift invariance. :class:`LatticeStokesSchur`
+solves it by its pressure Schur complement B A⁻¹ Bᵀ — the velocity block A = αm + μK by the
+diffusion step's transforms, the Schur complement (dense, shift invariant) by one dense Hermitian
+inverse per wavenumber, built from its columns at one slab — and :class:`LatticeSaddle`, where that
+route declines (steady Stokes, consistent mass), by one sparse system per wavenumber, factored
+once by SuperLU. Both pinned solvers decline outflows
 (no null space to pin), several ranks and non-lattice meshes; the saddle solver also obstacles
 (their multipliers are not shift invariant; the projection's S does not see them).
 """
@@ -40,8 +44,8 @@ import scipy.fft as sfft
 
 from .._dolfinx import PETSc
 
-__all__ = ["LatticeHelmholtz", "lattice_helmholtz", "LatticeSchur", "lattice_schur", "LatticeSaddle",
-           "lattice_saddle"]
+__all__ = ["LatticeHelmholtz", "lattice_helmholtz", "LatticeSchur", "lattice_schur", "LatticeStokesSchur",
+           "lattice_stokes_schur", "LatticeSaddle", "lattice_saddle"]
 
 
 class _PythonPC:
@@ -77,27 +81,38 @@ class LatticeHelmholtz(_PythonPC):
         self.ishape = ishape
 
     def solve_array(self, b: np.ndarray) -> np.ndarray:
-        g = np.empty(int(np.prod(self.shape)))
+        """x with A x = b, for one right-hand side (n,) or several columns (n, c)."""
+        b = np.asarray(b, dtype=float)
+        cols = b.shape[1:]
+        g = np.empty((int(np.prod(self.shape)),) + cols)
         g[self.perm] = b
-        g = g.reshape(self.shape)
+        g = g.reshape(self.shape + cols)
         f = g[self.inner]
+        inv_lam = self.inv_lam.reshape(self.inv_lam.shape + (1,) * len(cols))
         if self.dax:
             f = sfft.dstn(f, type=1, axes=self.dax)
         if self.pax:
             f = sfft.rfftn(f, axes=self.pax)
-            f *= self.inv_lam
+            f *= inv_lam
             f = sfft.irfftn(f, s=[self.ishape[a] for a in self.pax], axes=self.pax)
         else:
-            f = f * self.inv_lam
+            f = f * inv_lam
         if self.dax:
             f = sfft.idstn(f, type=1, axes=self.dax)
         out = g.copy()  # Dirichlet rows are identity rows: x = b there
         out[self.inner] = f
-        return out.reshape(-1)[self.perm]
+        return out.reshape((-1,) + cols)[self.perm]
 
 
 def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.ndarray):
     """A verified :class:`LatticeHelmholtz` for the scalar diffusion matrix ``As``, or None."""
+    solver = _helmholtz(system, alpha, dirichlet_scalar)
+    return solver if solver is not None and _reproduces(solver, As) else None
+
+
+def _helmholtz(system, alpha: float, dirichlet_scalar: np.ndarray):
+    """The :class:`LatticeHelmholtz` of α m + μ K with the walls ``dirichlet_scalar`` (scalar node
+    indices), unchecked; None where the lattice or the walls are not its case."""
     s = system
     dom = s.domain
     if dom.kind != "lattice" or s.comm.size > 1 or s.M is not None:
@@ -123,8 +138,7 @@ def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.
     perm = np.ravel_multi_index(idx.T, shape)
     if np.unique(perm).size != perm.size or perm.size != int(np.prod(shape)):
         return None
-    solver = LatticeHelmholtz(perm, shape, periodic, dax, lat.spacing, alpha, s.fluid.mu, d, is_dir)
-    return solver if _reproduces(solver, As) else None
+    return LatticeHelmholtz(perm, shape, periodic, dax, lat.spacing, alpha, s.fluid.mu, d, is_dir)
 
 
 def _reproduces(solver, A: PETSc.Mat, pin: int | None = None, parts=(slice(None),), rtol=(1e-8,)) -> bool:
@@ -219,12 +233,20 @@ class LatticeSchur(_PinnedLatticeSolver):
 
 def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     """A verified :class:`LatticeSchur` for the pressure matrix ``S`` (before its row ``pin`` is
-    pinned), or None.
+    pinned), or None (see :func:`_schur`)."""
+    beta = float(np.mean(S.getDiagonal().getArray(readonly=True)))
+    solver = _schur(system, lambda rows: _entries_of_rows(S, rows), beta, pin, max_bytes)
+    return solver if solver is not None and _reproduces(solver, S, pin=pin) else None
+
+
+def _schur(system, entries_of_rows, beta: float, pin: int, max_bytes: float = 2.0**28):
+    """The :class:`LatticeSchur` of a shift-invariant pressure matrix S given by
+    ``entries_of_rows(rows) -> (row, column, value)`` and the mean of its diagonal ``beta``,
+    unchecked.
 
     None unless the domain is a lattice with at least one periodic axis and no outflow (p has the
-    constants as null space), the run is serial, every pressure dof sits on a node of T_2h, the
-    per-wavenumber blocks take at most ``max_bytes`` and the solver reproduces the pinned
-    matrix's solution of a random problem.
+    constants as null space), the run is serial, every pressure dof sits on a node of T_2h and the
+    per-wavenumber blocks take at most ``max_bytes``.
     """
     s = system
     dom = s.domain
@@ -252,30 +274,122 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     if np.unique(perm).size != perm.size or perm.size != int(np.prod(shape)):
         return None
     # the rows of the reference slab (all periodic indices 0) and their couplings A_δ
-    r_of, c_of, v = _entries_of_rows(S, np.flatnonzero((idx[:, :npa] == 0).all(axis=1)))
+    r_of, c_of, v = entries_of_rows(np.flatnonzero((idx[:, :npa] == 0).all(axis=1)))
     inner_shape = shape[npa:]
     jr = np.ravel_multi_index(idx[r_of, npa:].T, inner_shape) if inner_shape else np.zeros(r_of.size, int)
     jc = np.ravel_multi_index(idx[c_of, npa:].T, inner_shape) if inner_shape else np.zeros(c_of.size, int)
     delta = idx[c_of, :npa] - idx[r_of, :npa]  # in [0, n): the column's shift along each periodic axis
-    shifts, which = np.unique(delta, axis=0, return_inverse=True)
-    which = which.reshape(-1)
-    # Ŝ_k = Σ_δ A_δ e^{+2πi k·δ/n}, on the rfft grid of wavenumbers (a handful of shifts δ)
-    K = np.meshgrid(*[np.arange(n) for n in k_shape], indexing="ij")
-    S_hat = np.zeros(tuple(k_shape) + (m, m), dtype=complex)
-    lin = jr * m + jc
-    for q, dq in enumerate(shifts):
-        A = np.bincount(lin[which == q], weights=v[which == q], minlength=m * m).reshape(m, m)
-        phase = sum(K[a] * (dq[a] / n_per[a]) for a in range(npa))
-        S_hat += np.exp(2j * np.pi * phase)[..., None, None] * A
+    # Ŝ_k = Σ_δ A_δ e^{+2πi k·δ/n} on the rfft grid of wavenumbers: the conjugate of a real FFT
+    # over δ of the couplings A_δ gathered on the (shift, row, column) grid (a handful of shifts
+    # for B D Bᵀ, every shift for the dense B A⁻¹ Bᵀ of LatticeStokesSchur)
+    grid = tuple(n_per) + (m, m)
+    lin = np.ravel_multi_index(tuple(delta.T) + (jr, jc), grid)
+    D = np.bincount(lin, weights=v, minlength=int(np.prod(grid))).reshape(grid)
+    S_hat = np.conj(sfft.rfftn(D, axes=tuple(range(npa))))
     # k = 0: Ŝ_0 has the constants as its null space; inverting Ŝ_0 + β 11ᵀ/m instead solves
     # every compatible right-hand side up to a constant, which the gauge w[pin] = 0 removes
     # (numpy's pinv keeps round-off eigenvalues of size 1e-15 here: not usable)
     S_hat = S_hat.reshape(-1, m, m)
-    beta = float(np.mean(S.getDiagonal().getArray(readonly=True)))  # > 0; Ŝ_0 = 0 when every axis is periodic
-    S_hat[0] += beta / m
+    S_hat[0] += beta / m  # beta > 0; Ŝ_0 = 0 when every axis is periodic
     inv_hat = np.linalg.inv(S_hat).reshape(tuple(k_shape) + (m, m))
-    solver = LatticeSchur(perm, n_per, inv_hat, pin)
-    return solver if _reproduces(solver, S, pin=pin) else None
+    return LatticeSchur(perm, n_per, inv_hat, pin)
+
+
+class LatticeStokesSchur(_PythonPC):
+    """Exact solver of the monolithic step's pinned saddle-point matrix by its pressure Schur
+    complement, on a periodic lattice: with A = αm + μK (walls' identity rows; per component the
+    diffusion operator, diagonal under FFT/DST: :class:`LatticeHelmholtz`) and B the divergence
+    with the walls' columns removed,
+
+        A u - Bᵀ p = f,  -B u = g   ⇒   S p = -g - B A⁻¹ f,  u = A⁻¹ (f + Bᵀ p),  S = B A⁻¹ Bᵀ,
+
+    where S is shift invariant like the projection's B D Bᵀ and is solved by a
+    :class:`LatticeSchur` (one dense Hermitian inverse per wavenumber, built from S's columns of
+    one slab). Two transform solves per velocity component, one pressure solve and the products with
+    B: no sparse factorisation. The pinned pressure row (2.32): ``g[pin]`` is replaced by the value
+    that makes the system compatible, the gauge p[pin] = 0 taken, and x[pin] = b[pin]."""
+
+    def __init__(self, iu, ip, d, helmholtz: LatticeHelmholtz, schur: LatticeSchur, B, wall, pin: int):
+        self.iu, self.ip, self.d = iu, ip, d
+        self.helmholtz, self.schur, self.B, self.BT = helmholtz, schur, B, B.T.tocsr()
+        self.wall, self.pin = wall, pin  # wall: the reduced velocity dofs on walls (bool)
+        self.pin_p = int(np.flatnonzero(ip == pin)[0])
+
+    def velocity_solve(self, f: np.ndarray) -> np.ndarray:
+        """A⁻¹ f on the reduced velocity (components interleaved), one or several columns."""
+        out = np.empty_like(f)
+        for c in range(self.d):
+            out[c::self.d] = self.helmholtz.solve_array(f[c::self.d])
+        return out
+
+    def divergence(self, u: np.ndarray) -> np.ndarray:
+        """B u with the walls' columns removed."""
+        u = u.copy()
+        u[self.wall] = 0.0
+        return self.B @ u
+
+    def gradient(self, p: np.ndarray) -> np.ndarray:
+        """Bᵀ p with the walls' rows removed."""
+        w = self.BT @ p
+        w[self.wall] = 0.0
+        return w
+
+    def solve_array(self, b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, dtype=float)
+        x = b.reshape(b.shape[0], -1)
+        f, g = x[self.iu], x[self.ip].copy()
+        g[self.pin_p] = 0.0
+        g[self.pin_p] = -g.sum(axis=0)  # compatible: Σ g = 0 (the constants are S's null space)
+        r = -g - self.divergence(self.velocity_solve(f))
+        r[self.pin_p] = 0.0  # the gauge p[pin] = 0 (r is compatible, so the pinned S solves it)
+        p = self.schur.solve_array(r)
+        out = np.empty_like(x)
+        out[self.iu] = self.velocity_solve(f + self.gradient(p))
+        out[self.ip] = p
+        out[self.pin] = x[self.pin]
+        return out.reshape(b.shape)
+
+
+def lattice_stokes_schur(stokes):
+    """A verified :class:`LatticeStokesSchur` for a :class:`.stokes.StokesSolver` (unsteady, no
+    obstacles, velocity block αm + μK on a periodic lattice with walls), or None."""
+    import scipy.sparse as sp
+
+    s = stokes.sys
+    if (s.domain.kind != "lattice" or s.comm.size > 1 or not s.flow.periodic or not s.pressure_has_nullspace
+            or stokes.constraints is not None or not stokes.alpha or s.M is not None or stokes.pin is None):
+        return None
+    d = s.d
+    dl = s.dirichlet_local
+    scalar = dl[dl % d == 0] // d
+    if not np.array_equal(np.sort(dl), np.sort((scalar[:, None] * d + np.arange(d)).reshape(-1))):
+        return None  # a wall node with some components free: not this solver's case
+    helmholtz = _helmholtz(s, stokes.alpha, scalar)
+    if helmholtz is None:
+        return None
+    indptr, indices, data = s.B.getValuesCSR()
+    B = sp.csr_matrix((data, indices, indptr), shape=s.B.getSize())
+    wall = np.zeros(B.shape[1], dtype=bool)
+    wall[dl] = True
+    iu, ip = stokes.isu.getIndices(), stokes.isp.getIndices()
+    solver = LatticeStokesSchur(iu, ip, d, helmholtz, None, B, wall, stokes.pin)
+
+    def entries_of_rows(rows, chunk=8):  # S's columns at the reference slab's pressures (S is symmetric)
+        n_p = B.shape[0]
+        vals = np.empty((rows.size, n_p))
+        for c0 in range(0, rows.size, chunk):  # (chunks of columns: the velocity fields are large)
+            part = rows[c0:c0 + chunk]
+            E = np.zeros((n_p, part.size))
+            E[part, np.arange(part.size)] = 1.0
+            vals[c0:c0 + part.size] = solver.divergence(solver.velocity_solve(solver.gradient(E))).T
+        return np.repeat(rows, n_p), np.tile(np.arange(n_p), rows.size), vals.reshape(-1)
+
+    beta = float(entries_of_rows(np.array([0]))[2][0])  # S[0, 0]: the scale of the k = 0 term (any β > 0)
+    schur = _schur(s, entries_of_rows, beta, solver.pin_p)
+    if schur is None:
+        return None
+    solver.schur = schur
+    return solver if _reproduces(solver, stokes.K, parts=(iu, ip), rtol=(1e-10, 1e-6)) else None
 
 
 class LatticeSaddle(_PinnedLatticeSolver):
@@ -302,9 +416,13 @@ class LatticeSaddle(_PinnedLatticeSolver):
 
 
 def lattice_saddle(stokes, max_unknowns: int = 20000):
-    """A verified :class:`LatticeSaddle` for a :class:`.stokes.StokesSolver` without obstacles, or
-    None (not a periodic lattice, several ranks, an outflow, a slab of more than ``max_unknowns``,
-    or the random-problem check fails)."""
+    """A verified lattice solver for a :class:`.stokes.StokesSolver` without obstacles — the Schur
+    route :class:`LatticeStokesSchur` where it applies, else :class:`LatticeSaddle` — or None (not
+    a periodic lattice, several ranks, an outflow, a slab of more than ``max_unknowns``, or the
+    random-problem check fails)."""
+    fast = lattice_stokes_schur(stokes)
+    if fast is not None:
+        return fast
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
