@@ -137,13 +137,18 @@ class MonolithicStokes:
     def batched_cost(self) -> float:
         """Cost of one column of :meth:`homogeneous_responses` relative to one
         :meth:`homogeneous_response` (2D dissertation grid): MUMPS with many right-hand sides,
-        12 ms per column, against a MUMPS solve (71 ms; rounded up to 0.25) or a lattice solve
-        (27 ms: 0.45); without a factorisation the lattice solver's chunks (13 against 27 ms: 0.5)
+        12 ms per column, against a MUMPS solve (71 ms; rounded up to 0.25), a
+        :class:`.fastsolve.LatticeStokesSchur` solve (17 ms: 0.7) or a
+        :class:`.fastsolve.LatticeSaddle` solve (27 ms: 0.45); without a factorisation the lattice
+        solver's chunks (Schur route 15.7 against 16.9 ms: 0.9; slab route 13 against 27 ms: 0.5)
         or, with a solver chosen by options, column by column (1)."""
+        from .fastsolve import LatticeStokesSchur
+
         st = self.stokes
+        schur = isinstance(st.fast, LatticeStokesSchur)
         if st._factored():
-            return 0.25 if st.fast is None else 0.45
-        return 0.5 if st.fast is not None else 1.0
+            return 0.25 if st.fast is None else (0.7 if schur else 0.45)
+        return (0.9 if schur else 0.5) if st.fast is not None else 1.0
 
     @property
     def block_note(self) -> str:
