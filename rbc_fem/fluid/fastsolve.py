@@ -32,9 +32,10 @@ solves it by its pressure Schur complement B A⁻¹ Bᵀ — the velocity block 
 diffusion step's transforms, the Schur complement (dense, shift invariant) by one dense Hermitian
 inverse per wavenumber, built from its columns at one slab — and :class:`LatticeSaddle`, where that
 route declines (steady Stokes, consistent mass), by one sparse system per wavenumber, factored
-once by SuperLU. Both pinned solvers decline outflows
-(no null space to pin), several ranks and non-lattice meshes; the saddle solver also obstacles
-(their multipliers are not shift invariant; the projection's S does not see them).
+once by SuperLU. The pinned solvers decline outflows (no null space to pin), several ranks and
+non-lattice meshes; the saddle solvers also obstacles (their multipliers are not shift invariant;
+the projection's S does not see them), the Schur route also steady Stokes, consistent mass and
+wall nodes with free components.
 """
 
 from __future__ import annotations
@@ -337,11 +338,11 @@ class LatticeStokesSchur(_PythonPC):
     def solve_array(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=float)
         x = b.reshape(b.shape[0], -1)
-        f, g = x[self.iu], x[self.ip].copy()
-        g[self.pin_p] = 0.0
-        g[self.pin_p] = -g.sum(axis=0)  # compatible: Σ g = 0 (the constants are S's null space)
+        f, g = x[self.iu], x[self.ip]
         r = -g - self.divergence(self.velocity_solve(f))
-        r[self.pin_p] = 0.0  # the gauge p[pin] = 0 (r is compatible, so the pinned S solves it)
+        # the pinned row carries no equation: its value is what makes the system compatible (Σ r = 0,
+        # the constants being S's null space), which LatticeSchur restores; the gauge p[pin] = 0
+        r[self.pin_p] = 0.0
         p = self.schur.solve_array(r)
         out = np.empty_like(x)
         out[self.iu] = self.velocity_solve(f + self.gradient(p))
@@ -418,8 +419,8 @@ class LatticeSaddle(_PinnedLatticeSolver):
 def lattice_saddle(stokes, max_unknowns: int = 20000):
     """A verified lattice solver for a :class:`.stokes.StokesSolver` without obstacles — the Schur
     route :class:`LatticeStokesSchur` where it applies, else :class:`LatticeSaddle` — or None (not
-    a periodic lattice, several ranks, an outflow, a slab of more than ``max_unknowns``, or the
-    random-problem check fails)."""
+    a periodic lattice, several ranks, an outflow, a slab of more than ``max_unknowns`` for the
+    slab route, or the random-problem check fails)."""
     fast = lattice_stokes_schur(stokes)
     if fast is not None:
         return fast

@@ -215,7 +215,7 @@ class FluidSystem:
         self._g_factors = None  # the schedules' values s(t) of the data held in self._g
         #: incremented whenever the shared g(t) of :meth:`dirichlet_values` is rebuilt, so that
         #: data derived from it (a solver's lifting K g) can be kept while it is unchanged
-        self.dirichlet_version = 0
+        self.dirichlet_version = getattr(self, "dirichlet_version", -1) + 1  # (never reused)
 
     def dirichlet_values(self, t: float, out: PETSc.Vec | None = None) -> PETSc.Vec:
         """g(t) = Σ s_i(t) G_i on the reduced space (zero away from Dirichlet dofs). Without ``out``
