@@ -166,6 +166,24 @@ def test_saddle_solves_go_on_where_mumps_cannot_factor():
     assert StokesSolver(s, 4e-5)._factored()  # the option gone: it factors
 
 
+def test_3d_many_right_hand_sides_go_through_the_lattice_solver_without_factoring():
+    """In 3D the Schur-route lattice solver does the many-right-hand-side solves (cheaper than
+    MUMPS's there, and no factorisation): equal to MUMPS's to round-off, MUMPS never factored."""
+    from rbc_fem.domain import box
+    from rbc_fem.fluid.fastsolve import LatticeStokesSchur
+    from rbc_fem.fluid.stokes import StokesSolver
+
+    s = FluidSystem(box((4, 2, 3), 0.5), FLUID, FlowConditions(
+        periodic=(0, 2), walls=[Wall(("ymin",), (-1e-3, 0, 0)), Wall(("ymax",), (1e-3, 0, 0))]))
+    loads = 1e-12 * np.random.default_rng(5).standard_normal((s.new_velocity().getLocalSize(), 11))
+    reference = StokesSolver(s, 4e-5, fast=False).homogeneous_many(loads)
+    st = StokesSolver(s, 4e-5)
+    assert isinstance(st.fast, LatticeStokesSchur) and st.lattice_columns_preferred
+    out = st.homogeneous_many(loads)
+    assert st._factor_ok is None  # MUMPS was not asked to factor
+    assert np.abs(out - reference).max() < 1e-11 * np.abs(reference).max()
+
+
 def test_saddle_solves_with_a_solver_chosen_by_options():
     """A user's Krylov solver for the monolithic step (``-rbc_stokes_ksp_type gmres`` on SuperLU_dist) replaces
     both MUMPS and the lattice solver: no selected inverse (the reason says which solver), the

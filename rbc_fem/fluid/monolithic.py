@@ -146,6 +146,8 @@ class MonolithicStokes:
 
         st = self.stokes
         schur = isinstance(st.fast, LatticeStokesSchur)
+        if st.lattice_columns_preferred:  # (3D: no MUMPS factorisation asked for)
+            return 0.9
         if st._factored():
             return 0.25 if st.fast is None else (0.7 if schur else 0.45)
         return (0.9 if schur else 0.5) if st.fast is not None else 1.0

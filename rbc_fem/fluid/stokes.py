@@ -243,12 +243,13 @@ class StokesSolver:
         """:meth:`homogeneous` for the columns of ``loads`` (local reduced velocity x m), by one
         MUMPS solve with many right-hand sides per chunk of columns (``max_bytes`` for the dense
         right-hand side): 12 ms per column with 152 columns against 71 ms for one (2D
-        dissertation grid, 232 k unknowns). Without a factorisation (:meth:`_factored`) by
+        dissertation grid, 232 k unknowns). Without a factorisation (:meth:`_factored`), and in 3D
+        with the Schur-route lattice solver (:meth:`lattice_columns_preferred`), by
         :meth:`_homogeneous_unfactored`."""
         iu, fixed = self._iu, self._fixed_local
         n_loc, n_glob = self.b.getLocalSize(), self.b.getSize()
         m = loads.shape[1]
-        if not self._factored():
+        if self.lattice_columns_preferred or not self._factored():
             return self._homogeneous_unfactored(loads)
         chunk = max(1, min(m, int(max_bytes // (8 * n_glob))))
         out = np.empty_like(loads)
@@ -268,13 +269,25 @@ class StokesSolver:
             Xm.destroy()
         return out
 
+    @property
+    def lattice_columns_preferred(self) -> bool:
+        """Whether many-right-hand-side solves go through the lattice solver even where MUMPS
+        could factor: in 3D with :class:`.fastsolve.LatticeStokesSchur` (18 × 14 × 14 µm box,
+        h = 1/2 µm: 7.8 ms per column in chunks against 26.7 ms with MUMPS's many right-hand sides,
+        after a 19 s factorisation that is then not needed at all). In 2D MUMPS's are cheaper
+        (12 against 15.7 ms per column on the dissertation grid) and its factorisation is kept
+        for the selected inverse entries anyway."""
+        from .fastsolve import LatticeStokesSchur
+
+        return self.sys.d == 3 and isinstance(self.fast, LatticeStokesSchur)
+
     #: columns per lattice solve in :meth:`_homogeneous_unfactored`: 13 ms per column at 8 against
     #: 27 ms for one and 32 ms at 16 (the block solves leave the cache; 2D dissertation grid)
     LATTICE_CHUNK = 8
 
     def _homogeneous_unfactored(self, loads: np.ndarray) -> np.ndarray:
-        """:meth:`homogeneous_many` without a MUMPS factorisation: the lattice solver on chunks of
-        columns, else (another solver chosen by options) column by column through the KSP."""
+        """:meth:`homogeneous_many` without MUMPS's many right-hand sides: the lattice solver on
+        chunks of columns, else (another solver chosen by options) column by column through the KSP."""
         iu, fixed = self._iu, self._fixed_local
         out = np.empty_like(loads)
         if self.fast is None:
