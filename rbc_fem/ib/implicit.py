@@ -375,14 +375,18 @@ class SemiImplicitIB:
     def _rebuild_preconditioner(self, chunk: int = 64) -> None:
         """M_lag = J A⁻¹ Jᵀ at the current stencil and the dense inverse of I + Δt M_lag K: from the
         fluid step's ``homogeneous_block`` on the kernels' footprint where it has one (one rank,
-        monolithic), else column by column (one homogeneous response per membrane dof, batched
-        where the fluid scheme solves many right-hand sides at once)."""
+        monolithic) and the footprint has at most ``max_block`` dofs (the direct solve's memory
+        guard: 3D footprints exceed it), else column by column (one homogeneous response per
+        membrane dof, batched where the fluid scheme solves many right-hand sides at once).
+        Measured on an 18 x 14 x 14 µm box at h = 1/2 µm (a 162-node sphere, footprint 10.7 k
+        dofs): the block route first factored MUMPS (19 s) and declined; the columns take 3.8 s."""
         t0 = time.perf_counter()
         size = self.n * self.d
         block = None
         if self.coupling.comm.size == 1 and hasattr(self.fluid, "homogeneous_block"):
             dofs, L = self.coupling.footprint(self._st)
-            block = self.fluid.homogeneous_block(dofs)
+            if dofs.size <= self.max_block:
+                block = self.fluid.homogeneous_block(dofs)
         if block is not None:  # M = Lᵀ A⁻¹[S, S] L from MUMPS's selected inverse entries
             M = L.T @ block @ L
             M = 0.5 * (M + M.T)
