@@ -97,11 +97,13 @@ def main():
     system, model, X0 = bench.setup()
     print(f"# explicit (Δt = 1e-8 s): {len(legs)} leg(s), {len(t_ex)} records to t = {t_ex[-1] * 1e3:.3f} ms "
           f"(turned {np.degrees(th_ex[0] - th_ex[-1]):.2f}° of 180°)")
+    shapes = explicit_shapes(legs)
+    t_end = max([t_ex[-1]] + [t for t, _ in shapes])  # a running leg's checkpoint may be a record ahead
     rows = []
     for dt in sorted(args.dt, reverse=True):
         if abs(2e-4 / dt - round(2e-4 / dt)) > 1e-9:
             raise SystemExit(f"--dt {dt:g}: must divide the record interval 2e-4 s (the explicit legs' records)")
-        r = bench.run("semi-implicit", system, model, X0, dt, t_end=t_ex[-1], record_every_s=2e-4,
+        r = bench.run("semi-implicit", system, model, X0, dt, t_end=t_end, record_every_s=2e-4,
                       fluid="monolithic", solve="direct")
         th = np.interp(t_ex, r["t"], unwrap_axis_angle(r["theta"]))
         rows.append((dt, r, th, np.degrees(np.abs(th - th_ex))))
@@ -112,9 +114,9 @@ def main():
         print(f"| {t_ex[k] * 1e3:.1f} | {np.degrees(th_ex[k]):.4f} | "
               + " | ".join(f"{np.degrees(th[k]):.4f}" for _, _, th, _ in rows) + " |")
     print()
-    # the period once the explicit legs have turned 180°; before that the time to turn as far as they
-    # have (in whole degrees; nan for a semi-implicit run that has not turned that far by then)
-    turned = np.degrees(np.abs(th_ex[-1] - th_ex[0]))
+    # the period once every run has turned 180° by the explicit legs' last record; before that the
+    # time to turn as far as all of them have (in whole degrees)
+    turned = min([np.degrees(np.abs(th_ex[-1] - th_ex[0]))] + [np.degrees(np.abs(th[-1] - th[0])) for _, _, th, _ in rows])
     angle = 180.0 if turned >= 180.0 else float(np.floor(turned))
     if angle < 1.0:
         raise SystemExit(f"the explicit legs have turned {turned:.2f}°: nothing to compare yet")
@@ -127,7 +129,6 @@ def main():
         T = bench.time_to_turn(r["t"], r["theta"], np.radians(angle))
         print(f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | {T_ex * 1e3:.3f} "
               f"| {T * 1e3:.3f} | {(T - T_ex) / T_ex:+.3%} |")
-    shapes = explicit_shapes(legs)
     if shapes:
         print()
         print("| t (ms) | " + " | ".join(f"nodes / shape vs {dt:g} s (R0)" for dt, *_ in rows) + " |")
