@@ -6,6 +6,7 @@ import pytest
 from rbc_fem.domain import box, rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, Inflow, LieSplitting, Outflow, Wall, parabolic_profile
 from rbc_fem.fluid.advection import AdvectionStep
+from rbc_fem.fluid.diffusion import DiffusionStep
 from rbc_fem.fluid.exact import taylor_green
 from rbc_fem.fluid.projection import ProjectionStep
 from rbc_fem.params import FluidParameters
@@ -287,3 +288,43 @@ def test_lattice_schur_declines_what_it_cannot_solve():
     s = FluidSystem(rectangle(8, 4, 0.5), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin",))],
                                                                 outflows=[Outflow(("ymax",))]))
     assert not s.pressure_has_nullspace and ProjectionStep(s, 1e-7).fast is None
+
+
+@pytest.mark.parametrize("case", ["2d-walls", "2d-periodic", "3d-walls"])
+def test_lattice_diffusion_solves_every_component_at_once(case):
+    """The transform solver of the diffusion step (fastsolve.LatticeHelmholtz) on several columns at
+    once: each column solves the assembled scalar matrix to round-off and equals its one-column solve;
+    the diffusion step, which hands it all d components in one call, equals the step through its
+    PETSc KSP (2D: the factored fallback of fast=False)."""
+    d = 3 if case[0] == "3" else 2
+    walls = [Wall(("ymin",), (-1e-3,) + (0,) * (d - 1)), Wall(("ymax",), (1e-3,) + (0,) * (d - 1))]
+    if case == "2d-walls":
+        s = FluidSystem(rectangle(8, 4, 0.25), FLUID, FlowConditions(periodic=(0,), walls=walls))
+    elif case == "2d-periodic":
+        s = FluidSystem(rectangle(6, 4, 0.25), FLUID, FlowConditions(periodic=(0, 1)))
+    else:
+        s = FluidSystem(box((4, 2, 3), 0.5), FLUID, FlowConditions(periodic=(0, 2), walls=walls))
+    dt = 1e-7
+    step = DiffusionStep(s, dt)
+    H = step.fast
+    assert H is not None
+    rng = np.random.default_rng(11)
+    n = step.As.getSize()[0]
+    B = rng.standard_normal((n, d))
+    X = H.solve_array(B)
+    x, b = step.As.createVecRight(), step.As.createVecLeft()
+    for c in range(d):
+        assert np.array_equal(X[:, c], H.solve_array(B[:, c]))
+        x.array[:] = X[:, c]
+        step.As.mult(x, b)
+        assert np.abs(b.getArray() - B[:, c]).max() < 1e-12 * np.abs(B[:, c]).max()
+    if d == 2:
+        slow = DiffusionStep(s, dt, fast=False)
+        assert slow.fast is None and slow.direct
+        u0, load = s.new_velocity(), s.new_velocity()
+        u0.array[:] = 1e-3 * rng.standard_normal(u0.getLocalSize())
+        load.array[:] = 1e-9 * rng.standard_normal(load.getLocalSize())
+        ua, ub = u0.copy(), u0.copy()
+        step(ua, dt, load)
+        slow(ub, dt, load)
+        assert np.abs(ua.getArray() - ub.getArray()).max() < 1e-12 * np.abs(ub.getArray()).max()

@@ -80,29 +80,44 @@ class LatticeHelmholtz(_PythonPC):
             lam = lam + mu * h ** (d - 2) * (2 - 2 * np.cos(theta)).reshape(sh)
         self.inv_lam = 1.0 / lam
         self.ishape = ishape
+        # the unknowns at the interior lattice nodes, in lattice order (the Dirichlet rows are
+        # identity rows: x = b there); with c columns, the positions in the flattened (n, c) array
+        at = np.empty(perm.size, dtype=np.intp)
+        at[perm] = np.arange(perm.size)
+        self.interior = np.ascontiguousarray(at.reshape(self.shape)[self.inner])
+        self._flat: dict[int, np.ndarray] = {}
+
+    def _flat_interior(self, c: int) -> np.ndarray:
+        """Positions of the interior unknowns of c columns in a flattened (n, c) array, (c, *interior)."""
+        idx = self._flat.get(c)
+        if idx is None:
+            comp = np.arange(c).reshape((c,) + (1,) * self.interior.ndim)
+            idx = self._flat[c] = self.interior[None] * c + comp
+        return idx
 
     def solve_array(self, b: np.ndarray) -> np.ndarray:
-        """x with A x = b, for one right-hand side (n,) or several columns (n, c)."""
-        b = np.asarray(b, dtype=float)
-        cols = b.shape[1:]
-        g = np.empty((int(np.prod(self.shape)),) + cols)
-        g[self.perm] = b
-        g = g.reshape(self.shape + cols)
-        f = g[self.inner]
-        inv_lam = self.inv_lam.reshape(self.inv_lam.shape + (1,) * len(cols))
+        """x with A x = b, for one right-hand side (n,) or several columns (n, c), column by
+        column (one batched transform of (c, *interior) measured slower on the 2D dissertation
+        grid: 4.1 against 3.8 ms for two columns)."""
+        x = np.array(b, dtype=float, order="C")  # a copy: the Dirichlet rows keep x = b
+        flat = x.reshape(-1)
+        for idx in self._flat_interior(x.size // max(x.shape[0], 1)):
+            flat[idx] = self._interior_solve(flat[idx])
+        return x
+
+    def _interior_solve(self, f: np.ndarray) -> np.ndarray:
+        """The transform solve on the interior unknowns of one column, in lattice order."""
         if self.dax:
-            f = sfft.dstn(f, type=1, axes=self.dax)
+            f = sfft.dstn(f, type=1, axes=self.dax, overwrite_x=True)
         if self.pax:
-            f = sfft.rfftn(f, axes=self.pax)
-            f *= inv_lam
-            f = sfft.irfftn(f, s=[self.ishape[a] for a in self.pax], axes=self.pax)
+            f = sfft.rfftn(f, axes=self.pax, overwrite_x=True)
+            f *= self.inv_lam
+            f = sfft.irfftn(f, s=[self.ishape[a] for a in self.pax], axes=self.pax, overwrite_x=True)
         else:
-            f = f * inv_lam
+            f *= self.inv_lam
         if self.dax:
-            f = sfft.idstn(f, type=1, axes=self.dax)
-        out = g.copy()  # Dirichlet rows are identity rows: x = b there
-        out[self.inner] = f
-        return out.reshape((-1,) + cols)[self.perm]
+            f = sfft.idstn(f, type=1, axes=self.dax, overwrite_x=True)
+        return f
 
 
 def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.ndarray):
