@@ -14,8 +14,8 @@ the first setting of every knob; see :mod:`rbc_fem.study`):
   the parallel start-up flow) against the reference run — h, Δt, projection route, Uzawa ε,
   DLM route, advection.
 - ``tumbling``: the tumbling period of the α = 1 cell at Ca = 0.455 (γ̇ = 500 1/s) in the 20 µm
-  channel, against the reference run — Δt, h, N, GMRES rtol, penalty-stiffness scale,
-  projection route, advection. The explicit coupling is not in this study: at its stable
+  channel, against the reference run — Δt, h, N, the mobility solve (direct, or GMRES to a
+  tolerance), penalty-stiffness scale, the fluid step (monolithic or Lie, with or without advection). The explicit coupling is not in this study: at its stable
   Δt (~3e-8 s) one period is ~10⁶ steps (hours; see issue 5's benchmark).
 - ``inclination``: the steady inclination angle of a tank-treading cell (α = 0, s* = 0.7,
   γ̇ = 1e4 1/s, Ca = 9.1) in a 10 µm channel — coupling (explicit at its estimated stable Δt, the
@@ -69,13 +69,18 @@ def studies(quick: bool) -> dict[str, Study]:
         "tumbling", "cell_tumbling_2d", "tumbling_period",
         base={"time.dt": 2e-5, "time.t_end": 0.03, **cell_out},
         knobs={
-            "dt": [{"time.dt": v} for v in ((1e-5, 2e-5, 4e-5) if q else (5e-6, 1e-5, 2e-5, 4e-5))],
+            "dt": [{"time.dt": v} for v in ((1e-5, 2e-5, 4e-5, 8e-5) if q else (5e-6, 1e-5, 2e-5, 4e-5, 8e-5))],
             "h_um": [{"domain.h_um": v} for v in (0.25, 0.5)],
             "n_particles": [{"cell.n_particles": v} for v in (76, 38)],
-            "rtol": [{"cell.rtol": v} for v in ((1e-4, 1e-2) if q else (1e-4, 1e-3, 1e-2))],
+            # the mobility solve: exact (MUMPS selected inverse) or GMRES to cell.rtol; the Krylov
+            # route is the one that runs on several ranks
+            "solve": [{"cell.implicit_solve": "direct"}]
+                     + [{"cell.implicit_solve": "krylov", "cell.rtol": v} for v in ((1e-2,) if q else (1e-4, 1e-2))],
             "stiffness": [{"cell.k_l": 5e-8 * s, "cell.k_s": 1e-5 * s} for s in (1.0, 0.1)],
-            **({} if q else {"projection": [{"numerics.projection": v} for v in ("schur", "uzawa")],
-                             "advection": [{"numerics.advection": v} for v in (True, False)]}),
+            # the fluid step under the coupling: the monolithic unsteady-Stokes step, or the Lie
+            # splitting (whose splitting error at these Δt is of order one; advection only there)
+            "fluid_step": [{"numerics.fluid_step": "monolithic"}, {"numerics.fluid_step": "lie"}]
+                          + ([] if q else [{"numerics.fluid_step": "lie", "numerics.advection": True}]),
         },
         extra_metrics=("area_error", "perimeter_error"),
         description="tumbling period of the α = 1 cell at Ca = 0.455 (γ̇ = 500 1/s), 40 × 20 µm channel, semi-implicit")
