@@ -397,6 +397,9 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
             mwriter.write(sim.t, sim.cell.X, force=sim.cell.F, velocity=sim.cell.U)
 
     loop, done = 0.0, n_steps
+    # records every output.every steps of the whole run: a restarted leg records where the straight
+    # run does (a leg continued under another scene counts from its own start)
+    grid0 = 0 if restart is not None else sim.n
     interrupt = Interrupt(comm)
     try:
         write_outputs()
@@ -414,7 +417,7 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
                     stop = guard.check()
                     if stop is not None:
                         break
-                if k % o["every"] == 0 or k == n_steps:
+                if (sim.n - grid0) % o["every"] == 0 or k == n_steps:
                     write_outputs()
                 if o["checkpoint_every"] and sim.n % o["checkpoint_every"] == 0:
                     sim.checkpoint(out / "checkpoint.npz")

@@ -225,6 +225,13 @@ def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks, fluid, sol
         else:
             assert np.abs(a[k] - b[k]).max() <= 1e-8 * max(np.abs(a[k]).max(), 1e-300), k  # p: 1e-10 seen
     assert int(b["r0/n"]) == 8
+    # the restarted leg records on the straight run's grid (every 2 steps of the whole run), plus its
+    # first state; with a bit-for-bit restart the rows are the same to the digits written
+    straight, second = ([r.split(",") for r in (tmp_path / f / "diagnostics.csv").read_text().splitlines()[1:]]
+                        for f in ("straight", "second"))
+    assert [r[0] for r in second] == ["3", "4", "6", "8"]
+    if exact:
+        assert [r for r in straight if int(r[0]) >= 4] == second[1:]
     assert ("r0/held_block" in a.files) == (solve == "direct")  # the direct solve's block is restart state
     with pytest.raises(AssertionError):  # a different run is not equal (the check can fail)
         run_script(CELL_RUN, tmp_path, ranks=ranks, args=(*args, "4", "", "short", fluid, solve))
