@@ -8,7 +8,16 @@ Issue 5's last check: "the tumbling period and inclination history of both agree
     ./rbc-fem run benchmarks/explicit_period_2d.toml --out output/explicit_period/leg2 \\
         --restart output/explicit_period/leg1/checkpoint.npz
 
-This script reads the legs' ``diagnostics.csv`` (θ every 0.2 ms), runs the semi-implicit coupling
+The legs run so far are kept in ``benchmarks/explicit_period_2d/`` (their records merged into one
+``diagnostics.csv`` and the latest ``checkpoint.npz``, 1.9 MB), so that a run spanning several
+working sessions continues from there::
+
+    ./rbc-fem run benchmarks/explicit_period_2d.toml --out output/explicit_period/leg1 \
+        --restart benchmarks/explicit_period_2d/checkpoint.npz
+    python benchmarks/explicit_period_compare.py --archive   # merge the new legs into it
+
+This script reads the legs' ``diagnostics.csv`` (θ every 0.2 ms; the archive first, then
+``output/explicit_period/leg*``), runs the semi-implicit coupling
 (direct solve, monolithic step) from the same start over the same span at ``--dt``, and prints θ at
 the common record times, the largest difference (relative to the 180° of a tumbling period: the
 2 % criterion is 3.6°), and both periods once the explicit history covers a whole turn (before
@@ -24,8 +33,9 @@ from __future__ import annotations
 
 import argparse
 import csv
-import zipfile
 import resource
+import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -35,20 +45,50 @@ from rbc_fem.analysis import inclination_angle, unwrap_axis_angle
 import semi_implicit_tumbling as bench
 
 
-def explicit_history(legs: list[Path]) -> tuple[np.ndarray, np.ndarray]:
-    """(t, θ in rad) of the legs in order, the repeated first row of each continued leg dropped."""
-    t, th = [], []
+ARCHIVE = Path(__file__).with_name("explicit_period_2d")
+
+
+def leg_rows(legs: list[Path]) -> list[dict]:
+    """The records of the legs in order, the rows a continued leg repeats (its first state, or
+    everything up to the checkpoint it restarted from) dropped."""
+    rows: list[dict] = []
     for leg in legs:
         with open(leg / "diagnostics.csv", newline="") as f:
-            for row in csv.DictReader(f):
-                tt = float(row["t_s"])
-                if t and tt <= t[-1] + 1e-12:
-                    continue
-                t.append(tt)
-                th.append(np.radians(float(row["theta_deg"])))
-    if len(t) < 2:
+            rows += [r for r in csv.DictReader(f) if not rows or float(r["t_s"]) > float(rows[-1]["t_s"]) + 1e-12]
+    return rows
+
+
+def explicit_history(legs: list[Path]) -> tuple[np.ndarray, np.ndarray]:
+    """(t, θ in rad) of the legs in order (:func:`leg_rows`)."""
+    rows = leg_rows(legs)
+    if len(rows) < 2:
         raise SystemExit(f"fewer than two records in {[str(p) for p in legs]}")
-    return np.array(t), np.array(th)
+    return np.array([float(r["t_s"]) for r in rows]), np.radians([float(r["theta_deg"]) for r in rows])
+
+
+def archive(legs: list[Path], folder: Path) -> None:
+    """Merge the legs' records into ``folder/diagnostics.csv`` and keep the checkpoint of the
+    latest step there (written to temporary files first: a failure leaves the old archive whole)."""
+    rows = leg_rows(legs)
+    def step(path):
+        with np.load(path) as z:
+            return int(z["r0/n"])
+
+    latest = max(((step(p), p) for p in (leg / "checkpoint.npz" for leg in legs) if p.is_file()), default=None)
+    if latest is None:
+        raise SystemExit(f"no checkpoint in {[str(p) for p in legs]}")
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp_csv, tmp_ck = folder / "diagnostics.csv.tmp", folder / "checkpoint.tmp.npz"
+    with open(tmp_csv, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    if latest[1].resolve() != (folder / "checkpoint.npz").resolve():
+        shutil.copyfile(latest[1], tmp_ck)
+        tmp_ck.replace(folder / "checkpoint.npz")
+    tmp_csv.replace(folder / "diagnostics.csv")
+    print(f"{folder}: {len(rows)} records to t = {float(rows[-1]['t_s']) * 1e3:.3f} ms, "
+          f"checkpoint of step {latest[0]} (from {latest[1]})")
 
 
 def explicit_shapes(legs: list[Path]) -> list[tuple[float, np.ndarray]]:
@@ -84,14 +124,18 @@ def shape_rows(shapes, r) -> list[tuple[float, float, float]]:
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--legs", type=Path, nargs="+", default=None,
-                    help="leg folders in order (default: output/explicit_period/leg*, sorted)")
+                    help=f"leg folders in order (default: {ARCHIVE}, then output/explicit_period/leg* by number)")
     ap.add_argument("--dt", type=float, nargs="+", default=[1e-5], help="semi-implicit time steps in s")
+    ap.add_argument("--archive", action="store_true",
+                    help=f"only merge the legs into {ARCHIVE} (records and latest checkpoint)")
     args = ap.parse_args()
-    legs = args.legs or sorted((p for p in Path("output/explicit_period").glob("leg*")
-                                if (p / "diagnostics.csv").is_file()),
-                               key=lambda p: int("".join(c for c in p.name if c.isdigit()) or 0))
+    legs = args.legs or ([ARCHIVE] if (ARCHIVE / "diagnostics.csv").is_file() else []) + sorted(
+        (p for p in Path("output/explicit_period").glob("leg*") if (p / "diagnostics.csv").is_file()),
+        key=lambda p: int("".join(c for c in p.name if c.isdigit()) or 0))
     if not legs:
         raise SystemExit("no legs found: run benchmarks/explicit_period_2d.toml first (see the docstring)")
+    if args.archive:
+        return archive(legs, ARCHIVE)
     t_ex, th_ex = explicit_history(legs)
     th_ex = unwrap_axis_angle(th_ex)
     system, model, X0 = bench.setup()
