@@ -19,7 +19,7 @@ the first setting of every knob; see :mod:`rbc_fem.study`):
   Δt (~3e-8 s) one period is ~10⁶ steps (hours; see issue 5's benchmark).
 - ``inclination``: the steady inclination angle of a tank-treading cell (α = 0, s* = 0.7,
   γ̇ = 1e4 1/s, Ca = 9.1) in a 10 µm channel — coupling (explicit at its estimated stable Δt, the
-  reference scheme, versus semi-implicit), Δt, h, N, rtol, penalty-stiffness scale.
+  reference scheme, versus semi-implicit), Δt, h, N, the mobility solve, penalty-stiffness scale.
 
 Each study also reports the area and perimeter errors of the cell runs. Every run prints its
 wall time; the peak memory of the whole study is printed at the end.
@@ -91,7 +91,7 @@ def studies(quick: bool) -> dict[str, Study]:
             "dt": [{"time.dt": v} for v in ((5e-7, 1e-6, 2e-6) if q else (2.5e-7, 5e-7, 1e-6, 2e-6, 4e-6))],
             "h_um": [{"domain.h_um": v} for v in (0.25, 0.5)],
             "n_particles": [{"cell.n_particles": v} for v in (76, 38)],
-            "rtol": [{"cell.rtol": v} for v in (1e-4, 1e-2)],
+            "solve": [{"cell.implicit_solve": "direct"}, {"cell.implicit_solve": "krylov", "cell.rtol": 1e-2}],
             "stiffness": [{"cell.k_l": 5e-8 * s, "cell.k_s": 1e-5 * s} for s in (1.0, 0.1)],
             # last, so that the reference run takes the explicit scheme at its own stable Δt
             "coupling": [{"cell.coupling": "explicit", "time.dt": "auto"}, {"cell.coupling": "semi-implicit"}],
