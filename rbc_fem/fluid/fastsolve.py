@@ -80,30 +80,24 @@ class LatticeHelmholtz(_PythonPC):
             lam = lam + mu * h ** (d - 2) * (2 - 2 * np.cos(theta)).reshape(sh)
         self.inv_lam = 1.0 / lam
         self.ishape = ishape
-        # the unknowns at the interior lattice nodes, in lattice order (the Dirichlet rows are
-        # identity rows: x = b there); with c columns, the positions in the flattened (n, c) array
+        # the unknowns at the interior lattice nodes, in lattice order: one gather and one scatter
+        # per solve (the Dirichlet rows are identity rows: x = b there)
         at = np.empty(perm.size, dtype=np.intp)
         at[perm] = np.arange(perm.size)
         self.interior = np.ascontiguousarray(at.reshape(self.shape)[self.inner])
-        self._flat: dict[int, np.ndarray] = {}
-
-    def _flat_interior(self, c: int) -> np.ndarray:
-        """Positions of the interior unknowns of c columns in a flattened (n, c) array, (c, *interior)."""
-        idx = self._flat.get(c)
-        if idx is None:
-            comp = np.arange(c).reshape((c,) + (1,) * self.interior.ndim)
-            idx = self._flat[c] = self.interior[None] * c + comp
-        return idx
 
     def solve_array(self, b: np.ndarray) -> np.ndarray:
         """x with A x = b, for one right-hand side (n,) or several columns (n, c), column by
-        column (one batched transform of (c, *interior) measured slower on the 2D dissertation
-        grid: 4.1 against 3.8 ms for two columns)."""
-        x = np.array(b, dtype=float, order="C")  # a copy: the Dirichlet rows keep x = b
-        flat = x.reshape(-1)
-        for idx in self._flat_interior(x.size // max(x.shape[0], 1)):
-            flat[idx] = self._interior_solve(flat[idx])
-        return x
+        column (each copied contiguous first: measured 4-10 % faster on the 2D dissertation grid
+        than gathering from the interleaved columns, and than one batched transform of them)."""
+        b = np.asarray(b, dtype=float)
+        cols = b.reshape(b.shape[0], -1)
+        x = np.empty_like(cols)
+        for j in range(cols.shape[1]):
+            xj = cols[:, j].copy()
+            xj[self.interior] = self._interior_solve(xj[self.interior])
+            x[:, j] = xj
+        return x.reshape(b.shape)
 
     def _interior_solve(self, f: np.ndarray) -> np.ndarray:
         """The transform solve on the interior unknowns of one column, in lattice order."""
