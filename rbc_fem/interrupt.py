@@ -28,7 +28,9 @@ class RunInterrupted(Exception):
     def __init__(self, signal_name: str, summary: dict):
         self.signal_name, self.summary = signal_name, summary
         self.exit_code = 128 + int(signal.Signals[signal_name])
-        super().__init__(f"interrupted by {signal_name} at step {summary['steps']} (t = {summary['t_end_s']:.6g} s)")
+        step, leg = summary.get("step", summary["steps"]), summary["steps"]
+        super().__init__(f"interrupted by {signal_name} at step {step} (t = {summary['t_end_s']:.6g} s)"
+                         + (f", {leg} steps after the restart" if leg != step else ""))
 
 
 class Interrupt:

@@ -230,6 +230,8 @@ def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks, fluid, sol
     straight, second = ([r.split(",") for r in (tmp_path / f / "diagnostics.csv").read_text().splitlines()[1:]]
                         for f in ("straight", "second"))
     assert [r[0] for r in second] == ["3", "4", "6", "8"]
+    summary = json.loads((tmp_path / "second" / "summary.json").read_text())
+    assert (summary["steps"], summary["step"]) == (5, 8)  # steps of this leg, step of the run
     if exact:
         assert [r for r in straight if int(r[0]) >= 4] == second[1:]
     assert ("r0/held_block" in a.files) == (solve == "direct")  # the direct solve's block is restart state
