@@ -147,15 +147,21 @@ def main():
     for dt in sorted(args.dt, reverse=True):
         if abs(2e-4 / dt - round(2e-4 / dt)) > 1e-9:
             raise SystemExit(f"--dt {dt:g}: must divide the record interval 2e-4 s (the explicit legs' records)")
-        r = bench.run("semi-implicit", system, model, X0, dt, t_end=t_end, record_every_s=2e-4,
+        # every step recorded: the explicit records of a leg restarted off the 0.2 ms grid (or
+        # stopped by a signal) are compared with θ interpolated over one Δt, not over 0.2 ms
+        r = bench.run("semi-implicit", system, model, X0, dt, t_end=t_end, record_every_s=dt,
                       fluid="monolithic", solve="direct")
-        th = np.interp(t_ex, r["t"], unwrap_axis_angle(r["theta"]))
-        rows.append((dt, r, th, np.degrees(np.abs(th - th_ex))))
+        rows.append((dt, r))
+    # only where every semi-implicit run has records (np.interp would hold the last value beyond)
+    cover = t_ex <= min(r["t"][-1] for _, r in rows) + 1e-12
+    t_ex, th_ex = t_ex[cover], th_ex[cover]
+    rows = [(dt, r, th, np.degrees(np.abs(th - th_ex)))
+            for dt, r in rows for th in [np.interp(t_ex, r["t"], unwrap_axis_angle(r["theta"]))]]
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print("| t (ms) | θ explicit (°) | " + " | ".join(f"θ semi-implicit {dt:g} s (°)" for dt, *_ in rows) + " |")
     print("|---|---|" + "---|" * len(rows))
     for k in range(len(t_ex)):
-        print(f"| {t_ex[k] * 1e3:.1f} | {np.degrees(th_ex[k]):.4f} | "
+        print(f"| {t_ex[k] * 1e3:.3f} | {np.degrees(th_ex[k]):.4f} | "
               + " | ".join(f"{np.degrees(th[k]):.4f}" for _, _, th, _ in rows) + " |")
     print()
     # the period once every run has turned 180° by the explicit legs' last record; before that the
