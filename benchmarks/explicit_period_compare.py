@@ -70,6 +70,7 @@ def archive(legs: list[Path], folder: Path) -> None:
     """Merge the legs' records into ``folder/diagnostics.csv`` and keep the checkpoint of the
     latest step there (written to temporary files first: a failure leaves the old archive whole)."""
     rows = leg_rows(legs)
+
     def step(path):
         with np.load(path) as z:
             return int(z["r0/n"])
