@@ -23,7 +23,7 @@ from ._dolfinx import MPI
 from .domain import box, rectangle
 from .effects import ImposedFlow, describe_flow, format_effects, imposed_flow, plan_effects
 from .fluid import BodyForce, FlowConditions, FluidSystem, GoAndStop, LieSplitting, Wall
-from .fluid.exact import couette, poiseuille_startup
+from .fluid.exact import couette, couette_startup, poiseuille_startup
 from .params import FluidParameters
 from .scene import Scene, SceneError
 
@@ -531,15 +531,18 @@ def _summary(sim, scene, out, n_steps, loop, wall) -> dict:
 
 
 def _reference(scene, sim):
-    """An exact solution for fluid-only scenes: steady Couette, start-up Poiseuille (2D)."""
+    """An exact solution for fluid-only scenes: Couette and Poiseuille flow (2D), steady or from rest."""
     if sim.cell is not None or sim.constraints is not None:
         return None
     f, W = sim.flow, sim.flow.width
+    from_rest = scene["flow"]["initial"] == "rest"
+    mu, rho = sim.fluid_params.mu, sim.fluid_params.rho
     if f.kind == "shear" and not sim.effects["go_and_stop"].on:
+        if from_rest:
+            return lambda y, t: couette_startup(y, t, 0.0, W, -f.wall_speed, f.wall_speed, mu / rho)
         return lambda y, t: couette(y, 0.0, W, -f.wall_speed, f.wall_speed)
     if f.kind == "poiseuille" and sim.system.d == 2:
-        if scene["flow"]["initial"] == "rest":
-            mu, rho = sim.fluid_params.mu, sim.fluid_params.rho
+        if from_rest:
             return lambda y, t: poiseuille_startup(y, t, 0.0, W, f.pressure_gradient, mu, rho)
         return lambda y, t: 4 * f.u_max * y * (W - y) / W**2
     return None

@@ -5,7 +5,7 @@ import ufl
 
 from rbc_fem.domain import box, rectangle
 from rbc_fem.fluid import BodyForce, FlowConditions, FluidSystem, LieSplitting, Wall
-from rbc_fem.fluid.exact import couette, duct_poiseuille, poiseuille, poiseuille_startup
+from rbc_fem.fluid.exact import couette, couette_startup, duct_poiseuille, poiseuille, poiseuille_startup
 from rbc_fem.fluid.norms import errornorm
 from rbc_fem.fluid.spaces import owned_dof_coordinates
 from rbc_fem.params import FluidParameters
@@ -95,6 +95,54 @@ def test_startup_poiseuille_against_series():
         errs.append(worst)
     print("start-up errors", errs, "rates", rates(hs, errs))
     assert errs[-1] < 5e-3 and rates(hs, errs)[-1] >= 0.9
+
+
+def test_startup_couette_series_solves_the_heat_equation():
+    """couette_startup: u_t = ν u_yy (centred differences), the wall speeds at the walls, rest at
+    t → 0 away from the walls, Couette as t → ∞; for walls at ∓U the even modes 4U/(nπ) only."""
+    W, U, nu = 10e-6, 5e-3, 1.2e-6
+    tw = W**2 / nu
+    u0, u1 = -U, 0.3 * U
+    y = np.linspace(0.0, W, 201)
+    t, dt, dy = 0.02 * tw, 1e-4 * 0.02 * tw, y[1] - y[0]
+    u = couette_startup(y, t, 0.0, W, u0, u1, nu)
+    u_t = (couette_startup(y, t + dt, 0.0, W, u0, u1, nu) - couette_startup(y, t - dt, 0.0, W, u0, u1, nu)) / (2 * dt)
+    u_yy = (u[2:] - 2 * u[1:-1] + u[:-2]) / dy**2
+    residual = np.abs(u_t[1:-1] - nu * u_yy).max() / np.abs(u_t).max()
+    print("heat-equation residual (relative)", residual)
+    assert residual < 2e-3                     # O(dy²) of the difference quotient
+    assert abs(u[0] - u0) < 1e-12 and abs(u[-1] - u1) < 1e-12
+    early = couette_startup(y, 1e-4 * tw, 0.0, W, u0, u1, nu)
+    assert np.abs(early[(y > 0.2 * W) & (y < 0.8 * W)]).max() < 1e-6 * U     # diffusion length 0.01 W
+    assert np.abs(couette_startup(y, 3 * tw, 0.0, W, u0, u1, nu) - couette(y, 0, W, u0, u1)).max() < 1e-12 * U
+    n = np.arange(2, 800, 2)[:, None]
+    even = couette(y, 0, W, -U, U) + (4 * U / (n * np.pi) * np.sin(n * np.pi * y / W)
+                                      * np.exp(-(n**2) * np.pi**2 * t / tw)).sum(axis=0)
+    assert np.abs(couette_startup(y, t, 0.0, W, -U, U, nu) - even).max() < 1e-12 * U
+
+
+def test_startup_couette_against_series():
+    """Walls set in motion at t = 0 (the bundled shear_2d scene): the Lie scheme's error against the
+    series falls with (h, dt) together at the observed first order of the time step."""
+    W, U = 10e-6, 5e-3
+    tw = W**2 / FLUID.nu
+    errs, hs = [], [1 / 2, 1 / 4, 1 / 8]
+    for h in hs:
+        dom = rectangle(2, 10, h)
+        flow = FlowConditions(periodic=(0,), walls=[Wall(("ymin",), (-U, 0)), Wall(("ymax",), (U, 0))])
+        s = FluidSystem(dom, FLUID, flow)
+        ls = LieSplitting(s, 2e-3 * tw * h)
+        x = owned_dof_coordinates(s.V)
+        worst = 0.0
+        for t_check in (0.01 * tw, 0.05 * tw):
+            while ls.t < t_check - 1e-9 * ls.dt:
+                ls.step()
+            ux = s.to_function(ls.u).x.array[: 2 * x.shape[0]].reshape(-1, 2)[:, 0]
+            ref = couette_startup(x[:, 1], ls.t, 0, W, -U, U, FLUID.nu)
+            worst = max(worst, np.abs(ux - ref).max() / U)
+        errs.append(worst)
+    print("start-up Couette errors / U", errs, "rates", rates(hs, errs))
+    assert errs[-1] < 1e-2 and rates(hs, errs)[-1] >= 0.9
 
 
 def test_go_and_stop_walls_follow_the_schedule():

@@ -283,3 +283,21 @@ def test_a_solver_failure_becomes_a_guard_stop(tmp_path, monkeypatch):
     assert "GMRES diverged" in s["guard"]["message"] and s["guard"]["step"] == 3
     good = np.load(tmp_path / "o" / "checkpoint_last_good.npz")
     assert int(good["r0/n"]) == 3 and np.all(np.isfinite(good["r0/X"]))
+
+
+@pytest.mark.parametrize("initial, bound", [("rest", 2e-2), ("steady", 1e-10)])
+def test_fluid_only_shear_reports_its_error_against_the_matching_exact_flow(tmp_path, initial, bound):
+    """The summary's exact-solution error: start-up Couette for walls set going at t = 0 (the steady
+    profile, which it reported before, is 0.46 U off at t = 0.01 W²/ν), plain Couette when it starts steady."""
+    from rbc_fem.fluid.exact import couette, couette_startup
+    from rbc_fem.simulation import run_scene
+
+    sc = scene(domain={"size_um": [2.0, 8.0], "h_um": 0.25}, flow={"kind": "shear", "shear_rate": 500.0, "initial": initial},
+               time={"dt": 1e-8, "t_end": 5e-7}, output={"plots": False, "xdmf": False})
+    s = run_scene(sc, tmp_path / "o", progress=False, log=lambda *a: None)
+    print(initial, "error vs exact", s["reference_max_error_relative"])
+    assert s["reference_max_error_relative"] < bound
+    W, U, nu = 8e-6, s["flow"]["wall_speed_m_per_s"], 1.2e-3 / 1e3
+    y = np.linspace(0, W, 81)
+    gap = np.abs(couette_startup(y, 5e-7, 0, W, -U, U, nu) - couette(y, 0, W, -U, U)).max() / U
+    assert gap > 0.4

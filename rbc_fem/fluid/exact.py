@@ -1,6 +1,6 @@
 """Exact solutions of the Navier–Stokes equations used as references (SI units).
 
-Plane Couette and Poiseuille flow, start-up of plane Poiseuille flow, Poiseuille flow in a
+Plane Couette and Poiseuille flow, start-up of plane Couette and Poiseuille flow, Poiseuille flow in a
 rectangular duct (series solution) and the Taylor–Green vortex. ``m`` is a math module (numpy or
 ufl) so that the same formula gives nodal values and UFL expressions.
 """
@@ -9,12 +9,34 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["couette", "poiseuille", "poiseuille_startup", "duct_poiseuille", "taylor_green"]
+__all__ = ["couette", "couette_startup", "poiseuille", "poiseuille_startup", "duct_poiseuille", "taylor_green"]
 
 
 def couette(y, y0: float, y1: float, u0: float, u1: float):
     """Plane Couette flow between walls at y0 (speed u0) and y1 (speed u1)."""
     return u0 + (u1 - u0) * (y - y0) / (y1 - y0)
+
+
+def _sine_series(y, y0: float, W: float, n, coefficients, decay_rate, t: float):
+    """Σ_n c_n sin(nπŷ/W) exp(-λ_n t), ŷ = y - y0, summed once per distinct y (a lattice has few)."""
+    yu, inverse = np.unique(np.asarray(y, dtype=float) - y0, return_inverse=True)
+    n = n[:, None]
+    modes = np.sin(n * np.pi * yu[None, :] / W) * (coefficients * np.exp(-decay_rate * t))[:, None]
+    return modes.sum(axis=0)[inverse.reshape(np.shape(y))]
+
+
+def couette_startup(y, t: float, y0: float, y1: float, u0: float, u1: float, nu: float,
+                    terms: int = 800):
+    """Start-up from rest of plane Couette flow: the walls at y0, y1 start at speeds u0, u1 at t = 0.
+
+    u(y, t) = couette(y) - Σ_n 2/(nπ) (u0 - (-1)ⁿ u1) sin(nπŷ/W) exp(-n²π² ν t/W²), ŷ = y - y0
+    (the sine series of the steady profile, decaying; t > 0: at t = 0 it is Gibbs-limited).
+    """
+    W = y1 - y0
+    n = np.arange(1, terms + 1)
+    c = 2.0 / (n * np.pi) * (u0 - (-1.0) ** n * u1)
+    return couette(np.asarray(y), y0, y1, u0, u1) - _sine_series(
+        y, y0, W, n, c, n**2 * np.pi**2 * nu / W**2, t)
 
 
 def poiseuille(y, y0: float, y1: float, G: float, mu: float):
@@ -29,12 +51,10 @@ def poiseuille_startup(y, t: float, y0: float, y1: float, G: float, mu: float, r
     u(y, t) = G ŷ(W-ŷ)/2μ - Σ_{n odd} 4 G W²/(μ π³ n³) sin(nπŷ/W) exp(-n²π² ν t/W²), ŷ = y - y0.
     """
     W = y1 - y0
-    yy = np.asarray(y) - y0
-    nu = mu / rho
-    n = np.arange(1, 2 * terms, 2)[:, None]
-    series = (4.0 * G * W**2 / (mu * np.pi**3 * n**3) * np.sin(n * np.pi * yy[None, :] / W)
-              * np.exp(-(n**2) * np.pi**2 * nu * t / W**2)).sum(axis=0)
-    return poiseuille(yy, 0.0, W, G, mu) - series
+    n = np.arange(1, 2 * terms, 2)
+    c = 4.0 * G * W**2 / (mu * np.pi**3 * n**3)
+    series = _sine_series(y, y0, W, n, c, n**2 * np.pi**2 * (mu / rho) / W**2, t)
+    return poiseuille(np.asarray(y), y0, y1, G, mu) - series
 
 
 def duct_poiseuille(x, y, a: float, b: float, G: float, mu: float, terms: int = 200):
