@@ -244,22 +244,23 @@ def validate(raw: dict, name: str = "scene", profile: str | None = None,
         raw = _merge(raw, profiles[chosen], "", changed)
     if overrides:
         raw = _merge(raw, overrides, "", changed)
-    for section in raw:
-        if isinstance(raw[section], dict) and section not in _SCHEMA:
-            raise SceneError(f"{name}: unknown section [{section}]{_suggest(section, list(_SCHEMA) + ['obstacles'])}; "
-                             f"accepted: {', '.join(s for s in _SCHEMA if s)}, obstacles, profiles")
+    obstacles = raw.pop("obstacles", [])
+    if not isinstance(obstacles, list) or not all(isinstance(o, dict) for o in obstacles):
+        raise SceneError(f"{name}: obstacles must be an array of tables [[obstacles]] (one per obstacle); "
+                         f"got {obstacles!r}")
+    sections = [s for s in _SCHEMA if s]
+    for key, v in raw.items():
+        tables = isinstance(v, list) and v and all(isinstance(o, dict) for o in v)
+        if isinstance(v, dict) and key not in _SCHEMA or tables:
+            kind = f"[[{key}]]" if tables else f"[{key}]"
+            raise SceneError(f"{name}: unknown section {kind}{_suggest(key, sections + ['obstacles'])}; "
+                             f"accepted: {', '.join(sections)}, [[obstacles]], profiles")
     values: dict[str, Any] = {}
     for section, spec in _SCHEMA.items():
-        given = ({k: v for k, v in raw.items() if not isinstance(v, (dict, list)) or k == "obstacles"}
-                 if section == "" else raw.get(section, {}))
-        if section == "":
-            given = {k: v for k, v in given.items() if k != "obstacles"}
+        given = {k: v for k, v in raw.items() if not isinstance(v, dict)} if section == "" else raw.get(section, {})
         if not isinstance(given, dict):
             raise SceneError(f"{name}: [{section}] must be a table; got {given!r}")
         values[section] = _check_table(name, section, given, spec, "" if section == "" else f"{section}.")
-    obstacles = raw.get("obstacles", [])
-    if not isinstance(obstacles, list) or not all(isinstance(o, dict) for o in obstacles):
-        raise SceneError(f"{name}: obstacles must be an array of tables [[obstacles]]; got {obstacles!r}")
     values["obstacles"] = [_check_table(name, "obstacles", o, _OBSTACLE, f"obstacles[{i}].")
                            for i, o in enumerate(obstacles)]
     values["cell"] = values["cell"] if "cell" in raw else None
@@ -268,11 +269,18 @@ def validate(raw: dict, name: str = "scene", profile: str | None = None,
 
 
 def _check_consistency(name: str, values: dict) -> None:
+    from .domain.lattice import cells_per_axis  # the mesh's own rule, checked before anything is built
+
     d, f, c = values["domain"], values["flow"], values["cell"]
     n = len(d["size_um"])
     if (d["kind"] == "rectangle") != (n == 2):
         raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} does not fit domain.kind = {d['kind']!r} "
                          "(a rectangle has 2 lengths, a box 3)")
+    try:
+        cells_per_axis(d["size_um"], d["h_um"])
+    except ValueError as e:
+        raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} with domain.h_um = {d['h_um']!r}: {e}; "
+                         "accepted: lengths that are whole multiples of 2·h_um") from None
     speed_keys = {"shear": ("shear_rate", "wall_speed", "capillary_number"),
                   "poiseuille": ("u_max", "pressure_gradient", "capillary_number")}
     for kind, keys in speed_keys.items():

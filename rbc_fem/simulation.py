@@ -5,7 +5,8 @@
 summary, plots, checkpoints) and the run-time :mod:`guard <rbc_fem.guard>`. Checkpoints hold the
 complete state (fluid velocity and pressure, membrane positions, velocities and forces, the
 semi-implicit coupling's lagged preconditioner, obstacle multipliers), so a run restarted from one
-continues bit for bit (same number of ranks).
+continues bit for bit on the same number of ranks (to round-off for the monolithic step on several
+ranks, whose parallel MUMPS factorisation is not reproducible from run to run).
 """
 
 from __future__ import annotations

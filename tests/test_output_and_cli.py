@@ -58,6 +58,18 @@ def test_xdmf_time_series(tmp_path):
     ({"domain": {"size_um": [4, 2], "h_um": 0.25}, "flow": {"kind": "shear"}, "time": {"dt": 1e-7, "t_end": 1e-6}},
      r"needs exactly one of flow.shear_rate, flow.wall_speed, flow.capillary_number"),
     ({"domian": {}}, r"unknown section \[domian\] \(did you mean 'domain'\?\)"),
+    ({"domain": {"size_um": [4, 2], "h_um": 0.3}, "time": {"dt": 1e-7, "t_end": 1e-6}},
+     r"domain.size_um = \[4, 2\] with domain.h_um = 0.3: length along x = 4 µm is not a whole number"),
+    ({"domain": {"size_um": [4, 2], "h_um": 0.25}, "time": {"dt": 1e-7, "t_end": 1e-6},
+      "obstacle": [{"center_um": [1.0, 1.0], "radius_um": 0.5}]},
+     r"unknown section \[\[obstacle\]\] \(did you mean 'obstacles'\?\)"),
+    ({"domain": {"size_um": [4, 2], "h_um": 0.25}, "time": {"dt": 1e-7, "t_end": 1e-6},
+      "obstacles": {"center_um": [1.0, 1.0], "radius_um": 0.5}},
+     r"obstacles must be an array of tables \[\[obstacles\]\]"),
+    ({"descripton": "x", "domain": {"size_um": [4, 2], "h_um": 0.25}, "time": {"dt": 1e-7, "t_end": 1e-6}},
+     r"unknown key 'descripton' \(did you mean 'description'\?\)"),
+    ({"tags": [1, 2], "domain": {"size_um": [4, 2], "h_um": 0.25}, "time": {"dt": 1e-7, "t_end": 1e-6}},
+     r"unknown key 'tags'; accepted in \[top level\]"),
 ])
 def test_bad_scenes_are_rejected_clearly(doc, match):
     with pytest.raises(SceneError, match=match):

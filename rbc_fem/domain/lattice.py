@@ -28,7 +28,8 @@ def box_markers(lower: np.ndarray, upper: np.ndarray, tol: float) -> dict:
     return markers
 
 
-def _cells_per_axis(lengths_um, h_um) -> list[int]:
+def cells_per_axis(lengths_um, h_um) -> list[int]:
+    """Coarse (T_2h) cells along each axis; ValueError unless every length is a whole number of 2h."""
     if not (np.isfinite(h_um) and h_um > 0):
         raise ValueError(f"h_um = {h_um!r}: the fine mesh size must be a positive number of µm")
     n = []
@@ -47,7 +48,7 @@ def _cells_per_axis(lengths_um, h_um) -> list[int]:
 
 def _lattice_domain(comm, lower_um, lengths_um, h_um, description) -> Domain:
     d = len(lengths_um)
-    n = _cells_per_axis(lengths_um, h_um)
+    n = cells_per_axis(lengths_um, h_um)
     lower = np.asarray(lower_um, dtype=float) * UM
     upper = lower + np.asarray(lengths_um, dtype=float) * UM
     h = h_um * UM
