@@ -5,8 +5,8 @@
 summary, plots, checkpoints) and the run-time :mod:`guard <rbc_fem.guard>`. Checkpoints hold the
 complete state (fluid velocity and pressure, membrane positions, velocities and forces, the
 semi-implicit coupling's lagged preconditioner, obstacle multipliers), so a run restarted from one
-continues bit for bit on the same number of ranks (to round-off for the monolithic step on several
-ranks, whose parallel MUMPS factorisation is not reproducible from run to run).
+continues bit for bit on the same number of ranks (to round-off where several ranks share a MUMPS
+factorisation, which is not reproducible from run to run).
 """
 
 from __future__ import annotations
@@ -31,6 +31,36 @@ from .scene import Scene, SceneError
 __all__ = ["Simulation", "run_scene", "fresh_folder", "build_domain", "flow_conditions"]
 
 UM = 1e-6
+
+
+# scene keys a restart may change: how long it runs, what it writes, what it checks
+RESTART_MAY_CHANGE = ("description", "profile", "time.t_end", "output.", "guard.")
+
+
+def _scene_json(scene: Scene) -> str:
+    return json.dumps(scene.values, sort_keys=True, default=str)
+
+
+def _flat(values, prefix="") -> dict:
+    if isinstance(values, dict):
+        out = {}
+        for k, v in values.items():
+            out.update(_flat(v, f"{prefix}{k}." if k else prefix))
+        return out or {prefix.rstrip("."): None}
+    return {prefix.rstrip("."): values}
+
+
+def _check_same_scene(path: Path, written: dict, scene: Scene) -> None:
+    """A strict restart continues the run that wrote the checkpoint: the scene may change only
+    :data:`RESTART_MAY_CHANGE` (a checkpoint of another scene on the same grid would load)."""
+    a, b = _flat(written), _flat(json.loads(_scene_json(scene)))
+    differ = [k for k in sorted(set(a) | set(b)) if a.get(k, "(absent)") != b.get(k, "(absent)")
+              and not any(k == m or k.startswith(m) for m in RESTART_MAY_CHANGE)]
+    if differ:
+        shown = "; ".join(f"{k} = {a.get(k, '(absent)')!r} there, {b.get(k, '(absent)')!r} here" for k in differ[:5])
+        raise SceneError(f"--restart {str(path)!r} was written by another scene: {shown}"
+                         + (f" (and {len(differ) - 5} more)" if len(differ) > 5 else "")
+                         + "; a restart may change only " + ", ".join(RESTART_MAY_CHANGE))
 
 
 def build_domain(scene: Scene, comm=MPI.COMM_WORLD):
@@ -240,7 +270,7 @@ class Simulation:
         atomically: a temporary file renamed)."""
         parts = self.comm.gather(self.state(), root=0)
         if self.comm.rank == 0:
-            flat = {"ranks": np.array(self.comm.size)}
+            flat = {"ranks": np.array(self.comm.size), "scene": np.array(_scene_json(self.scene))}
             for r, part in enumerate(parts):
                 flat.update({f"r{r}/{k}": v for k, v in part.items()})
             tmp = path.with_name(path.name + ".tmp.npz")
@@ -260,8 +290,14 @@ class Simulation:
             if ranks != self.comm.size:
                 raise SceneError(f"--restart {str(path)!r}: written by {ranks} rank(s); this run has "
                                  f"{self.comm.size} (restart with mpiexec -n {ranks})")
+            if strict and "scene" in z.files:  # (checkpoints before 2026-12-19 hold no scene)
+                _check_same_scene(path, json.loads(str(z["scene"])), self.scene)
             prefix = f"r{self.comm.rank}/"
-            self.set_state({k[len(prefix):]: z[k] for k in z.files if k.startswith(prefix)}, strict)
+            state = {k[len(prefix):]: z[k] for k in z.files if k.startswith(prefix)}
+        if (self.cell is not None) != ("X" in state):
+            raise SceneError(f"--restart {str(path)!r}: the checkpoint " + ("holds no cell, this scene has a [cell]"
+                             if self.cell is not None else "holds a cell, this scene has no [cell]"))
+        self.set_state(state, strict)
 
     # -- diagnostics -----------------------------------------------------------------------------
     def record(self) -> dict[str, float]:

@@ -220,7 +220,7 @@ def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks, fluid, sol
     assert sorted(a.files) == sorted(b.files) and int(a["ranks"]) == ranks
     exact = not (ranks > 1 and fluid == "monolithic")
     for k in a.files:
-        if exact:
+        if exact or a[k].dtype.kind == "U":  # the scene that wrote it, as text
             assert np.array_equal(a[k], b[k]), k
         else:
             assert np.abs(a[k] - b[k]).max() <= 1e-8 * max(np.abs(a[k]).max(), 1e-300), k  # p: 1e-10 seen
@@ -301,3 +301,27 @@ def test_fluid_only_shear_reports_its_error_against_the_matching_exact_flow(tmp_
     y = np.linspace(0, W, 81)
     gap = np.abs(couette_startup(y, 5e-7, 0, W, -U, U, nu) - couette(y, 0, W, -U, U)).max() / U
     assert gap > 0.4
+
+
+def test_restart_refuses_a_checkpoint_of_another_scene(tmp_path):
+    """--restart continues the run that wrote the checkpoint: another cell (α), a fluid-only scene
+    or a scene with a cell where the checkpoint has none are refused by name; t_end may change."""
+    from rbc_fem.simulation import run_scene
+
+    quiet = {"progress": False, "log": lambda *a: None}
+    cell = {"center_um": [4.0, 2.0]}
+    base = dict(flow={"kind": "shear", "shear_rate": 500.0}, time={"dt": 1e-6, "t_end": 1e-5},
+                output={"plots": False, "xdmf": False})
+    run_scene(scene(cell=cell, **base), tmp_path / "a", steps=2, **quiet)
+    ck = tmp_path / "a" / "checkpoint.npz"
+    longer = dict(base, time={"dt": 1e-6, "t_end": 2e-5})
+    s = run_scene(scene(cell=cell, **longer), tmp_path / "b", steps=1, restart=ck, **quiet)
+    assert s["step"] == 3
+    with pytest.raises(SceneError, match=r"written by another scene: cell.alpha = 1.0 there, 0.5 here"):
+        run_scene(scene(cell={**cell, "alpha": 0.5}, **base), tmp_path / "c", steps=1, restart=ck, **quiet)
+    with pytest.raises(SceneError, match=r"written by another scene: cell = .* there, None here"):
+        run_scene(scene(**base), tmp_path / "d", steps=1, restart=ck, **quiet)
+    run_scene(scene(**base), tmp_path / "e", steps=1, **quiet)
+    with pytest.raises(SceneError, match=r"written by another scene: cell = None there"):
+        run_scene(scene(cell=cell, **base), tmp_path / "f", steps=1, restart=tmp_path / "e" / "checkpoint.npz", **quiet)
+    assert not (tmp_path / "c").exists() and not (tmp_path / "f").exists()  # refused before writing

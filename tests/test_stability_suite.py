@@ -478,7 +478,7 @@ def test_guard_stops_explicit_runs_above_the_estimate(name, tmp_path):
     with h5py.File(o / "membrane.h5") as h5:
         assert len(h5["X"]) == len(rows) and all(np.all(np.isfinite(h5[f"X/{k}"][...])) for k in h5["X"])
     with np.load(o / "checkpoint_last_good.npz") as z:
-        assert all(np.all(np.isfinite(z[k])) for k in z.files)
+        assert all(np.all(np.isfinite(z[k])) for k in z.files if k != "scene")
         assert int(z["r0/n"]) == stop - 1
     print(f"\n[stability] unstable {name}: dt = {factor:g} × estimate {estimate:.3g} s, stopped at step {stop} "
           f"by '{g['check']}': {g['message']}")
