@@ -464,7 +464,7 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
                         bar.set_postfix_str(f"t = {sim.t * 1e3:.5g} ms")
                 if k < n_steps and interrupt.requested(k):  # SIGTERM / SIGINT: stop, with a checkpoint of step k
                     done = k
-                    if k % o["every"]:
+                    if (sim.n - grid0) % o["every"]:  # not recorded above: the stopped step's row
                         write_outputs()
                     break
         loop = time.perf_counter() - t_loop

@@ -325,3 +325,28 @@ def test_restart_refuses_a_checkpoint_of_another_scene(tmp_path):
     with pytest.raises(SceneError, match=r"written by another scene: cell = None there"):
         run_scene(scene(cell=cell, **base), tmp_path / "f", steps=1, restart=tmp_path / "e" / "checkpoint.npz", **quiet)
     assert not (tmp_path / "c").exists() and not (tmp_path / "f").exists()  # refused before writing
+
+
+def test_an_interrupted_restarted_leg_records_its_last_step_once(tmp_path, monkeypatch):
+    """A leg restarted off the record grid (step 3, records every 2 steps) and stopped by a signal
+    at step 5: rows 3 (its start), 4 (the grid), 5 (the stopped step) — each once."""
+    import rbc_fem.interrupt as interrupt
+    from rbc_fem.interrupt import RunInterrupted
+    from rbc_fem.simulation import run_scene
+
+    quiet = {"progress": False, "log": lambda *a: None}
+    sc = scene(flow={"kind": "shear", "shear_rate": 500.0}, cell={"center_um": [4.0, 2.0]},
+               time={"dt": 1e-6, "t_end": 1e-5}, output={"plots": False, "xdmf": False, "every": 2})
+    run_scene(sc, tmp_path / "a", steps=3, **quiet)
+    calls = []
+
+    def requested(self, step):
+        calls.append(step)
+        self.name = "SIGTERM" if step == 2 else None
+        return self.name is not None
+
+    monkeypatch.setattr(interrupt.Interrupt, "requested", requested)
+    with pytest.raises(RunInterrupted):
+        run_scene(sc, tmp_path / "b", steps=6, restart=tmp_path / "a" / "checkpoint.npz", **quiet)
+    steps = [r.split(",")[0] for r in (tmp_path / "b" / "diagnostics.csv").read_text().splitlines()[1:]]
+    assert steps == ["3", "4", "5"] and calls == [1, 2]
