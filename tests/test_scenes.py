@@ -122,7 +122,8 @@ def test_disabled_effects_are_never_built_nor_run(monkeypatch):
     monkeypatch.setattr(splitting, "AdvectionStep", _Forbidden)
     monkeypatch.setattr(dlm, "PointConstraints", _Forbidden)
     sim = Simulation(scene(flow={"kind": "shear", "shear_rate": 500.0}, cell={"alpha": 0.0, "center_um": [4.0, 2.0]},
-                           time={"dt": 1e-6, "t_end": 1e-5}))
+                           time={"dt": 1e-6, "t_end": 1e-5}, numerics={"fluid_step": "lie"}))
+    assert isinstance(sim.fluid, splitting.LieSplitting)  # the scheme with an advection step to skip
     assert sim.fluid.advection is None and sim.constraints is None
     assert sim.conditions.body_forces == [] and not sim.effects["shape_memory"].on
     # α = 0: the memory sum of (2.7) is never evaluated — poisoning its data changes nothing
