@@ -12,7 +12,7 @@ from rbc_fem.params import FluidParameters
 from conftest import rates, semi_implicit_vs_explicit, serial_and_two_ranks
 
 R0 = 2.8e-6
-DT_EXPLICIT = 3.3e-8  # measured explicit limit at h = 1/8 µm, midpoint off (issue 5; benchmarks/stable_dt.py: 2.3e-8 with midpoint)
+DT_EXPLICIT = 3.3e-8  # the explicit limit measured at h = 1/8 µm with midpoint off (issue 5; the scenes' midpoint on: 2.3e-8 s, benchmarks/stable_dt.py)
 
 
 def _ellipse():
@@ -55,10 +55,15 @@ def test_ellipse_relaxes_stably_at_100x_the_explicit_limit():
     assert np.all(np.isfinite(ib.X)) and abs(area) < 1e-3 and E[-1] < 0.01 * E[0]
 
 
-@pytest.mark.parametrize("factor", [100, 1000])
-def test_cell_in_shear_stable_far_beyond_the_explicit_limit(factor):
-    """The biconcave cell (α = 1) in shear at γ̇ = 500 1/s (Ca = 0.455), h = 1/4 µm, for 0.1 strain:
-    area within 0.1 % and perimeter within 0.5 % (§3.1.1's bounds)."""
+DT_LIMIT_QUARTER = 4.18e-8  # largest stable explicit Δt at h = 1/4 µm, γ̇ = 500 1/s (benchmarks/stable_dt.py)
+
+
+def _cell_in_shear(fluid_step: str, dt: float, steps: int):
+    """The biconcave cell (α = 1) from 45° in shear at γ̇ = 500 1/s (Ca = 0.455), 24 × 12 µm,
+    h = 1/4 µm: the final θ (rad) and the largest area and perimeter errors on the way."""
+    from rbc_fem.analysis.angles import inclination_angle
+    from rbc_fem.fluid.monolithic import MonolithicStokes
+
     g = 500.0
     dom = rectangle(24, 12, 0.25, origin_um=(-12, -6))
     uw = g * 6e-6
@@ -68,16 +73,35 @@ def test_cell_in_shear_stable_far_beyond_the_explicit_limit(factor):
     m = rest.model()
     c, sn = np.cos(np.pi / 4), np.sin(np.pi / 4)
     X0 = rest.X @ np.array([[c, sn], [-sn, c]])
-    dt = factor * DT_EXPLICIT
-    ls = LieSplitting(s, dt, advection=False)
-    ls.set_velocity(lambda x: np.vstack([g * x[1], 0 * x[0]]))
-    ib = SemiImplicitIB(ls, m, X0)
-    for _ in range(int(np.ceil(0.1 / g / dt))):
+    fluid = LieSplitting(s, dt, advection=False) if fluid_step == "lie" else MonolithicStokes(s, dt)
+    fluid.set_velocity(lambda x: np.vstack([g * x[1], 0 * x[0]]))
+    ib = SemiImplicitIB(fluid, m, X0)
+    area = perim = 0.0
+    for _ in range(steps):
         ib.step()
-    area = m.area(ib.X) / m.area(X0) - 1
-    perim = m.perimeter(ib.X) / m.perimeter(X0) - 1
-    print(f"{factor}x: dt = {dt:.1e} s, area {area:.2e}, perimeter {perim:.2e}, GMRES its {ib.iterations}")
-    assert abs(area) < 1e-3 and abs(perim) < 5e-3
+        area = max(area, abs(m.area(ib.X) / m.area(X0) - 1))
+        perim = max(perim, abs(m.perimeter(ib.X) / m.perimeter(X0) - 1))
+    return inclination_angle(ib.X), area, perim
+
+
+def test_cell_in_shear_stable_at_1000x_the_explicit_limit():
+    """The scenes' default (monolithic step, direct solve) at 1000× the measured explicit limit,
+    Δt = 4.18e-5 s, for a strain of 1 (48 steps): area within 0.1 % and perimeter within 0.5 %
+    (§3.1.1's bounds) all the way, and θ within 0.1° of the run at 100× (measured 0.048°: first order).
+    The Lie step with GMRES at 650× (Δt = 2.7e-5 s, 1000× the a-priori estimate; at 4.18e-5 s its
+    GMRES reaches the iteration cap): the same bounds, θ within 2° (the splitting error at this Δt:
+    1.77° measured)."""
+    dt, n = 1000 * DT_LIMIT_QUARTER, 48
+    theta, area, perim = _cell_in_shear("monolithic", dt, n)
+    theta_100, area_100, perim_100 = _cell_in_shear("monolithic", dt / 10, 10 * n)
+    dt_lie = 2.7e-5
+    theta_lie, area_lie, perim_lie = _cell_in_shear("lie", dt_lie, round(n * dt / dt_lie))
+    print(f"1000x: theta {np.degrees(theta):.4f} deg (100x {np.degrees(theta_100):.4f}), area {area:.2e}, "
+          f"perimeter {perim:.2e}; Lie 650x: theta {np.degrees(theta_lie):.4f}, area {area_lie:.2e}, perimeter {perim_lie:.2e}")
+    assert max(area, area_100, area_lie) < 1e-3 and max(perim, perim_100, perim_lie) < 5e-3
+    assert np.degrees(np.pi / 4 - theta_100) > 10  # it turned (45° -> 28°)
+    assert abs(np.degrees(theta - theta_100)) < 0.1
+    assert abs(np.degrees(theta_lie - theta_100)) < 2.0
 
 
 SCRIPT = r'''
