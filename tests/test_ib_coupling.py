@@ -68,7 +68,6 @@ def test_linear_fields_are_interpolated_exactly(system):
     A[:, list(system.flow.periodic)] = 0.0
     u = system.from_callable(lambda x: (c[:, None] + A @ x[:d]))
     rng = np.random.default_rng(4)
-    X = lo + (hi - lo) * rng.random((40, d))
     margin = 2.5 * system.domain.h  # the kernel's support stays off the walls
     X = lo + margin + (hi - lo - 2 * margin) * rng.random((40, d))
     U = LatticeCoupling(system).interpolate(u, X)

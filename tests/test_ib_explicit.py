@@ -6,17 +6,13 @@ import pytest
 from rbc_fem.domain import rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
 from rbc_fem.ib.explicit import ExplicitIB
+from rbc_fem.membrane import signed_area
 from rbc_fem.params import FluidParameters
 
 
 class NoForces:
     def forces(self, X):
         return np.zeros_like(X)
-
-
-def shoelace(X):
-    x, y = X[:, 0], X[:, 1]
-    return 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
 
 
 @pytest.mark.parametrize("midpoint", [False, True])
@@ -35,7 +31,7 @@ def test_area_drift_in_rotational_flow(midpoint):
     n = 200
     for _ in range(n):
         ib._membrane_update(u)
-    growth = shoelace(ib.X) / shoelace(X0) - 1
+    growth = signed_area(ib.X) / signed_area(X0) - 1
     expected = n * ((omega * dt) ** 4 / 4 if midpoint else (omega * dt) ** 2)
     print("midpoint" if midpoint else "euler", "area growth", growth, "expected", expected)
     assert growth == pytest.approx(expected, rel=0.02)

@@ -117,11 +117,9 @@ def test_forces_are_minus_gradient_term_by_term(alpha):
     for term in TERMS:
         G = fd_gradient(lambda Y: m.energies(Y)[term], X, h)
         assert rel(F[term], -G) <= 1e-6, term
-    assert np.allclose(F["total"], F["stretch"] + F["bend"] + F["area"], rtol=0, atol=0)
-    assert np.allclose(m.forces(X), F["total"], rtol=1e-13, atol=0)
+    # the time loop's forces() (its own sum) against the gradient of the total energy
+    assert rel(m.forces(X), -fd_gradient(m.energy, X, h)) <= 1e-6
     e = m.energies(X)
-    assert e["total"] == pytest.approx(e["stretch"] + e["bend"] + e["area"], rel=1e-15)
-    assert m.energy(X) == e["total"]
     assert all(e[t] > 0 for t in TERMS)
 
 

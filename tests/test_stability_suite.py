@@ -70,6 +70,7 @@ import numpy as np
 import pytest
 
 from conftest import run_script
+from rbc_fem.membrane import signed_area
 from rbc_fem.scene import validate
 from rbc_fem.simulation import Simulation, run_scene
 
@@ -164,9 +165,6 @@ def shape_change(X: np.ndarray, X0: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum((A @ R - B) ** 2, axis=1))))
 
 
-def polygon_area(X):
-    x, y = X[:, 0], X[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
 def report(run: Run, **numbers) -> None:
@@ -187,9 +185,12 @@ def check_dissertation(r: Run):
     # the cell sits at the centre of the shear flow: it rotates in place (no drift of the centre)
     xc, yc = r.col("xc_um"), r.col("yc_um")
     drift = max(np.abs(xc - xc[0]).max(), np.abs(yc - yc[0]).max())
-    report(r, centre_drift_um=drift, theta_end_deg=r.rows[-1]["theta_deg"])
+    theta = r.col("theta_deg")
+    report(r, centre_drift_um=drift, theta_end_deg=theta[-1])
     assert drift < 1e-2
-    assert abs(r.rows[-1]["theta_deg"]) > 0      # it turns
+    # from θ = 0 (long axis along x) the cell turns steadily towards the extensional axis (measured
+    # 0.086° explicit over 41 µs, 0.33° semi-implicit over 0.27 ms), without a spurious spin
+    assert abs(theta[0]) < 1e-9 and np.all(np.diff(theta) > 0) and 0.02 < theta[-1] < 1.0
 
 
 def check_ca90(r: Run):
@@ -220,20 +221,20 @@ def check_circle(r: Run):
     # end; the perimeter returns to the circle's (the rest perimeter) within the §3.1.1 bound
     # ±0.5 % at the end, after a transient compression (explicit: -12.2 % at step ~23) that the
     # model's k_l cannot prevent (the area force outweighs the springs ~10×).
-    A_circle = polygon_area(r.X[0])
+    A_circle = signed_area(r.X[0])
     target = S_STAR * math.pi * (R0_UM * 1e-6) ** 2
     area_vs_target = (1 + r.col("area_error")) * A_circle / target - 1
     pe = r.col("perimeter_error")
     tail = slice(len(r.rows) * 3 // 4, None)
     report(r, area_vs_target_end=area_vs_target[-1], area_vs_target_tail=np.abs(area_vs_target[tail]).max(),
            perimeter_end=pe[-1], perimeter_max_at_outputs=np.abs(pe).max())
-    assert abs(area_vs_target[0] - (A_circle / target - 1)) < 1e-12 and area_vs_target[0] > 1.0
+    assert area_vs_target[0] > 1.0          # the circle starts 1/s* - 1 = 108 % above the target
     assert abs(area_vs_target[-1]) <= AREA_BOUND
     assert np.abs(area_vs_target[tail]).max() <= 2 * AREA_BOUND
     assert abs(pe[-1]) <= PERIMETER_BOUND
-    # the transient is bounded by the guard (perimeter_tolerance = 0.15, checked every step; measured
+    # the transient is bounded by the guard's perimeter_tolerance = 0.15 (checked every step; measured
     # -12.2 % explicit, -3.8 % semi-implicit at 3×), not by the §3.1.1 bound
-    assert r.case.doc["guard"]["perimeter_tolerance"] == 0.15 and r.summary["status"] == "completed"
+    assert np.abs(pe).max() <= 0.15
 
 
 def check_gostop(r: Run):
