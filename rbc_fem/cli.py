@@ -75,6 +75,16 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}; accepted: a whole number of steps >= 1")
+    return n
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="rbc-fem", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -82,7 +92,7 @@ def main(argv=None) -> int:
     run = sub.add_parser("run", help="run a scene (default: the bundled default scene)")
     run.add_argument("scene", nargs="?", default=None, help="bundled scene name or path to a .toml file")
     run.add_argument("--out", default=None, help="output folder (default: output/<scene>; never overwritten)")
-    run.add_argument("--steps", type=int, default=None, help="run this many steps instead of t_end/dt")
+    run.add_argument("--steps", type=_positive_int, default=None, help="run this many steps instead of t_end/dt")
     run.add_argument("--profile", default=None, help="a [profiles.NAME] of the scene (e.g. quick, dissertation)")
     run.add_argument("--restart", default=None, metavar="CHECKPOINT",
                      help="continue from a checkpoint.npz of an earlier run of the same scene (bit for bit)")

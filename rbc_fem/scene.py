@@ -214,11 +214,14 @@ def _check_table(name, section, given, spec, where_prefix):
     return out
 
 
-def _merge(base: dict, over: dict, prefix: str, changed: dict) -> dict:
+def merge_tables(base: dict, over: dict, prefix: str = "", changed: dict | None = None) -> dict:
+    """``base`` with the keys of ``over`` laid over it, table by table (deep copies); the dotted
+    keys set go to ``changed``."""
+    changed = {} if changed is None else changed
     out = copy.deepcopy(base)
     for k, v in over.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v, f"{prefix}{k}.", changed)
+            out[k] = merge_tables(out[k], v, f"{prefix}{k}.", changed)
         else:
             out[k] = copy.deepcopy(v)
             changed[f"{prefix}{k}"] = v
@@ -241,9 +244,9 @@ def validate(raw: dict, name: str = "scene", profile: str | None = None,
                              f"accepted: {', '.join(profiles) or 'none (the scene has no [profiles] tables)'}")
         if "profile" in profiles[chosen] or "profiles" in profiles[chosen]:
             raise SceneError(f"{name}: profiles.{chosen} may not set 'profile' or 'profiles'")
-        raw = _merge(raw, profiles[chosen], "", changed)
+        raw = merge_tables(raw, profiles[chosen], "", changed)
     if overrides:
-        raw = _merge(raw, overrides, "", changed)
+        raw = merge_tables(raw, overrides, "", changed)
     obstacles = raw.pop("obstacles", [])
     if not isinstance(obstacles, list) or not all(isinstance(o, dict) for o in obstacles):
         raise SceneError(f"{name}: obstacles must be an array of tables [[obstacles]] (one per obstacle); "

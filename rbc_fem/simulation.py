@@ -24,6 +24,7 @@ from ._dolfinx import MPI
 from .domain import box, rectangle
 from .effects import ImposedFlow, describe_flow, format_effects, imposed_flow, plan_effects
 from .fluid import BodyForce, FlowConditions, FluidSystem, GoAndStop, LieSplitting, Wall
+from .analysis.diagnostics import dimple_particle
 from .fluid.exact import couette, couette_startup, poiseuille_startup
 from .params import FluidParameters
 from .scene import Scene, SceneError
@@ -100,15 +101,6 @@ def steady_velocity(flow: ImposedFlow, dim: int):
     return f
 
 
-def marked_particle(X: np.ndarray, marked) -> int:
-    """Index of the marked particle: ``"dimple"`` = the particle nearest the +y axis on the upper
-    side of the rest shape (long axis x), the centre of its upper dimple."""
-    if not isinstance(marked, str):
-        return int(marked)
-    upper = np.flatnonzero(X[:, 1] > 0)
-    return int(upper[np.argmin(np.abs(X[upper, 0]))])
-
-
 class Simulation:
     """The operators a scene calls for, built once; ``step()`` advances one Δt."""
 
@@ -153,7 +145,8 @@ class Simulation:
         theta0 = rest.theta0 if self.effects["shape_memory"].on else None
         model = SpringRing2D(params, l0=rest.l0, theta0=theta0, area_target=area)
         X = rest.X if c["initial_shape"] == "rest" else circle(params.R0, params.N)
-        marked = marked_particle(rest.X if c["initial_shape"] == "rest" else X, c["marked"])
+        # "dimple": the centre of a dimple of the rest shape (also when the run starts from a circle)
+        marked = dimple_particle(rest.X) if c["marked"] == "dimple" else int(c["marked"])
         a = math.radians(c["angle_deg"])
         rot = np.array([[math.cos(a), math.sin(a)], [-math.sin(a), math.cos(a)]])
         return model, X @ rot + np.asarray(c["center_um"], dtype=float) * UM, marked

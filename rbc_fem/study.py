@@ -27,6 +27,7 @@ import numpy as np
 
 from ._dolfinx import MPI
 from .runs import RunResult, markdown_table, run_case
+from .scene import merge_tables
 from .scene import load_scene
 
 __all__ = ["Study", "run_study", "pareto_front", "nested", "METRICS"]
@@ -41,13 +42,6 @@ def nested(dotted: dict) -> dict:
         for k in head:
             d = d.setdefault(k, {})
         d[last] = v
-    return out
-
-
-def _merge(a: dict, b: dict) -> dict:
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
 
 
@@ -103,6 +97,15 @@ class Study:
     extra_metrics: tuple[str, ...] = ()
     description: str = ""
 
+    def __post_init__(self):
+        for key, m in [("metric", self.metric)] + [("extra_metrics", m) for m in self.extra_metrics]:
+            if m not in METRICS:
+                raise ValueError(f"study {self.name!r}: {key} = {m!r} is not a metric; accepted: {', '.join(METRICS)}")
+        for knob, settings in self.knobs.items():
+            if not isinstance(settings, list) or not settings or not all(isinstance(v, dict) for v in settings):
+                raise ValueError(f"study {self.name!r}: knobs[{knob!r}] = {settings!r}; accepted: a non-empty list "
+                                 "of settings, each a dict of dotted scene keys")
+
 
 def pareto_front(cost: np.ndarray, err: np.ndarray) -> np.ndarray:
     """Indices of the points not dominated in (cost, error), by increasing cost."""
@@ -125,21 +128,22 @@ def run_study(study: Study, out: Path, comm=MPI.COMM_WORLD, log=print) -> list[d
     earlier studies are never overwritten); returns its rows (``rows[0]["folder"]`` the folder)."""
     from .simulation import fresh_folder
 
-    out = fresh_folder(Path(out), comm)
     reference = {k: v for s in study.knobs.values() for k, v in s[0].items()}
     runs: list[tuple[str, dict]] = [("reference", reference)]
     for knob, settings in study.knobs.items():
         runs += [(knob, s) for s in settings]
+    # every run's scene is validated before the first one runs (a bad setting fails at once)
+    overrides = [merge_tables(nested(study.base), nested(setting)) for _, setting in runs]
+    keys = [repr(load_scene(study.scene, profile=study.profile, overrides=o).values) for o in overrides]
+    out = fresh_folder(Path(out), comm)
     results = []
     done: dict[str, tuple] = {}  # a setting equal to the base (or to an earlier run) is run once
-    for i, (knob, setting) in enumerate(runs):
-        overrides = _merge(nested(study.base), nested(setting))
-        key = repr(load_scene(study.scene, profile=study.profile, overrides=overrides).values)
+    for i, ((knob, setting), overrides_i, key) in enumerate(zip(runs, overrides, keys)):
         if key in done:
             r, wall, cpu = done[key]
         else:
             t0, c0 = time.perf_counter(), time.process_time()
-            r = run_case(study.scene, out / f"run{i:02d}", profile=study.profile, overrides=overrides, comm=comm)
+            r = run_case(study.scene, out / f"run{i:02d}", profile=study.profile, overrides=overrides_i, comm=comm)
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             done[key] = (r, wall, cpu)
         value, is_error = METRICS[study.metric](r)

@@ -199,3 +199,13 @@ def test_a_signal_stops_the_run_with_a_checkpoint_that_restarts_bit_for_bit(tmp_
                 # against the flow's scales (u_max; for p, which is round-off itself here, G W = 24 Pa)
                 scale = 0.025 if k.endswith("/u") else 24.0
                 assert np.abs(a[k] - b[k]).max() <= 1e-10 * scale, k
+
+
+@pytest.mark.parametrize("steps", ["0", "-5", "ten"])
+def test_cli_refuses_a_step_count_below_one(steps, capsys):
+    from rbc_fem.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["run", "--steps", steps])
+    assert e.value.code == 2
+    assert f"argument --steps: '{steps}'; accepted: a whole number of steps >= 1" in capsys.readouterr().err

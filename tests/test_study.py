@@ -30,3 +30,24 @@ def test_fluid_study_measures_first_order_time_error(tmp_path):
         assert len(list(csv.DictReader(f))) == 6
     assert (tmp_path / "pareto.png").stat().st_size > 10_000
     assert "| dt | dt=5e-08 |" in (tmp_path / "study.md").read_text()
+
+
+def test_bad_studies_fail_before_anything_runs(tmp_path):
+    """An unknown metric, an empty knob or a setting the scene refuses fail with the key, the value
+    and what is accepted, before the first run and without a study folder."""
+    import pytest
+
+    from rbc_fem.scene import SceneError
+
+    base = {"domain.h_um": 0.25, "domain.size_um": [2.0, 10.0], "time.dt": 1e-7, "time.t_end": 1e-6}
+    with pytest.raises(ValueError, match=r"metric = 'exact_eror' is not a metric; accepted: exact_error, "):
+        Study("t", "poiseuille_startup_2d", "exact_eror", knobs={"dt": [{"time.dt": 1e-7}]}, base=base)
+    with pytest.raises(ValueError, match=r"extra_metrics = 'period' is not a metric"):
+        Study("t", "poiseuille_startup_2d", "exact_error", knobs={"dt": [{"time.dt": 1e-7}]}, extra_metrics=("period",))
+    with pytest.raises(ValueError, match=r"knobs\['dt'\] = \[\]; accepted: a non-empty list"):
+        Study("t", "poiseuille_startup_2d", "exact_error", knobs={"dt": []})
+    st = Study("t", "poiseuille_startup_2d", "exact_error", base=base,
+               knobs={"dt": [{"time.dt": 1e-7}, {"time.dt": -1e-7}]})
+    with pytest.raises(SceneError, match=r"time.dt = -1e-07 is not accepted"):
+        run_study(st, tmp_path / "study", log=lambda *a: None)
+    assert not (tmp_path / "study").exists()

@@ -70,7 +70,7 @@ class MonolithicStokes:
             raise ValueError(f"dt = {dt!r}: the time step must be a positive number of seconds")
         if advection:
             raise ValueError("the monolithic fluid scheme solves unsteady Stokes flow and has no advection "
-                             "step: use numerics.fluid_scheme = 'lie' when advection is on")
+                             "step: use numerics.fluid_step = 'lie' when advection is on")
         self.sys, self.dt, self.t, self.n = system, dt, t0, 0
         self.advection = None
         self.constraints = constraints
