@@ -201,7 +201,11 @@ class Simulation:
 
     # -- state -----------------------------------------------------------------------------------
     def state(self) -> dict[str, np.ndarray]:
-        """Everything the next step depends on, as arrays (this rank's part of the fluid)."""
+        """Everything the next step depends on, as arrays (this rank's part of the fluid): a
+        snapshot. The semi-implicit coupling's dense blocks (the held saddle-inverse block, up to
+        2048² on the dissertation grid, and the lagged preconditioner) are shared, not copied: the
+        coupling replaces them and never writes into them (copying took 3.9 of 77 ms per step
+        under the guard's every-step snapshot)."""
         s = {"t": np.array(self.fluid.t), "n": np.array(self.fluid.n), "dt": np.array(self.dt),
              "u": self.fluid.u.getArray(readonly=True).copy(), "p": self.fluid.p.getArray(readonly=True).copy()}
         if self.constraints is not None:
@@ -212,12 +216,12 @@ class Simulation:
             cl = self.cell
             s.update(X=cl.X.copy(), U=cl.U.copy(), F=cl.F.copy())
             if hasattr(cl, "_pc"):
-                s["pc_inverse"] = np.zeros((0, 0)) if cl._pc.inverse is None else cl._pc.inverse.copy()
+                s["pc_inverse"] = np.zeros((0, 0)) if cl._pc.inverse is None else cl._pc.inverse
                 s["pc_counters"] = np.array([-1 if cl._since_rebuild is None else cl._since_rebuild, cl._excess,
                                              -1 if cl._fresh_iterations is None else cl._fresh_iterations])
                 s["pc_cost"] = np.array(-1.0 if cl._rebuild_cost is None else cl._rebuild_cost)
                 if getattr(cl, "_held_dofs", None) is not None:  # the direct solve's block
-                    s["held_dofs"], s["held_block"] = cl._held_dofs.copy(), cl._held_block.copy()
+                    s["held_dofs"], s["held_block"] = cl._held_dofs, cl._held_block
                     s["held_shift"], s["held_centroid"] = cl._held_shift.copy(), cl._held_centroid.copy()
         return s
 

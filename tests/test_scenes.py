@@ -351,3 +351,30 @@ def test_an_interrupted_restarted_leg_records_its_last_step_once(tmp_path, monke
         run_scene(sc, tmp_path / "b", steps=6, restart=tmp_path / "a" / "checkpoint.npz", **quiet)
     steps = [r.split(",")[0] for r in (tmp_path / "b" / "diagnostics.csv").read_text().splitlines()[1:]]
     assert steps == ["3", "4", "5"] and calls == [1, 2]
+
+
+def test_state_is_a_snapshot_though_the_dense_blocks_are_shared():
+    """Simulation.state() shares the semi-implicit direct solve's held block and lagged
+    preconditioner (the coupling replaces them, never writes into them): a state taken earlier is
+    unchanged after steps that extend or retake the block, and every other array is a copy."""
+    import copy
+
+    from rbc_fem.simulation import Simulation
+
+    sim = Simulation(scene(domain={"size_um": [12.0, 10.0], "h_um": 0.25}, flow={"kind": "shear", "shear_rate": 500.0},
+                           cell={"center_um": [6.0, 5.0], "angle_deg": 45.0}, time={"dt": 2e-5, "t_end": 1e-2}))
+    for _ in range(2):
+        sim.step()
+    s = sim.state()
+    assert "held_block" in s and s["held_block"] is sim.cell._held_block
+    before = copy.deepcopy(s)
+    changes = sim.cell.blocks_extended + sim.cell.blocks_held
+    for _ in range(300):  # until the cell, turning, leaves the held footprint
+        sim.step()
+        if sim.cell.blocks_extended + sim.cell.blocks_held > changes:
+            break
+    assert sim.cell.blocks_extended + sim.cell.blocks_held > changes  # the block was replaced meanwhile
+    print("block replaced at step", sim.n)
+    assert sim.cell._held_block is not s["held_block"]
+    for k in before:
+        assert np.array_equal(before[k], s[k]), k
