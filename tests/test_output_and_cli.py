@@ -112,9 +112,15 @@ def test_membrane_xdmf_moving_mesh(tmp_path):
 
     th = np.linspace(0, 2 * np.pi, 12, endpoint=False)
     w = MembraneWriter(tmp_path / "m.xdmf", MembraneWriter.ring_cells(12))
+    footer = "</Grid></Domain></Xdmf>\n"
+    before = ""
     for k in range(3):
         X = np.stack([np.cos(th) * (1 + k), np.sin(th)], axis=1)
         w.write(0.1 * k, X, force=X * 2)
+        text = (tmp_path / "m.xdmf").read_text()
+        ET.fromstring(text)  # valid after every write
+        assert text.endswith(footer) and text.startswith(before[: -len(footer)])  # earlier frames untouched
+        before = text
     root = ET.parse(tmp_path / "m.xdmf").getroot()
     grids = root.findall(".//Grid[@CollectionType='Temporal']/Grid")
     assert [float(g.find("Time").get("Value")) for g in grids] == [0.0, 0.1, 0.2]
