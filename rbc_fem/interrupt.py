@@ -2,7 +2,7 @@
 
 Batch systems send SIGTERM before their time limit (SLURM: ``KillWait`` seconds before SIGKILL),
 and users press Ctrl-C; a long run (the explicit reference period of issue 5 writes a checkpoint
-every 100 000 steps, ~18 minutes) would otherwise lose everything since its last checkpoint.
+every 20 000 steps, ~4 minutes) would otherwise lose everything since its last checkpoint.
 :func:`rbc_fem.simulation.run_scene` holds an :class:`Interrupt` around its time loop: the first
 signal only sets a flag; the loop finishes the step, writes ``checkpoint.npz`` and
 ``summary.json`` (status ``"interrupted by SIGTERM"``) and raises :class:`RunInterrupted`, and
