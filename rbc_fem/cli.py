@@ -54,7 +54,8 @@ def _cmd_run(args) -> int:
     say(f"  domain            {s['domain']}, {s['ranks']} rank(s)")
     say(f"  unknowns          velocity {s['velocity_unknowns']}, pressure {s['pressure_unknowns']}")
     say(f"  steps             {s['steps']} to t = {s['t_end_s']:.6g} s, dt = {s['dt_s']:.4g} s, "
-        f"{s['ms_per_step']:.1f} ms/step (set-up {s['setup_s']:.1f} s, wall {s['wall_s']:.1f} s)")
+        f"{s['ms_per_step']:.1f} ms/step (set-up {s['setup_s']:.1f} s, wall {s['wall_s']:.1f} s, "
+        f"peak memory {s['peak_rss_mib']:.0f} MiB per rank)")
     say(f"  max |u|           {s['max_speed_m_per_s']:.6g} m/s")
     if "reference_max_error_relative" in s:
         say(f"  vs exact solution max error / max |u_exact| = {s['reference_max_error_relative']:.3e}")

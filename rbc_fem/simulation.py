@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import resource
 import sys
 import time
 from pathlib import Path
@@ -545,6 +546,8 @@ def _summary(sim, scene, out, n_steps, loop, wall) -> dict:
         "dt_s": sim.dt, "dt_reason": sim.dt_reason, "steps": n_steps, "step": sim.n, "t_end_s": sim.t,
         "setup_s": sim.setup_s,
         "ms_per_step": 1e3 * loop / max(n_steps, 1), "wall_s": wall,
+        # the largest resident set of any rank so far (ru_maxrss: KiB on Linux)
+        "peak_rss_mib": sim.comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX),
         "max_speed_m_per_s": sim._max_speed(), "divergence": system.divergence_norm(sim.fluid.u),
         "kinetic_energy": system.kinetic_energy(sim.fluid.u), "output": str(out),
         "substeps_s": dict(sim.fluid.timings),

@@ -90,6 +90,7 @@ def test_cli_runs_default_scene_and_never_overwrites(tmp_path):
     first = json.loads((tmp_path / "res" / "summary.json").read_text())
     second = json.loads((tmp_path / "res-2" / "summary.json").read_text())
     assert first["steps"] == second["steps"] == 20
+    assert 50 < first["peak_rss_mib"] < 8192  # DOLFINx and PETSc alone take ~150 MiB
     assert first["divergence"] < 1e-8  # of u^{n+1}: the diffusion step leaves an O(dt) divergence
     assert (tmp_path / "res" / "velocity.h5").exists()
 
