@@ -146,6 +146,8 @@ def main():
                     choices=["dlm-saddle", "dlm-uzawa", "bodyfitted"])
     ap.add_argument("--worker", nargs=6, metavar=("KIND", "CASE", "METHOD", "H", "STEPS", "DT"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.steps < 1:
+        ap.error(f"--steps {args.steps}: accepted: a whole number of steps >= 1")
     if args.worker:
         kind, case, method, h, steps, dt = args.worker
         out = worker(kind, case, method, float(h), int(steps), float(dt))

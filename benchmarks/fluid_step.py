@@ -10,7 +10,8 @@ Cases
   dt = 1e-7 s.
 
 For each solver choice it prints ms per step, each sub-step's share, set-up time and the peak
-resident memory of the process (max over ranks). Run serially and under MPI::
+resident memory of the process so far (max over ranks; the rows run in turn in one process, so a
+row's figure includes the rows before it: the first row's is that configuration's own). Run serially and under MPI::
 
     python benchmarks/fluid_step.py --case 2d
     mpiexec -n 2 python benchmarks/fluid_step.py --case 2d
@@ -58,6 +59,8 @@ def main():
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--step", choices=("lie", "monolithic"), default="lie")
     args = ap.parse_args()
+    if args.steps < 1:
+        ap.error(f"--steps {args.steps}: accepted: a whole number of steps >= 1")
     comm = MPI.COMM_WORLD
     t0 = time.perf_counter()
     dom, flow, dt, gamma = shear_flow(args.case)
@@ -82,7 +85,7 @@ def main():
         print(f"# {dom.description}; ranks = {comm.size}; velocity unknowns {nvel}, pressure {npres}; "
               f"dt = {dt:g} s, ν dt/h² = {nu * dt / dom.h**2:.3g}; system set-up {t_setup:.2f} s")
         print("| projection | advection | set-up s | ms/step | projection % | advection % | diffusion % | "
-              "diffusion its/step | peak RSS MiB |")
+              "diffusion its/step | peak RSS so far MiB |")
         print("|---|---|---|---|---|---|---|---|---|")
 
     for route in ("schur", "uzawa"):

@@ -50,6 +50,8 @@ def main():
     ap.add_argument("--dt", type=float, default=1e-5)
     ap.add_argument("--steps", type=int, default=150)
     args = ap.parse_args()
+    if args.steps < 1:
+        ap.error(f"--steps {args.steps}: accepted: a whole number of steps >= 1")
     system, model, X0 = bench.setup()
     X_ref, p_ref, ms_ref = run(system, model, X0, args.fluid, args.dt, args.steps, "previous", 1e-10, 1e-10)
     print(f"# {system.domain.description}; {args.fluid} step, Δt = {args.dt:g} s, {args.steps} steps, "

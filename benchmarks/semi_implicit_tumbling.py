@@ -186,6 +186,9 @@ def main():
 
     # every run records at the same times: a common multiple of all the dts, near 2e-4 s (the
     # shape and θ comparisons are made record by record)
+    if any(not dt > 0 for dt in [*args.dt, args.explicit_dt]) or args.explicit_steps < 1:
+        ap.error(f"--dt {args.dt}, --explicit-dt {args.explicit_dt}, --explicit-steps {args.explicit_steps}: "
+                 "accepted: time steps > 0 s, a step count >= 1")
     ns = [int(round(dt * 1e9)) for dt in args.dt]
     if any(abs(n - dt * 1e9) > 1e-6 * n for n, dt in zip(ns, args.dt)):
         raise SystemExit(f"--dt {args.dt}: each dt must be a whole number of nanoseconds")
@@ -209,14 +212,16 @@ def main():
     else:
         runs = dict(zip(dts, run_cases(one, dts, comm)))
         ex_comm = MPI.COMM_SELF
+    # the peak of every rank after its runs (farmed: the other ranks stop here)
+    rss_runs = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, op=MPI.MAX)
     if comm.rank != 0 and not args.together:
         return
     system, model, X0 = setup(ex_comm)
     finest = runs[min(runs)]
     ex = run("explicit", system, model, X0, args.explicit_dt, steps=args.explicit_steps, record_every_s=2e-6)
     T_ref = period_of(finest["t"], finest["theta"])
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    if args.together:  # every rank is here; farmed, only rank 0 is (its runs and the explicit window)
+    rss = max(rss_runs, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)  # and the explicit window
+    if args.together:  # every rank is here; farmed, only rank 0 is
         rss = comm.allreduce(rss, op=MPI.MAX)
         if comm.rank != 0:
             return
