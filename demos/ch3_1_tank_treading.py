@@ -34,6 +34,7 @@ import numpy as np
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.motion import rotation_events
+from rbc_fem.membrane import signed_area
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
@@ -103,8 +104,7 @@ def membrane_speeds(X, U):
     t /= (2 * ds)[:, None]
     n = np.stack([t[:, 1], -t[:, 0]], axis=1)
     Uc = (U * ds[:, None]).sum(axis=0) / ds.sum()
-    area2 = np.sum(X[:, 0] * np.roll(X[:, 1], -1) - np.roll(X[:, 0], -1) * X[:, 1])
-    sense = -1.0 if area2 > 0 else 1.0      # counter-clockwise ring: clockwise turning is -t̂
+    sense = -1.0 if signed_area(X) > 0 else 1.0      # counter-clockwise ring: clockwise turning is -t̂
     vt = sense * np.sum(((U - Uc) * t).sum(axis=1) * ds) / ds.sum()
     vn = math.sqrt(np.sum(((U - Uc) * n).sum(axis=1) ** 2 * ds) / ds.sum())
     return vt, vn

@@ -201,8 +201,8 @@ write_results(SCENE, text, out, args.record)
 
 # ## The angle histories (cf. Figures 3.6 and 3.7)
 #
-# θ (left) and φ (right) against the strain γ̇t, one row per case: `angles.png` in the output
-# folder.
+# θ (left) and φ (right) against the strain γ̇t, one row per case: `ch3_2_motions_angles.png` in
+# the output folder.
 
 # +
 if comm.rank == 0:
@@ -211,7 +211,7 @@ if comm.rank == 0:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-    except ImportError:  # matplotlib is an optional extra
+    except ImportError:  # matplotlib is a dependency; a stripped-down install still gets its table
         plt = None
     if plt is not None:
         fig, axes = plt.subplots(len(CASES), 2, figsize=(9, 1.5 * len(CASES) + 0.6), squeeze=False)
@@ -231,7 +231,7 @@ if comm.rank == 0:
             ax.set_xlabel("γ̇t")
         fig.tight_layout()
         out.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out / "angles.png", dpi=110)
+        fig.savefig(out / f"{SCENE}_angles.png", dpi=110)  # the name results.md links to
         if args.record:
             fig.savefig(RESULTS_DIR / f"{SCENE}_angles.png", dpi=110)
         plt.close(fig)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from rbc_fem._dolfinx import MPI
+from rbc_fem.analysis.angles import inclination_angle  # θ of §3.2, the long axis against the flow
 from rbc_fem.domain import rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
 from rbc_fem.ib.explicit import ExplicitIB
@@ -40,7 +41,7 @@ domain = rectangle(24, 12, 1 / 8, origin_um=(-12, -6))
 u_wall = gamma_dot * H / 2
 flow = FlowConditions(periodic=(0,), walls=[Wall(("ymax",), (u_wall, 0.0)), Wall(("ymin",), (-u_wall, 0.0))])
 system = FluidSystem(domain, FluidParameters(), flow)
-dt = 1e-8  # s: below the explicit limit (~3e-8 s measured at h = 1/8 µm with k_l = 5e-8 N)
+dt = 1e-8  # s: below the explicit limit (2.1e-8 s measured at h = 1/8 µm with k_l = 5e-8 N, benchmarks/stable_dt.py)
 fluid = LieSplitting(system, dt, advection=True)
 fluid.set_velocity(lambda x: np.vstack([gamma_dot * x[1], 0 * x[0]]))
 # -
@@ -55,14 +56,6 @@ membrane = rest.model()
 c, s_ = np.cos(np.pi / 4), np.sin(np.pi / 4)
 X0 = rest.X @ np.array([[c, s_], [-s_, c]])
 cell = ExplicitIB(fluid, membrane, X0, midpoint=True)
-
-
-def inclination(X):
-    """θ: the angle of the long axis (principal axis of the point cloud) with the flow (§3.2)."""
-    Y = X - X.mean(axis=0)
-    w, v = np.linalg.eigh(Y.T @ Y)
-    a = v[:, -1]
-    return np.degrees(np.arctan2(a[1], a[0]) % np.pi)
 # -
 
 # ## Time loop with output every 500 steps
@@ -76,7 +69,7 @@ for n in range(n_steps + 1):
     if n % 500 == 0:
         fw.write(cell.t, fluid.u, fluid.p)
         mw.write(cell.t, cell.X, force=cell.F, velocity=cell.U)
-        history.append((cell.t * gamma_dot, inclination(cell.X), membrane.area(cell.X) / membrane.area(X0) - 1,
+        history.append((cell.t * gamma_dot, np.degrees(inclination_angle(cell.X)), membrane.area(cell.X) / membrane.area(X0) - 1,
                         membrane.perimeter(cell.X) / membrane.perimeter(X0) - 1))
     if n < n_steps:
         cell.step()

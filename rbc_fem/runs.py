@@ -115,14 +115,20 @@ def _idle_wait(comm, poll_s: float = 0.05) -> None:
 
 def demo_arguments(description: str, default_out: str) -> argparse.Namespace:
     """The common command line of the demos."""
+    from .simulation import fresh_folder
+
     ap = argparse.ArgumentParser(description=description)
-    ap.add_argument("--profile", default="quick", help="scene profile: quick (default) or dissertation")
+    ap.add_argument("--profile", default="quick", choices=("quick", "dissertation"),
+                    help="scene profile: quick (default) or dissertation")
     ap.add_argument("--smoke", action="store_true",
                     help="a few steps of every case (checks the code path; no physics asserted)")
-    ap.add_argument("--out", default=default_out, help="output folder (never overwritten)")
+    ap.add_argument("--out", default=default_out,
+                    help="output folder (never overwritten: if it holds files, OUT-2, OUT-3, ... is used)")
     ap.add_argument("--record", action="store_true",
                     help=f"also write the results table to {RESULTS_DIR.relative_to(RESULTS_DIR.parents[1])}/")
-    return ap.parse_args()
+    args = ap.parse_args()
+    args.out = str(fresh_folder(Path(args.out)))
+    return args
 
 
 def markdown_table(header: list[str], rows: list[list]) -> str:
