@@ -15,8 +15,9 @@ the first setting of every knob; see :mod:`rbc_fem.study`):
   DLM route, advection.
 - ``tumbling``: the tumbling period of the α = 1 cell at Ca = 0.455 (γ̇ = 500 1/s) in the 20 µm
   channel, against the reference run — Δt, h, N, the mobility solve (direct, or GMRES to a
-  tolerance), penalty-stiffness scale, the fluid step (monolithic or Lie, with or without advection). The explicit coupling is not in this study: at its stable
-  Δt (~3e-8 s) one period is ~10⁶ steps (hours; see issue 5's benchmark).
+  tolerance), penalty-stiffness scale, the fluid step (monolithic or Lie, with or without advection). The explicit coupling is not in this study: at the
+  Δt long runs need on the dissertation grid (1e-8 s; 2e-8 s grows unstable) one period is 2.6 M
+  steps (6.6 h; see issue 5's benchmark, benchmarks/explicit_period_2d.toml).
 - ``inclination``: the steady inclination angle of a tank-treading cell (α = 0, s* = 0.7,
   γ̇ = 1e4 1/s, Ca = 9.1) in a 10 µm channel — coupling (explicit at its estimated stable Δt, the
   reference scheme, versus semi-implicit), Δt, h, N, the mobility solve, penalty-stiffness scale.

@@ -1,7 +1,7 @@
 """Benchmark: the explicit whole period on the 2D dissertation grid against the semi-implicit coupling.
 
 Issue 5's last check: "the tumbling period and inclination history of both agree within 2 %" on the
-80 × 20 µm, h = 1/8 µm grid. The explicit run (Δt = 1e-8 s, 2.6 M steps, ≈ 8-9 h of one core) is
+80 × 20 µm, h = 1/8 µm grid. The explicit run (Δt = 1e-8 s, 2.6 M steps, ≈ 6.6 h of one core at 9.2 ms per step) is
 ``benchmarks/explicit_period_2d.toml``, run in legs continued from checkpoints::
 
     ./rbc-fem run benchmarks/explicit_period_2d.toml --out output/explicit_period/leg1

@@ -17,7 +17,7 @@ estimate / (largest stable), the wall time per step of the stable trials and the
 memory of the process that ran the configuration (each configuration runs in its own process:
 ``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of that process).
 
-Supersedes ``benchmarks/ib_stable_dt.py`` (fluid at rest, a stretched cell, ExplicitIB driven by
+Supersedes ``benchmarks/ib_stable_dt.py`` (removed in 0a7aa90; fluid at rest, a stretched cell, ExplicitIB driven by
 hand with ``midpoint`` off, area-only criterion, 3000 steps): this one runs scenes through
 :class:`rbc_fem.simulation.Simulation` in flow, with the guard's criteria, over h, γ̇ and k_l, with
 the scenes' default ``cell.midpoint = true`` (``--midpoint off`` for the other variant).

@@ -40,8 +40,8 @@
 # about 2·10⁶ steps per 100 strain units) and asserts only what the dissertation reports.
 #
 # `[mpiexec -n 2] python demos/ch3_4_intermittency.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
-# (quick: nine cases, 85-120 s CPU each; serially ≈ 16 min, with `mpiexec -n 2` on this 2-core
-# machine ≈ 8.5 min: each rank runs four or five of the cases, see "The runs")
+# (quick: nine cases, 640 s of CPU in all; with `mpiexec -n 2` on this 2-core machine ≈ 6 min of
+# wall time, each rank running four or five of the cases, see "The runs")
 
 # +
 import time

@@ -57,7 +57,7 @@ out = Path(args.out)
 # The quick spans (the cases are farmed out over the ranks, see "Runs"; ≈ 10 ms of CPU per step
 # with the semi-implicit coupling's direct solve, whose block of the saddle inverse is translated
 # with the cell along the periodic channel): α = 0 for 130 ms (it settles into a slipper after
-# ≈ 35 ms and then needs ≈ 100 ms per circuit of the marked particle, so the window, the second
+# ≈ 35 ms and then needs ≈ 93 ms per circuit of the marked particle, so the window, the second
 # half, holds more than half a circuit), α = 0.05 for 130 ms (after one tumble it is a slipper by
 # ≈ 15 ms and tank-treads at ≈ 3°/ms), α = 0.5 for 140 ms: Fig. 3.26's steady shape without TT is
 # reached late — measured on the quick lattice (Δt = 1e-5 s, from 0.5 µm above the centre line):
@@ -101,7 +101,7 @@ if args.profile == "dissertation":
 # at 1e-5 s for 150-300 ms, and the outcomes did not change when Δt was halved (α = 0.5: the same
 # steady slipper at 5e-6 s). The quick profile uses Δt = 1e-5 s (γ̇_w Δt = 0.1, ≈ 0.025 at the
 # cell's mean shear rate; the cell moves u_c Δt ≈ 0.24 µm ≈ h per step): its spans are what the
-# slow motions need (the α = 0 slipper settles after ≈ 35 ms and then takes ≈ 80 ms per circuit).
+# slow motions need (the α = 0 slipper settles after ≈ 35 ms and then takes ≈ 93 ms per circuit).
 # The dissertation profile halves it with h (Δt = 5e-6 s on h = 1/8 µm).
 
 # ## The measures

@@ -16,7 +16,8 @@ from rbc_fem.params import FluidParameters
 
 __all__ = ["icosphere", "EdgeSprings", "shear_box", "enclosed_volume", "RADIUS"]
 
-#: the sphere of the 3D tests (level 2: 162 nodes, edges 0.38-0.49 µm < h = 1/2 µm); its footprint
+#: the sphere of the 3D tests (an icosahedron subdivided twice: 162 nodes, edges 0.38-0.49 µm < h =
+#: 1/2 µm; not the dissertation's level 2 of §4.1, which starts from a 14-node mesh: 194 nodes); its footprint
 #: (4.2 k dofs) fits the direct solve
 RADIUS = 1.5e-6
 

@@ -103,7 +103,7 @@ def test_semi_implicit_3d_reproduces_the_explicit_scheme_as_dt_goes_to_zero():
 def test_semi_implicit_3d_relaxes_stably_at_250x_the_explicit_limit():
     """The semi-implicit coupling (monolithic step, both solves) at 250x the explicit estimate (which
     is stable, and twice it is not: tests/test_ib_stability.py) relaxes the stretched sphere: energy
-    down 100-fold, volume kept to 0.1 % (§4.2.1's bound on level 2), the two solves agreeing."""
+    down 100-fold, volume kept to 0.1 % (§4.2.1's bound for its level-2 cell), the two solves agreeing."""
     s = shear_box()
     X0, m, T = _cell()
     dt = 250 * _explicit_estimate(m, X0, s)

@@ -12,11 +12,14 @@ Builders
 --------
 * :func:`rectangle_gmsh`, :func:`box_gmsh`: boundaries ``xmin, xmax, ymin, ymax(, zmin, zmax)``
   as in :mod:`.lattice`, optional periodic axes (matched nodes by ``gmsh.model.mesh.setPeriodic``).
+* :func:`rectangle_with_disc_gmsh`: a rectangle with a circular hole (boundary ``disc``), the
+  body-fitted reference for the DLM disc's drag.
 * :func:`constricted_channel_2d`, :func:`constricted_channel_3d`: the body-fitted constricted
   channel of the dissertation §4.5, wall profile Y1 of eq. (4.4) (:func:`channel_wall_um`).
 * :func:`from_msh`: a user's ``.msh`` file with named physical groups.
 
-The ``.geo`` files in ``meshes/`` build the same geometries for the gmsh GUI.
+The ``.geo`` files in ``meshes/`` build the rectangle and both constricted channels for the gmsh
+GUI (the box and the disc have none).
 """
 
 from __future__ import annotations
