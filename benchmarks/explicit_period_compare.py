@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rbc_fem.analysis import inclination_angle, unwrap_axis_angle
+from rbc_fem.analysis import inclination_angle, time_to_turn, unwrap_axis_angle
 
 import semi_implicit_tumbling as bench
 
@@ -172,12 +172,12 @@ def main():
     if angle < 1.0:
         raise SystemExit(f"the explicit legs have turned {turned:.2f}°: nothing to compare yet")
     what = "period" if angle == 180.0 else f"time to turn {angle:.0f}°"
-    T_ex = bench.time_to_turn(t_ex, th_ex, np.radians(angle))
+    T_ex = time_to_turn(t_ex, th_ex, np.radians(angle))
     print(f"| semi-implicit Δt (s) | ms/step | max Δθ (°) | max Δθ / 180° | {what}, explicit (ms) "
           f"| {what}, semi-implicit (ms) | difference |")
     print("|---|---|---|---|---|---|---|")
     for dt, r, th, d in rows:
-        T = bench.time_to_turn(r["t"], r["theta"], np.radians(angle))
+        T = time_to_turn(r["t"], r["theta"], np.radians(angle))
         print(f"| {dt:g} | {r['ms_per_step']:.0f} | {d.max():.4f} | {d.max() / 180:.2%} | {T_ex * 1e3:.3f} "
               f"| {T * 1e3:.3f} | {(T - T_ex) / T_ex:+.3%} |")
     if shapes:

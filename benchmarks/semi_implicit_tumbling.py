@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from rbc_fem.analysis import inclination_angle, unwrap_axis_angle
+from rbc_fem.analysis import inclination_angle, time_to_turn, unwrap_axis_angle
 from rbc_fem.domain import rectangle
 from rbc_fem._dolfinx import MPI
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
@@ -149,16 +149,6 @@ def observed_order(dts, d1, d2, lo=0.05, hi=6.0):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if g(lo) * g(mid) > 0 else (lo, mid)
     return 0.5 * (lo + hi)
-
-
-def time_to_turn(t, theta, angle):
-    """The first time at which the long axis has turned by ``angle`` (rad) from θ(t[0]), by linear
-    interpolation between records on the running maximum of the turn (as
-    :func:`rbc_fem.analysis.rotation_periods`); nan if it has not turned that far."""
-    u = unwrap_axis_angle(theta)
-    sign = -1.0 if u[-1] < u[0] else 1.0
-    s = np.maximum.accumulate(sign * (u - u[0]))
-    return float(np.interp(angle, s, t)) if s[-1] >= angle else float("nan")
 
 
 def period_of(t, theta):

@@ -9,7 +9,7 @@ import pytest
 from rbc_fem.analysis import (CELL_RECORD_COLUMNS, CellReference, angle_histories,
                               center_of_mass, classify_motion, classify_records, dimple_particle,
                               inclination_angle, orientation_angle, phase_angle, record_cell,
-                              rotation_events, rotation_periods)
+                              rotation_events, rotation_periods, time_to_turn)
 from rbc_fem.membrane import Ring2DParameters, SpringRing2D
 
 N = 76
@@ -191,6 +191,10 @@ def test_jeffery_tumbling_gives_the_exact_period():
     assert np.isnan(res.theta_mean) and np.isnan(res.tb_per_cycle)
     # the same periods by the route from the initial angle (angles.rotation_periods)
     assert rotation_periods(t, h["theta"])[1:] == pytest.approx(np.full(3, T), rel=1e-6)
+    # a Jeffery orbit turns by π in one period from any angle, by 2π in two; not by 100π in the record
+    assert time_to_turn(t, h["theta"], np.pi) - t[0] == pytest.approx(T, rel=1e-6)
+    assert time_to_turn(t, h["theta"], 2 * np.pi) - t[0] == pytest.approx(2 * T, rel=1e-6)
+    assert np.isnan(time_to_turn(t, h["theta"], 100 * np.pi))
     # η of the dimple particle starts at +90° and turns clockwise with the cell: it jumps from
     # -180° to 180° when the cell has turned by 270°, and again after each full turn
     ev = rotation_events(t, h["eta"], 2 * np.pi)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["inclination_angle", "unwrap_axis_angle", "rotation_periods"]
+__all__ = ["inclination_angle", "unwrap_axis_angle", "rotation_periods", "time_to_turn"]
 
 
 def inclination_angle(X: np.ndarray) -> float:
@@ -31,13 +31,25 @@ def unwrap_axis_angle(theta: np.ndarray) -> np.ndarray:
     return np.unwrap(2.0 * np.asarray(theta)) / 2.0
 
 
+def _turned(theta) -> np.ndarray:
+    """The rotation of the axis so far, |θ(t) - θ(t₀)| unwrapped, as a running maximum (monotone)."""
+    u = unwrap_axis_angle(theta)
+    sign = -1.0 if u[-1] < u[0] else 1.0
+    return np.maximum.accumulate(sign * (u - u[0]))
+
+
+def time_to_turn(t: np.ndarray, theta: np.ndarray, angle: float) -> float:
+    """The first time at which the axis has turned by ``angle`` (rad) from θ(t₀), by linear
+    interpolation between records; nan if it has not turned that far."""
+    s = _turned(theta)
+    return float(np.interp(angle, s, np.asarray(t))) if s[-1] >= angle else float("nan")
+
+
 def rotation_periods(t: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Times taken by each successive rotation of the axis by π (tumbling periods), by linear
     interpolation of the unwrapped angle at the levels θ₀ - kπ."""
-    u = unwrap_axis_angle(theta)
     t = np.asarray(t)
-    sign = -1.0 if u[-1] < u[0] else 1.0
-    s = np.maximum.accumulate(sign * (u - u[0]))  # total rotation so far (monotone)
+    s = _turned(theta)
     levels = np.arange(np.pi, s.max(), np.pi)
     crossings = np.interp(levels, s, t) if levels.size else np.zeros(0)
     times = np.concatenate([[t[0]], crossings])
