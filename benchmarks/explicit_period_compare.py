@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rbc_fem.analysis import inclination_angle, time_to_turn, unwrap_axis_angle
+from rbc_fem.analysis import inclination_angle, polygon_distance, time_to_turn, unwrap_axis_angle
 
 import semi_implicit_tumbling as bench
 
@@ -116,8 +116,8 @@ def shape_rows(shapes, r) -> list[tuple[float, float, float]]:
             continue
         Y, Z = X - X.mean(axis=0), r["X"][j[0]]
         node = np.abs(Y - Z).max() / bench.R0
-        shape = bench.polygon_distance(bench.aligned(Y, inclination_angle(Y)),
-                                       bench.aligned(Z, r["theta"][j[0]])) / bench.R0
+        shape = polygon_distance(bench.aligned(Y, inclination_angle(Y)),
+                                 bench.aligned(Z, r["theta"][j[0]])) / bench.R0
         rows.append((t, node, shape))
     return rows
 

@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from rbc_fem.analysis import inclination_angle, time_to_turn, unwrap_axis_angle
+from rbc_fem.analysis import inclination_angle, polygon_distance, time_to_turn, unwrap_axis_angle
 from rbc_fem.domain import rectangle
 from rbc_fem._dolfinx import MPI
 from rbc_fem.fluid import FlowConditions, FluidSystem, LieSplitting, Wall
@@ -115,15 +115,6 @@ def aligned(X, theta):
     c, s = np.cos(-theta), np.sin(-theta)
     Y = X - X.mean(axis=0)
     return Y @ np.array([[c, s], [-s, c]])
-
-
-def polygon_distance(P, Q):
-    """max over the points of P of the distance to the closed polygon Q (both (n, 2))."""
-    A, B = Q, np.roll(Q, -1, axis=0)
-    AB = B - A
-    t = np.clip(np.einsum("pkd,kd->pk", P[:, None, :] - A[None], AB) / np.einsum("kd,kd->k", AB, AB), 0, 1)
-    D = np.linalg.norm(P[:, None, :] - (A[None] + t[..., None] * AB[None]), axis=2)
-    return float(D.min(axis=1).max())
 
 
 def shape_error(r, ref):

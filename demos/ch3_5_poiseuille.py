@@ -31,7 +31,7 @@ from matplotlib.path import Path as PolygonPath
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.angles import unwrap_axis_angle
-from rbc_fem.analysis.diagnostics import center_of_mass
+from rbc_fem.analysis.diagnostics import center_of_mass, shape_distance
 from rbc_fem.analysis.motion import rotation_events
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
@@ -61,8 +61,8 @@ out = Path(args.out)
 # half, holds more than half a circuit), α = 0.05 for 130 ms (after one tumble it is a slipper by
 # ≈ 15 ms and tank-treads at ≈ 3°/ms), α = 0.5 for 140 ms: Fig. 3.26's steady shape without TT is
 # reached late — measured on the quick lattice (Δt = 1e-5 s, from 0.5 µm above the centre line):
-# no TT (Δψ = -128° in 100 ms), θ range and rms shape change (relative to the mass centre, against
-# the window's last frame) 11.1° and 9.6 % R0 over 40-70 ms, 6.5° and 6.1 % over 50-100 ms, 1.7°
+# no TT (Δψ = -128° in 100 ms), θ range and rms particle displacement (relative to the mass centre,
+# against the window's last frame; the measure used before the polygon distance) 11.1° and 9.6 % R0 over 40-70 ms, 6.5° and 6.1 % over 50-100 ms, 1.7°
 # and 1.6 % over 70-100 ms, 0.7° and 0.6 % over 80-100 ms (θ → -43°): steady by the criteria below
 # from ≈ 70 ms, so the window 70-140 ms. (Before the direct solve, ≈ 33 ms per step, the three
 # cases took ≈ 15 minutes and α = 0.5 ran in the dissertation profile only.) α = 1 ("like
@@ -136,14 +136,17 @@ if args.profile == "dissertation":
 # |d| > 0.25 µm, parachute otherwise.
 #
 # **Steady shape.** Over the analysis window the shape in the frame of its mass centre does not
-# change: the rms displacement of the particles relative to the mass centre between each frame of
-# the window and its last frame stays below 2 % of R0 = 2.8 µm, and θ varies by less than 5°.
+# change: the rms distance between each frame's polygon and the last frame's, both with their
+# mass centres at 0 (:func:`rbc_fem.analysis.shape_distance` with ``rms``: every particle's
+# distance to the other polygon, so it measures the shape, not where the particles are on it,
+# and a tank-treading membrane can be steady), stays below 2 % of R0 = 2.8 µm, and θ varies by
+# less than 5°.
 
 # +
 R0_UM = 2.8
 ASYMMETRY_SLIPPER = 0.1
 OFFSET_SLIPPER_UM = 0.25
-STEADY_SHAPE_RMS = 0.02     # × R0
+STEADY_SHAPE = 0.02         # × R0
 STEADY_THETA_DEG = 5.0
 
 
@@ -186,8 +189,7 @@ def analyse(res, W_um: float) -> dict:
     frames = membrane_frames(res.out)
     if frames.shape[0] != t.size:
         raise RuntimeError(f"{res.out}: {frames.shape[0]} membrane frames for {t.size} rows")
-    rel = frames[w] - np.array([center_of_mass(X) for X in frames[w]])[:, None, :]
-    rms = float(np.sqrt(((rel - rel[-1]) ** 2).sum(axis=2).mean(axis=1)).max())
+    change = max(shape_distance(X, frames[w][-1], rms=True) for X in frames[w])
     A = np.array([mirror_asymmetry(X) for X in frames[w]])
     d = float(np.mean([r["yc_um"] for r in np.array(rows)[w]]) - W_um / 2)
     T_full = 2e3 * np.pi / abs(rate_psi) if rate_psi else float("inf")
@@ -200,7 +202,7 @@ def analyse(res, W_um: float) -> dict:
         "T_full_ms": T_full, "T_half_ms": 0.5 * T_full,
         "T_full_eta_ms": 2e3 * np.pi / abs(rate_eta) if rate_eta else float("inf"),
         "circuit_periods_ms": (1e3 * np.diff(circuits)).tolist(),
-        "shape_rms_over_R0": rms / (R0_UM * 1e-6),
+        "shape_change_over_R0": change / (R0_UM * 1e-6),
         "asymmetry": float(A.mean()), "offset_um": d,
         "yc_range_um": [float(np.min([r["yc_um"] for r in rows])), float(np.max([r["yc_um"] for r in rows]))],
         "max_area_error": res.summary["cell"]["max_area_error"],
@@ -219,7 +221,7 @@ def analyse(res, W_um: float) -> dict:
     m["shape"] = "slipper" if m["asymmetry"] > ASYMMETRY_SLIPPER or abs(d) > OFFSET_SLIPPER_UM else "parachute"
     m["tank_treading"] = bool(abs(m["dpsi_window_deg"]) >= 180.0)
     m["no_tank_treading"] = bool(abs(m["dpsi_run_deg"]) < 180.0)
-    m["steady_shape"] = bool(rms / (R0_UM * 1e-6) < STEADY_SHAPE_RMS and m["theta_range_window_deg"] < STEADY_THETA_DEG)
+    m["steady_shape"] = bool(change / (R0_UM * 1e-6) < STEADY_SHAPE and m["theta_range_window_deg"] < STEADY_THETA_DEG)
     return m
 # -
 
@@ -309,7 +311,7 @@ if not args.smoke:
                   f"{name}: TT {m['sense']} at d = {m['offset_um']:+.2f} µm (against the local vorticity)")
         else:
             check(m["no_tank_treading"], f"{name}: TT (Δψ run {m['dpsi_run_deg']:.0f}°)")
-            check(m["steady_shape"], f"{name}: shape not steady (rms change {m['shape_rms_over_R0']:.3f} R0, "
+            check(m["steady_shape"], f"{name}: shape not steady (change {m['shape_change_over_R0']:.3f} R0, "
                                      f"θ range {m['theta_range_window_deg']:.0f}° in the window)")
     periods = [(ca, results[n]["T_full_ms"]) for n, a, ca, e, s, o in sorted(CASES, key=lambda c: c[2]) if a == 0.0]
     check(all(p > q for (_, p), (_, q) in zip(periods, periods[1:])), f"α = 0 periods not falling with Ca: {periods}")
@@ -338,7 +340,7 @@ for name, alpha, ca, expected, spans, offset in CASES:
         name, alpha, ca, DISSERTATION[(expected, alpha > 0)], ours(m), f"{m['t_end_ms']:.0f}",
         f"{m['dpsi_run_deg']:.0f} / {m['dpsi_window_deg']:.0f}", m["sense"], f"{m['asymmetry']:.2f}",
         f"{m['offset_um']:+.2f}", f"{m['yc_range_um'][0]:.2f}–{m['yc_range_um'][1]:.2f}",
-        f"{m['shape_rms_over_R0']:.3f}", f"{m['theta_range_window_deg']:.0f}",
+        f"{m['shape_change_over_R0']:.3f}", f"{m['theta_range_window_deg']:.0f}",
         f"{100 * m['max_area_error']:.3f} / {100 * m['max_perimeter_error']:.3f}", f"{m['cpu_s']:.0f}"])
 table_rows = []
 for name, alpha, ca, expected, spans, offset in CASES:
@@ -371,7 +373,8 @@ text = "\n\n".join([
     "ψ = η − θ: the marked particle's angle on the membrane (η unwrapped, minus the body's unwrapped "
     "inclination θ). TT: |Δψ| ≥ 180° in the window (the last half of the run), its sense that of ψ there; "
     "no TT: |Δψ| < 180° over the run; partial: neither. Slipper: A > 0.1 or |d| > 0.25 µm (else parachute). Steady: shape change < 2 % "
-    "R0 (rms, relative to the mass centre, each window frame vs the last) and θ range < 5° in the window. The TT "
+    "R0 (the largest rms distance between a window frame's polygon and the last one's, mass centres at 0: "
+    "the shape, not the particles' places on it) and θ range < 5° in the window. The TT "
     "sense expected from the local vorticity: clockwise below the centre line (d < 0). Snaking: an unsteady shape "
     "whose mass centre oscillates across the channel by more than ± 0.25 µm in the window (amplitude: half the "
     "y_c range there; period: the mean time between upward crossings of its mean).",

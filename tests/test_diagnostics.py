@@ -342,3 +342,28 @@ def test_transient_and_undetermined():
     assert res.tank_treading_periods == pytest.approx(np.full(3, 0.05), rel=1e-9)
     with pytest.raises(ValueError, match="transient"):
         classify_motion(t, theta, phi, transient=10.0)
+
+
+def test_shape_distance_sees_the_shape_not_the_particles():
+    """shape_distance: 0 for the same polygon translated or with its particles moved round it
+    (tank-treading), ε r between concentric regular polygons scaled by 1 + ε (rms: the inner
+    polygon's vertices are ε r cos(π/n) from the outer one), and
+    a - b (max) between an ellipse and its quarter turn (the orientation is part of the shape in
+    the mass-centre frame)."""
+    from rbc_fem.analysis import polygon_distance, shape_distance
+
+    th = np.linspace(0, 2 * np.pi, 76, endpoint=False)
+    r, a, b = 2.8e-6, 3.5e-6, 1.5e-6
+    ring = np.stack([r * np.cos(th), r * np.sin(th)], axis=1)
+    assert shape_distance(ring, np.roll(ring, 7, axis=0) + [1e-6, -2e-6]) < 1e-20
+    assert shape_distance(ring, 1.01 * ring) == pytest.approx(0.01 * r, rel=1e-9)
+    # rms: the outer vertices are 0.01 r from the inner polygon, the inner ones 0.01 r cos(π/76) from the outer
+    c = np.cos(np.pi / 76)
+    assert shape_distance(ring, 1.01 * ring, rms=True) == pytest.approx(0.01 * r * np.sqrt((1 + c**2) / 2), rel=1e-9)
+    ellipse = np.stack([a * np.cos(th), b * np.sin(th)], axis=1)
+    turned = ellipse[:, ::-1]
+    assert shape_distance(ellipse, turned) == pytest.approx(a - b, rel=1e-3)
+    assert 0.3 * (a - b) < shape_distance(ellipse, turned, rms=True) < 0.8 * (a - b)  # rms < max
+    # one-sided: a small polygon inside a big one is close to it only one way round
+    assert polygon_distance(0.5 * ring, ring) == pytest.approx(0.5 * r * np.cos(np.pi / 76), rel=1e-9)
+    assert polygon_distance(ring, 0.5 * ring) == pytest.approx(0.5 * r, rel=1e-9)

@@ -31,7 +31,7 @@ from .angles import inclination_angle, unwrap_axis_angle
 
 __all__ = ["center_of_mass", "phase_angle", "orientation_angle", "unwrap_phase_angle",
            "unwrap_orientation_angle", "dimple_particle", "angle_histories", "CellReference",
-           "CELL_RECORD_COLUMNS", "record_cell"]
+           "CELL_RECORD_COLUMNS", "record_cell", "polygon_distance", "shape_distance"]
 
 
 def _positions(X) -> np.ndarray:
@@ -136,6 +136,31 @@ def dimple_particle(X_rest) -> int:
     th = inclination_angle(X)
     short = np.array([-np.sin(th), np.cos(th)])
     return int(np.argmax(d @ short / np.hypot(d[:, 0], d[:, 1])))
+
+
+def point_polygon_distances(P, Q) -> np.ndarray:
+    """The distance of each point of P to the closed polygon Q (both (n, 2), m), (n,)."""
+    P, Q = _positions(P), _positions(Q)
+    A, AB = Q, np.roll(Q, -1, axis=0) - Q
+    t = np.clip(np.einsum("pkd,kd->pk", P[:, None, :] - A[None], AB) / np.einsum("kd,kd->k", AB, AB), 0.0, 1.0)
+    return np.linalg.norm(P[:, None, :] - (A[None] + t[..., None] * AB[None]), axis=2).min(axis=1)
+
+
+def polygon_distance(P, Q) -> float:
+    """max over the points of P of their distance to the closed polygon Q: the one-sided
+    Hausdorff distance, independent of which particle is where along Q (m)."""
+    return float(point_polygon_distances(P, Q).max())
+
+
+def shape_distance(X, Y, rms: bool = False) -> float:
+    """How far the closed polygons X and Y differ in the frame of their mass centres (m),
+    orientation kept, whatever the membrane's tank-treading has done to the particles' places
+    along it: the Hausdorff distance, or with ``rms`` the root mean square of every particle's
+    distance to the other polygon (both ways)."""
+    X, Y = _positions(X), _positions(Y)
+    X, Y = X - center_of_mass(X), Y - center_of_mass(Y)
+    d = np.concatenate([point_polygon_distances(X, Y), point_polygon_distances(Y, X)])
+    return float(np.sqrt(np.mean(d**2))) if rms else float(d.max())
 
 
 def angle_histories(frames, marked: int) -> dict:
