@@ -158,6 +158,13 @@ _REQUIRED = {("domain", "size_um"), ("domain", "h_um"), ("time", "dt"), ("time",
              ("obstacles", "center_um"), ("obstacles", "radius_um")}
 
 
+def default_value(dotted: str) -> tuple[bool, Any]:
+    """(True, the schema's default) for a key ``section.key`` (top-level keys: ``key``), else (False, None)."""
+    section, _, key = dotted.rpartition(".")
+    spec = _SCHEMA.get(section, {}).get(key)
+    return (True, spec[1]) if spec is not None else (False, None)
+
+
 def capillary_time(mu: float, R0: float, k_b: float, N: int) -> float:
     """Ca / γ̇ = μ R0³ / B with B = k_b l0 / 4, l0 = 2 R0 sin(π/N) (s); see the module docstring."""
     l0 = 2.0 * R0 * math.sin(math.pi / N)

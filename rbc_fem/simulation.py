@@ -28,7 +28,7 @@ from .fluid import BodyForce, FlowConditions, FluidSystem, GoAndStop, LieSplitti
 from .analysis.diagnostics import dimple_particle
 from .fluid.exact import couette, couette_startup, poiseuille_startup
 from .params import FluidParameters
-from .scene import Scene, SceneError
+from .scene import Scene, SceneError, default_value
 
 __all__ = ["Simulation", "run_scene", "fresh_folder", "build_domain", "flow_conditions"]
 
@@ -56,7 +56,21 @@ def _check_same_scene(path: Path, written: dict, scene: Scene) -> None:
     """A strict restart continues the run that wrote the checkpoint: the scene may change only
     :data:`RESTART_MAY_CHANGE` (a checkpoint of another scene on the same grid would load)."""
     a, b = _flat(written), _flat(json.loads(_scene_json(scene)))
-    differ = [k for k in sorted(set(a) | set(b)) if a.get(k, "(absent)") != b.get(k, "(absent)")
+    for x, y in ((a, b), (b, a)):  # an optional section ([cell]) given on one side only
+        for k in [k for k, v in x.items() if v is None and any(j.startswith(k + ".") for j in y)]:
+            for j in [j for j in y if j.startswith(k + ".")]:
+                del y[j]
+            y[k] = "[table]"
+
+    def same(k):
+        if k not in b:  # a key this version no longer has
+            return True
+        if k not in a:  # a key added since the checkpoint was written: its default is what that run had
+            known, default = default_value(k)
+            return known and json.loads(json.dumps(default, default=str)) == b[k]
+        return a[k] == b[k]
+
+    differ = [k for k in sorted(set(a) | set(b)) if not same(k)
               and not any(k == m or k.startswith(m) for m in RESTART_MAY_CHANGE)]
     if differ:
         shown = "; ".join(f"{k} = {a.get(k, '(absent)')!r} there, {b.get(k, '(absent)')!r} here" for k in differ[:5])

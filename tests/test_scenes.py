@@ -320,12 +320,25 @@ def test_restart_refuses_a_checkpoint_of_another_scene(tmp_path):
     assert s["step"] == 3
     with pytest.raises(SceneError, match=r"written by another scene: cell.alpha = 1.0 there, 0.5 here"):
         run_scene(scene(cell={**cell, "alpha": 0.5}, **base), tmp_path / "c", steps=1, restart=ck, **quiet)
-    with pytest.raises(SceneError, match=r"written by another scene: cell = .* there, None here"):
+    with pytest.raises(SceneError, match=r"written by another scene: cell = '\[table\]' there, None here"):
         run_scene(scene(**base), tmp_path / "d", steps=1, restart=ck, **quiet)
     run_scene(scene(**base), tmp_path / "e", steps=1, **quiet)
-    with pytest.raises(SceneError, match=r"written by another scene: cell = None there"):
+    with pytest.raises(SceneError, match=r"written by another scene: cell = None there, '\[table\]' here"):
         run_scene(scene(cell=cell, **base), tmp_path / "f", steps=1, restart=tmp_path / "e" / "checkpoint.npz", **quiet)
     assert not (tmp_path / "c").exists() and not (tmp_path / "f").exists()  # refused before writing
+    # a checkpoint of an older version: a key it lacks is taken at its default, one it has and
+    # this version lacks is ignored
+    with np.load(ck) as z:
+        old = {k: z[k] for k in z.files}
+    doc = json.loads(str(old["scene"]))
+    del doc["numerics"]["dt_safety"]
+    doc["numerics"]["retired_key"] = 1
+    old["scene"] = np.array(json.dumps(doc))
+    np.savez(tmp_path / "old.npz", **old)
+    assert run_scene(scene(cell=cell, **base), tmp_path / "g", steps=1, restart=tmp_path / "old.npz", **quiet)["step"] == 3
+    with pytest.raises(SceneError, match=r"numerics.dt_safety = '\(absent\)' there, 0.25 here"):
+        run_scene(scene(cell=cell, numerics={"dt_safety": 0.25}, **base), tmp_path / "h", steps=1,
+                  restart=tmp_path / "old.npz", **quiet)
 
 
 def test_an_interrupted_restarted_leg_records_its_last_step_once(tmp_path, monkeypatch):
