@@ -139,7 +139,8 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "output": {
         "every": ((int,), 100, lambda v: v > 0, "a positive number of steps"),
-        "xdmf": ((bool,), True, None, "true or false"),
+        "xdmf": ((bool, str), True, lambda v: isinstance(v, bool) or v in ("fluid", "membrane"),
+                 "true (fluid and membrane), false, 'fluid' or 'membrane' (that one only)"),
         "plots": ((bool,), True, None, "true or false (PNG plots at the end of the run)"),
         "checkpoint_every": ((int,), 0, lambda v: v >= 0,
                              "a number of steps >= 0 (0: only at the end of the run)"),

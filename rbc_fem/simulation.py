@@ -421,14 +421,14 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
     o = scene["output"]
     n_steps = steps if steps is not None else max(int(round((scene["time"]["t_end"] - sim.t) / sim.dt)), 0)
     writer = mwriter = None
-    if o["xdmf"]:
+    if o["xdmf"] in (True, "fluid"):
         from .io.xdmf import FluidWriter
 
         writer = FluidWriter(sim.system, out)
-        if sim.cell is not None:
-            from .io.membrane_xdmf import MembraneWriter
+    if o["xdmf"] in (True, "membrane") and sim.cell is not None:
+        from .io.membrane_xdmf import MembraneWriter
 
-            mwriter = MembraneWriter(out / "membrane.xdmf", MembraneWriter.ring_cells(sim.cell.X.shape[0]), comm)
+        mwriter = MembraneWriter(out / "membrane.xdmf", MembraneWriter.ring_cells(sim.cell.X.shape[0]), comm)
     table = _Table(out / "diagnostics.csv", comm.rank)
     guard = Guard(sim, scene["guard"]) if sim.effects["guard"].on else None
     stop: GuardStop | None = None

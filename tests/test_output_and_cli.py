@@ -109,7 +109,7 @@ def test_cli_bad_scene_writes_nothing(tmp_path):
 
 
 def test_membrane_xdmf_moving_mesh(tmp_path):
-    from rbc_fem.io.membrane_xdmf import MembraneWriter
+    from rbc_fem.io.membrane_xdmf import MembraneWriter, read_membrane
 
     th = np.linspace(0, 2 * np.pi, 12, endpoint=False)
     w = MembraneWriter(tmp_path / "m.xdmf", MembraneWriter.ring_cells(12))
@@ -130,23 +130,36 @@ def test_membrane_xdmf_moving_mesh(tmp_path):
         assert np.allclose(h5["X/2"][:, 0], 3 * np.cos(th))
         assert np.allclose(h5["force/1"][:], 2 * h5["X/1"][:])
         assert h5["cells"][:].tolist()[-1] == [11, 0]
+    # read back: times from the XDMF file, arrays from the HDF5 file, frame by frame
+    m = read_membrane(tmp_path / "m.xdmf", names=("force",))
+    assert m.t.tolist() == [0.0, 0.1, 0.2] and m.X.shape == (3, 12, 2)
+    assert np.array_equal(m.X[1, :, 0], 2 * np.cos(th)) and np.array_equal(m.data["force"], 2 * m.X)
+    with pytest.raises(KeyError, match=r"no point data \['velocity'\]; it holds \['force'\]"):
+        read_membrane(tmp_path / "m.h5", names=("velocity",))
+    with pytest.raises(FileNotFoundError, match="nothere.xdmf: no such file"):
+        read_membrane(tmp_path / "nothere.xdmf")
 
 
 def test_cell_scene_runs_with_either_coupling(tmp_path):
     import tomllib
 
+    from rbc_fem.io.membrane_xdmf import read_membrane
     from rbc_fem.scene import bundled_scenes
     from rbc_fem.simulation import run_scene
 
     raw = tomllib.loads(bundled_scenes()["cell_tumbling_2d"].read_text())
     raw["domain"].update(size_um=[16.0, 12.0], h_um=0.5)
     raw["cell"]["center_um"] = [8.0, 6.0]
-    for coupling, dt in (("explicit", 2e-8), ("semi-implicit", 1e-5)):
+    for coupling, dt, xdmf in (("explicit", 2e-8, True), ("semi-implicit", 1e-5, "membrane")):
         raw["cell"]["coupling"] = coupling
         raw["time"]["dt"] = dt
+        raw["output"].update(xdmf=xdmf, every=5)
         s = run_scene(validate(raw, "cell"), tmp_path / coupling, steps=10, progress=False)
         assert s["cell"]["max_area_error"] < 1e-3, (coupling, s["cell"])
-        assert (tmp_path / coupling / "membrane.xdmf").exists()
+        # output.xdmf = "membrane": the membrane's frames only, no fluid fields
+        assert (tmp_path / coupling / "velocity.xdmf").exists() == (xdmf is True)
+        m = read_membrane(tmp_path / coupling / "membrane.xdmf")
+        assert np.allclose(m.t, [0.0, 5 * dt, 10 * dt], rtol=1e-12, atol=0)
         assert (tmp_path / coupling / "diagnostics.csv").read_text().startswith("step,t_s,kinetic_energy")
     raw["cell"]["coupling"] = "implicit"
     with pytest.raises(SceneError, match=r"cell.coupling = 'implicit' is not accepted; accepted: 'explicit'"):
@@ -216,3 +229,4 @@ def test_cli_refuses_a_step_count_below_one(steps, capsys):
         main(["run", "--steps", steps])
     assert e.value.code == 2
     assert f"argument --steps: '{steps}'; accepted: a whole number of steps >= 1" in capsys.readouterr().err
+

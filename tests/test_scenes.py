@@ -61,6 +61,9 @@ def test_capillary_mapping_reproduces_the_dissertation():
     ({"obstacles": [{"center_um": [1.0, 1.0], "radius_um": 1, "shape": "x"}]}, r"unknown key 'obstacles\[0\].shape'"),
     ({"time": {"dt": "fast"}}, r"time.dt = 'fast' is not accepted; accepted: a positive time step in s or 'auto'"),
     ({"numerics": {"advection": "maybe"}}, r"numerics.advection = 'maybe' is not accepted"),
+    ({"output": {"xdmf": "cell"}}, r"output.xdmf = 'cell' is not accepted; accepted: true \(fluid and membrane\), "
+                                   r"false, 'fluid' or 'membrane'"),
+    ({"output": {"xdmf": 1}}, r"output.xdmf = 1 has the wrong type"),
 ])
 def test_bad_flow_cell_and_obstacle_specifications(sections, match):
     with pytest.raises(SceneError, match=match):

@@ -7,16 +7,19 @@ Each write appends its grid in
 place of the closing tags and writes them again (one short write at the end of the file; the
 frames already written are never rewritten), so the file is valid (ParaView opens it) even if a
 run stops early. Written by rank 0 only (the membrane is replicated on every rank).
+:func:`read_membrane` reads such a file back (times, positions, point data) for the analyses.
 """
 
 from __future__ import annotations
 
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-__all__ = ["MembraneWriter"]
+__all__ = ["MembraneWriter", "MembraneHistory", "read_membrane"]
 
 _HEADER = ('<?xml version="1.0"?>\n<Xdmf Version="3.0"><Domain>'
            '<Grid Name="membrane" GridType="Collection" CollectionType="Temporal">')
@@ -79,3 +82,35 @@ class MembraneWriter:
         """Segments (i, i+1) of a closed 2D ring of n particles."""
         i = np.arange(n)
         return np.stack([i, (i + 1) % n], axis=1)
+
+
+@dataclass(frozen=True)
+class MembraneHistory:
+    """The frames of a membrane XDMF file: times t (T,) in s, positions X (T, N, d) in m, and the
+    point data by name (T, N, d) (``force`` in N, ``velocity`` in m/s as the simulation writes
+    them)."""
+
+    t: np.ndarray
+    X: np.ndarray
+    data: dict = field(default_factory=dict)
+
+
+def read_membrane(path: str | Path, names: tuple[str, ...] = ()) -> MembraneHistory:
+    """Read the frames written by :class:`MembraneWriter` to ``path`` (the ``.xdmf`` file or its
+    ``.h5``), with the point data ``names``. The times come from the XDMF file, the arrays from the
+    HDF5 file; a frame whose grid the XDMF file does not list yet (a run stopped between the two
+    writes) is left out."""
+    path = Path(path)
+    xdmf, h5path = path.with_suffix(".xdmf"), path.with_suffix(".h5")
+    for p in (xdmf, h5path):
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: no such file (a membrane XDMF output is membrane.xdmf + membrane.h5)")
+    t = np.array([float(v) for v in re.findall(r'<Time Value="([^"]+)"/>', xdmf.read_text())])
+    with h5py.File(h5path, "r") as h5:
+        missing = [nm for nm in names if nm not in h5]
+        if missing:
+            raise KeyError(f"{h5path}: no point data {missing}; it holds "
+                           f"{sorted(k for k in h5 if k not in ('X', 'cells'))}")
+        X = np.array([h5[f"X/{k}"][()] for k in range(t.size)])
+        data = {nm: np.array([h5[f"{nm}/{k}"][()] for k in range(t.size)]) for nm in names}
+    return MembraneHistory(t, X, data)
