@@ -536,14 +536,24 @@ def _cell_summary(sim, rows, classify_motion) -> dict:
     return s
 
 
-def _jsonable(result) -> dict:
-    from dataclasses import asdict
+def _jsonable(result):
+    """A dataclass (nested ones too, e.g. the swing extrema of a motion), dict, array or tuple as
+    JSON values: arrays and tuples as lists, non-finite floats as null."""
+    from dataclasses import asdict, is_dataclass
 
-    out = {}
-    for k, v in asdict(result).items():
-        v = v.tolist() if isinstance(v, np.ndarray) else list(v) if isinstance(v, tuple) else v
-        out[k] = None if isinstance(v, float) and not math.isfinite(v) else v
-    return out
+    if is_dataclass(result):
+        result = asdict(result)
+    if isinstance(result, dict):
+        return {k: _jsonable(v) for k, v in result.items()}
+    if isinstance(result, np.ndarray):
+        return _jsonable(result.tolist())
+    if isinstance(result, (tuple, list)):
+        return [_jsonable(v) for v in result]
+    if isinstance(result, (float, np.floating)):
+        return float(result) if math.isfinite(result) else None
+    if isinstance(result, np.integer):
+        return int(result)
+    return result
 
 
 def _summary(sim, scene, out, n_steps, loop, wall) -> dict:

@@ -9,7 +9,7 @@ import pytest
 from rbc_fem.analysis import (CELL_RECORD_COLUMNS, CellReference, angle_histories,
                               center_of_mass, classify_motion, classify_records, dimple_particle,
                               inclination_angle, orientation_angle, phase_angle, record_cell,
-                              rotation_events, rotation_periods, time_to_turn)
+                              rotation_events, rotation_periods, swing_extrema, time_to_turn)
 from rbc_fem.membrane import Ring2DParameters, SpringRing2D
 
 N = 76
@@ -269,6 +269,42 @@ def test_swinging_amplitude_mean_and_period():
         == "swinging"
 
 
+def asymmetric_swing(t, rise, fall, mean, amplitude):
+    """θ(t) of a swing that rises from mean - amplitude to mean + amplitude in ``rise`` and falls
+    back in ``fall`` (half cosines, smooth extrema), a minimum at t = 0."""
+    s = np.mod(t, rise + fall)
+    return np.where(s < rise, mean - amplitude * np.cos(np.pi * s / rise),
+                    mean + amplitude * np.cos(np.pi * (s - rise) / fall))
+
+
+def test_swing_extrema_read_the_upward_and_downward_swing_times():
+    """§3.3: the cell swings up faster than down (27 against 164 ms in Figures 3.11, 3.12); a swing
+    of known rise and fall times gives them back to one sample spacing, its extrema to the change
+    of θ over one sample, and noise about the mean adds no extrema."""
+    rise, fall, th0, A = 0.027, 0.164, np.radians(12.0), np.radians(6.0)
+    P = rise + fall
+    t = np.linspace(-0.3 * P, 4.6 * P, 4000)
+    h = t[1] - t[0]
+    theta = asymmetric_swing(t, rise, fall, th0, A)
+    sw = swing_extrema(t, theta, th0, 0.5 * A)
+    assert sw.t_min == pytest.approx(np.arange(1, 5) * P, abs=h)   # the cut first one left out
+    assert sw.t_max == pytest.approx(np.arange(0, 4) * P + rise, abs=h)
+    assert sw.theta_min == pytest.approx(np.full(4, th0 - A), abs=A * (np.pi * h / rise) ** 2)
+    assert sw.theta_max == pytest.approx(np.full(4, th0 + A), abs=A * (np.pi * h / rise) ** 2)
+    assert sw.rise == pytest.approx(np.full(3, rise), abs=h)
+    assert sw.fall == pytest.approx(np.full(4, fall), abs=h)
+    noisy = theta + np.radians(0.5) * np.sin(2 * np.pi * t / (P / 97))
+    assert np.diff(swing_extrema(t, noisy, th0, 0.5 * A).t_max) == pytest.approx(np.full(3, P), rel=0.02)
+    # the same through classify_motion: φ advances by π per swing cycle
+    phi = wrap(np.pi * t / P, np.pi)
+    res = classify_motion(t, theta, phi)
+    assert res.kind == "swinging" and res.swing is not None
+    assert np.mean(res.swing.fall) / np.mean(res.swing.rise) == pytest.approx(fall / rise, rel=0.05)
+    with pytest.raises(ValueError, match="hysteresis = 0.0: expected a positive angle"):
+        swing_extrema(t, theta, th0, 0.0)
+    assert swing_extrema(t, np.full_like(t, th0), th0, 0.5 * A).rise.size == 0
+
+
 def event_history(sequence, T_tb=0.03, T_tt=0.05, m=200):
     """One segment per letter of ``sequence``: 'B' a tumbling (θ turns by -π, smoothly; φ wobbles
     by ±0.3 rad), 'T' a tank-treading (φ advances by π; θ swings by ±0.3 rad); each event (jump of
@@ -367,3 +403,25 @@ def test_shape_distance_sees_the_shape_not_the_particles():
     # one-sided: a small polygon inside a big one is close to it only one way round
     assert polygon_distance(0.5 * ring, ring) == pytest.approx(0.5 * r * np.cos(np.pi / 76), rel=1e-9)
     assert polygon_distance(ring, 0.5 * ring) == pytest.approx(0.5 * r, rel=1e-9)
+
+
+def test_aligned_shape_distance_takes_out_the_orientation_too():
+    """aligned_shape_distance: 0 between an ellipse and itself turned by any angle (either sign
+    of its axis), moved, its particles rolled round it; δ between semi-axes (a, b) and (a + δ, b)
+    however each is turned; a change of shape shows where shape_distance only sees the turn."""
+    from rbc_fem.analysis import aligned_shape_distance, shape_distance
+
+    th = np.linspace(0, 2 * np.pi, 76, endpoint=False)
+    a, b, d = 3.5e-6, 1.5e-6, 0.1e-6
+
+    def ellipse(a, b, turn, shift=(0.0, 0.0), roll=0):
+        E = np.stack([a * np.cos(th), b * np.sin(th)], axis=1)
+        c, s = np.cos(turn), np.sin(turn)
+        return np.roll(E @ np.array([[c, s], [-s, c]]) + shift, roll, axis=0)
+
+    E = ellipse(a, b, 0.0)
+    for turn in (0.3, -1.2, 2.9, np.pi / 2):
+        assert aligned_shape_distance(E, ellipse(a, b, turn, (4e-6, -1e-6), 11)) < 1e-12 * a
+        assert aligned_shape_distance(ellipse(a, b, -0.4), ellipse(a + d, b, turn, roll=5)) \
+            == pytest.approx(d, rel=1e-3)
+    assert shape_distance(E, ellipse(a, b, np.pi / 2)) == pytest.approx(a - b, rel=1e-3)

@@ -230,3 +230,21 @@ def test_cli_refuses_a_step_count_below_one(steps, capsys):
     assert e.value.code == 2
     assert f"argument --steps: '{steps}'; accepted: a whole number of steps >= 1" in capsys.readouterr().err
 
+
+def test_a_swinging_motion_goes_into_the_summary_as_json():
+    """The motion of summary.json: nested dataclasses (the swing extrema), arrays and tuples as
+    lists, nan as null (a swinging result once broke the summary's JSON encoding)."""
+    import json
+
+    from rbc_fem.analysis import classify_motion
+    from rbc_fem.simulation import _jsonable
+
+    T = 0.04
+    t = np.linspace(0.0, 5.25 * T, 2626)
+    theta = np.radians(10.0) + np.radians(15.0) * np.sin(2 * np.pi * t / T)
+    phi = np.mod(np.pi * t / T - np.pi / 3 + np.pi / 2, np.pi) - np.pi / 2
+    m = classify_motion(t, theta, phi)
+    assert m.kind == "swinging"
+    back = json.loads(json.dumps(_jsonable(m), allow_nan=False))
+    assert back["swing"]["rise"] == pytest.approx(m.swing.rise.tolist())
+    assert back["tb_per_cycle"] is None and back["tb_runs"] == [] and back["kind"] == "swinging"

@@ -31,7 +31,8 @@ from .angles import inclination_angle, unwrap_axis_angle
 
 __all__ = ["center_of_mass", "phase_angle", "orientation_angle", "unwrap_phase_angle",
            "unwrap_orientation_angle", "dimple_particle", "angle_histories", "CellReference",
-           "CELL_RECORD_COLUMNS", "record_cell", "polygon_distance", "shape_distance"]
+           "CELL_RECORD_COLUMNS", "record_cell", "polygon_distance", "shape_distance",
+           "aligned_shape_distance"]
 
 
 def _positions(X) -> np.ndarray:
@@ -161,6 +162,21 @@ def shape_distance(X, Y, rms: bool = False) -> float:
     X, Y = X - center_of_mass(X), Y - center_of_mass(Y)
     d = np.concatenate([point_polygon_distances(X, Y), point_polygon_distances(Y, X)])
     return float(np.sqrt(np.mean(d**2))) if rms else float(d.max())
+
+
+def aligned_shape_distance(X, Y, rms: bool = False) -> float:
+    """:func:`shape_distance` with the orientation taken out as well: each polygon turned about its
+    mass centre so that its long axis (:func:`.angles.inclination_angle`) lies along x, Y also
+    turned by π (the axis has no sign), the smaller of the two. How much a cell's shape has
+    changed, whatever it has done to its place, inclination and particles (m)."""
+    def along_x(P):
+        P = _positions(P)
+        P = P - center_of_mass(P)
+        th = inclination_angle(P)
+        c, s = np.cos(th), np.sin(th)
+        return P @ np.array([[c, -s], [s, c]])    # rows turned by -θ
+    Xa, Ya = along_x(X), along_x(Y)
+    return min(shape_distance(Xa, Ya, rms), shape_distance(Xa, -Ya, rms))
 
 
 def angle_histories(frames, marked: int) -> dict:

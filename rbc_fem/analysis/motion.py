@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MotionResult", "classify_motion", "classify_records", "rotation_events",
+__all__ = ["MotionResult", "SwingExtrema", "classify_motion", "classify_records", "rotation_events", "swing_extrema",
            "MOTION_KINDS", "MIN_EVENTS", "TANK_TREADING_AMPLITUDE", "MIN_RUNS_INTERMITTENT"]
 
 MOTION_KINDS = ("tumbling", "swinging", "tank-treading", "intermittent", "undetermined")
@@ -64,6 +64,8 @@ class MotionResult:
     theta_amplitude:       half the peak-to-peak range of θ over the same interval (else nan).
     swing_periods:         times between successive upward passages of θ through theta_mean
                            (swinging only; a swing cycle, §3.3).
+    swing:                 the extrema of θ over the same interval and the upward and downward
+                           swing times between them (:func:`swing_extrema`; swinging only).
     tb_per_cycle:          mean number of TB events per intermittent cycle (intermittent; else
                            nan), over the complete runs (the first and last runs, possibly cut
                            by the window, are left out when there are three or more runs).
@@ -80,6 +82,7 @@ class MotionResult:
     theta_mean: float = float("nan")
     theta_amplitude: float = float("nan")
     swing_periods: np.ndarray = field(default_factory=lambda: _NONE)
+    swing: "SwingExtrema | None" = None
     tb_per_cycle: float = float("nan")
     tt_per_cycle: float = float("nan")
     tb_runs: tuple = ()
@@ -161,6 +164,62 @@ def _upward_passages(t, a, level, hysteresis):
     return np.asarray(times)
 
 
+@dataclass(frozen=True)
+class SwingExtrema:
+    """The alternating extrema of a swinging θ(t) (:func:`swing_extrema`). Times in s, angles in rad.
+
+    t_min, theta_min: the local minima (the cell at its lowest inclination);
+    t_max, theta_max: the local maxima;
+    rise:             each upward swing, from a minimum to the next maximum (Figure 3.11);
+    fall:             each downward swing, from a maximum to the next minimum (Figure 3.12).
+    """
+
+    t_min: np.ndarray
+    theta_min: np.ndarray
+    t_max: np.ndarray
+    theta_max: np.ndarray
+    rise: np.ndarray
+    fall: np.ndarray
+
+
+def swing_extrema(t, theta, level: float, hysteresis: float) -> SwingExtrema:
+    """The local minima and maxima of a swinging θ(t) (rad, unwrapped about its mean) and the
+    upward and downward swing times between them, §3.3 (Figures 3.11 and 3.12: "swinging
+    downwards takes much more effort than swinging upwards").
+
+    θ is split into excursions above ``level`` + ``hysteresis`` and below ``level`` -
+    ``hysteresis`` (a Schmitt trigger, so noise about the level makes no extra extrema); the
+    extremum of each excursion is its largest (smallest) sample, so the times are good to one
+    sample spacing (a parabola through three samples is no better: the two sides of an extremum
+    of a swing have different curvatures). The first and last excursions may be cut by the ends of
+    the history: they are left out. ``rise`` pairs each minimum with the next maximum, ``fall``
+    each maximum with the next minimum."""
+    t, theta = _histories(t, theta, names=("theta",))
+    if not hysteresis > 0:
+        raise ValueError(f"hysteresis = {hysteresis!r}: expected a positive angle (rad)")
+    state = np.where(theta > level + hysteresis, 1, np.where(theta < level - hysteresis, -1, 0))
+    idx = np.flatnonzero(state)
+    empty = SwingExtrema(*(_NONE,) * 6)
+    if idx.size == 0:
+        return empty
+    st = state[idx]
+    starts = np.flatnonzero(np.r_[True, st[1:] != st[:-1]])   # excursions: runs of one sign
+    if starts.size < 3:
+        return empty
+    first, last = idx[starts], np.r_[idx[starts[1:] - 1], idx[-1]]
+    sign = st[starts]
+    keep = np.arange(1, starts.size - 1)                         # whole excursions only
+    ext = np.array([lo + (np.argmax if sign[k] > 0 else np.argmin)(theta[lo:hi + 1])
+                    for k, lo, hi in zip(keep, first[keep], last[keep])])   # one per swing
+    tv, av = t[ext], theta[ext]
+    up = sign[keep] > 0
+    kind = np.where(up, 1, -1)
+    dt = np.diff(tv)
+    rise = dt[(kind[:-1] == -1) & (kind[1:] == 1)]
+    fall = dt[(kind[:-1] == 1) & (kind[1:] == -1)]
+    return SwingExtrema(tv[~up], av[~up], tv[up], av[up], rise, fall)
+
+
 def classify_motion(t, theta, phi, transient: float = 0.0, *, min_events: int = MIN_EVENTS,
                     tank_treading_amplitude: float = TANK_TREADING_AMPLITUDE,
                     min_runs_intermittent: int = MIN_RUNS_INTERMITTENT) -> MotionResult:
@@ -200,7 +259,8 @@ def classify_motion(t, theta, phi, transient: float = 0.0, *, min_events: int = 
         inside = (t >= t_tt[0]) & (t <= t_tt[-1])
         up = _upward_passages(t[inside], th[inside], mean, 0.5 * amplitude)
         return MotionResult("swinging", theta_mean=mean_wrapped, theta_amplitude=amplitude,
-                            swing_periods=np.diff(up), **common)
+                            swing_periods=np.diff(up),
+                            swing=swing_extrema(t, th, mean, 0.5 * amplitude), **common)
 
     runs = _runs(labels)
     if n_tb and n_tt and len(runs) >= min_runs_intermittent:
