@@ -25,12 +25,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis import center_of_mass, inclination_angle
 from rbc_fem.analysis.motion import rotation_events
+from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import capillary_time, load_scene
 
@@ -126,9 +126,7 @@ def membrane_shift(X, marked):
 
 def last_frame_shift(result):
     """Δi of the last membrane frame of a run (read by the rank that ran it)."""
-    with h5py.File(result.out / "membrane.h5", "r") as h5:
-        k = max(int(k) for k in h5["X"])
-        return membrane_shift(h5[f"X/{k}"][()], result.summary["cell"]["marked_particle"])
+    return membrane_shift(read_membrane(result.out / "membrane.xdmf").X[-1], result.summary["cell"]["marked_particle"])
 # -
 
 # ## Running the cases

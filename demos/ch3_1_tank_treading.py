@@ -29,11 +29,11 @@ import math
 import time
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.motion import rotation_events
+from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.membrane import signed_area
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
@@ -90,8 +90,8 @@ def confinement(W_um):
 # counted positive for the clockwise turning that the shear u = γ̇ y imposes, and normalised by
 # γ̇R0. Since ∮ t̂ ds = 0 on a closed contour (exactly, for the discrete tangents below), the
 # centre velocity u_c drops out of v_TT. It is computed from the membrane frames the run writes
-# (`membrane.h5`: positions `X/k`, node velocities `velocity/k`, frame k at the time of
-# diagnostics row k), with the tangent at particle i along X_{i+1} − X_{i−1} and
+# (`membrane.xdmf`, read back by :func:`rbc_fem.io.membrane_xdmf.read_membrane`: positions and
+# node velocities at the output steps), with the tangent at particle i along X_{i+1} − X_{i−1} and
 # ds_i = |X_{i+1} − X_{i−1}|/2, averaged over the steady window. In steady tank-treading the
 # shape is stationary, so the normal part of u − u_c should vanish: its rms, relative to v_TT,
 # is reported as a check.
@@ -112,13 +112,12 @@ def membrane_speeds(X, U):
 
 def tank_treading_velocity(result, t_from):
     """Time average of v_TT and of the normal rms over the frames at t >= t_from (rank 0)."""
-    times = np.array(result.column("t_s"))
+    m = read_membrane(result.out / "membrane.xdmf", names=("velocity",))
     vt, vn = [], []
-    with h5py.File(result.out / "membrane.h5", "r") as h5:
-        for k in np.flatnonzero(times >= t_from - 1e-12):
-            a, b = membrane_speeds(h5[f"X/{k}"][()], h5[f"velocity/{k}"][()])
-            vt.append(a)
-            vn.append(b)
+    for k in np.flatnonzero(m.t >= t_from - 1e-12):
+        a, b = membrane_speeds(m.X[k], m.data["velocity"][k])
+        vt.append(a)
+        vn.append(b)
     return (float(np.mean(vt)), float(np.mean(vn))) if vt else (float("nan"), float("nan"))
 # -
 

@@ -25,7 +25,6 @@ import json
 import time
 from pathlib import Path
 
-import h5py
 import numpy as np
 from matplotlib.path import Path as PolygonPath
 
@@ -33,6 +32,7 @@ from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.angles import unwrap_axis_angle
 from rbc_fem.analysis.diagnostics import center_of_mass, shape_distance
 from rbc_fem.analysis.motion import rotation_events
+from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
@@ -151,9 +151,8 @@ STEADY_THETA_DEG = 5.0
 
 
 def membrane_frames(folder: Path) -> np.ndarray:
-    """The membrane positions at the output steps (T, N, 2), m, from membrane.h5."""
-    with h5py.File(folder / "membrane.h5", "r") as h5:
-        return np.array([h5[f"X/{k}"][()] for k in range(len(h5["X"]))])
+    """The membrane positions at the output steps (T, N, 2), m (membrane.xdmf)."""
+    return read_membrane(folder / "membrane.xdmf").X
 
 
 def mirror_asymmetry(X: np.ndarray, n: int = 201) -> float:
