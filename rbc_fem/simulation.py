@@ -393,7 +393,8 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
     """Run a scene; returns (and writes ``summary.json``) the run summary.
 
     Outputs in a fresh folder (never overwriting): ``velocity.xdmf``/``pressure.xdmf``,
-    ``membrane.xdmf`` (with a cell), ``diagnostics.csv``, ``summary.json``, ``checkpoint.npz``
+    ``membrane.xdmf`` (with a cell; ``output.xdmf`` = ``"fluid"`` or ``"membrane"`` writes only
+    that one, ``false`` neither), ``diagnostics.csv``, ``summary.json``, ``checkpoint.npz``
     (the last state; also every ``output.checkpoint_every`` steps), PNG plots. With ``restart``
     the run continues from a checkpoint to ``t_end`` (or ``steps`` more steps), bit for bit;
     ``continue_from`` continues from a checkpoint of a *different* scene on the same domain (the

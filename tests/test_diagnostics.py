@@ -283,18 +283,27 @@ def test_swing_extrema_read_the_upward_and_downward_swing_times():
     of θ over one sample, and noise about the mean adds no extrema."""
     rise, fall, th0, A = 0.027, 0.164, np.radians(12.0), np.radians(6.0)
     P = rise + fall
-    t = np.linspace(-0.3 * P, 4.6 * P, 4000)
+    # starts inside the excursion of the minimum at t = 0 (cut: left out), ends back inside the
+    # band after the maximum at 4 P + rise (whole: kept)
+    t = np.linspace(-0.05 * P, 4.6 * P, 4000)
     h = t[1] - t[0]
     theta = asymmetric_swing(t, rise, fall, th0, A)
     sw = swing_extrema(t, theta, th0, 0.5 * A)
-    assert sw.t_min == pytest.approx(np.arange(1, 5) * P, abs=h)   # the cut first one left out
-    assert sw.t_max == pytest.approx(np.arange(0, 4) * P + rise, abs=h)
+    assert sw.t_min == pytest.approx(np.arange(1, 5) * P, abs=h)
+    assert sw.t_max == pytest.approx(np.arange(0, 5) * P + rise, abs=h)
     assert sw.theta_min == pytest.approx(np.full(4, th0 - A), abs=A * (np.pi * h / rise) ** 2)
-    assert sw.theta_max == pytest.approx(np.full(4, th0 + A), abs=A * (np.pi * h / rise) ** 2)
-    assert sw.rise == pytest.approx(np.full(3, rise), abs=h)
+    assert sw.theta_max == pytest.approx(np.full(5, th0 + A), abs=A * (np.pi * h / rise) ** 2)
+    assert sw.rise == pytest.approx(np.full(4, rise), abs=h)
     assert sw.fall == pytest.approx(np.full(4, fall), abs=h)
+    # a history that ends inside an excursion (the maximum at 4 P + rise not yet reached) drops it
+    cut = t <= 4 * P + 0.5 * rise
+    assert swing_extrema(t[cut], theta[cut], th0, 0.5 * A).t_max.size == 4
+    # and one that starts inside the band keeps its first minimum
+    t2 = np.linspace(-0.3 * P, 4.6 * P, 4000)
+    assert swing_extrema(t2, asymmetric_swing(t2, rise, fall, th0, A), th0, 0.5 * A).t_min[0] \
+        == pytest.approx(0.0, abs=t2[1] - t2[0])
     noisy = theta + np.radians(0.5) * np.sin(2 * np.pi * t / (P / 97))
-    assert np.diff(swing_extrema(t, noisy, th0, 0.5 * A).t_max) == pytest.approx(np.full(3, P), rel=0.02)
+    assert np.diff(swing_extrema(t, noisy, th0, 0.5 * A).t_max) == pytest.approx(np.full(4, P), rel=0.02)
     # the same through classify_motion: φ advances by π per swing cycle
     phi = wrap(np.pi * t / P, np.pi)
     res = classify_motion(t, theta, phi)
@@ -425,3 +434,9 @@ def test_aligned_shape_distance_takes_out_the_orientation_too():
         assert aligned_shape_distance(ellipse(a, b, -0.4), ellipse(a + d, b, turn, roll=5)) \
             == pytest.approx(d, rel=1e-3)
     assert shape_distance(E, ellipse(a, b, np.pi / 2)) == pytest.approx(a - b, rel=1e-3)
+    # a shape without the half-turn symmetry (an egg): its long axis may come out either way round
+    r = 2.8e-6 * (1 + 0.2 * np.cos(th))
+    egg = np.stack([r * np.cos(th), 0.6 * r * np.sin(th)], axis=1)
+    for turn in (2.9, -0.7, np.pi):
+        c, s = np.cos(turn), np.sin(turn)
+        assert aligned_shape_distance(egg, np.roll(egg @ np.array([[c, s], [-s, c]]), 9, axis=0)) < 1e-12 * a

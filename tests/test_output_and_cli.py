@@ -244,7 +244,7 @@ def test_a_swinging_motion_goes_into_the_summary_as_json():
     theta = np.radians(10.0) + np.radians(15.0) * np.sin(2 * np.pi * t / T)
     phi = np.mod(np.pi * t / T - np.pi / 3 + np.pi / 2, np.pi) - np.pi / 2
     m = classify_motion(t, theta, phi)
-    assert m.kind == "swinging"
+    assert m.kind == "swinging" and m.swing.rise.size > 0
     back = json.loads(json.dumps(_jsonable(m), allow_nan=False))
     assert back["swing"]["rise"] == pytest.approx(m.swing.rise.tolist())
     assert back["tb_per_cycle"] is None and back["tb_runs"] == [] and back["kind"] == "swinging"

@@ -64,8 +64,9 @@ class MotionResult:
     theta_amplitude:       half the peak-to-peak range of θ over the same interval (else nan).
     swing_periods:         times between successive upward passages of θ through theta_mean
                            (swinging only; a swing cycle, §3.3).
-    swing:                 the extrema of θ over the same interval and the upward and downward
-                           swing times between them (:func:`swing_extrema`; swinging only).
+    swing:                 the extrema of θ over the analysed history (after the transient)
+                           and the upward and downward swing times between them
+                           (:func:`swing_extrema`; swinging only).
     tb_per_cycle:          mean number of TB events per intermittent cycle (intermittent; else
                            nan), over the complete runs (the first and last runs, possibly cut
                            by the window, are left out when there are three or more runs).
@@ -191,9 +192,9 @@ def swing_extrema(t, theta, level: float, hysteresis: float) -> SwingExtrema:
     ``hysteresis`` (a Schmitt trigger, so noise about the level makes no extra extrema); the
     extremum of each excursion is its largest (smallest) sample, so the times are good to one
     sample spacing (a parabola through three samples is no better: the two sides of an extremum
-    of a swing have different curvatures). The first and last excursions may be cut by the ends of
-    the history: they are left out. ``rise`` pairs each minimum with the next maximum, ``fall``
-    each maximum with the next minimum."""
+    of a swing have different curvatures). An excursion at an end of the history counts only if
+    θ is back inside the band before that end (else its extremum may lie beyond it). ``rise``
+    pairs each minimum with the next maximum, ``fall`` each maximum with the next minimum."""
     t, theta = _histories(t, theta, names=("theta",))
     if not hysteresis > 0:
         raise ValueError(f"hysteresis = {hysteresis!r}: expected a positive angle (rad)")
@@ -204,13 +205,14 @@ def swing_extrema(t, theta, level: float, hysteresis: float) -> SwingExtrema:
         return empty
     st = state[idx]
     starts = np.flatnonzero(np.r_[True, st[1:] != st[:-1]])   # excursions: runs of one sign
-    if starts.size < 3:
-        return empty
     first, last = idx[starts], np.r_[idx[starts[1:] - 1], idx[-1]]
     sign = st[starts]
-    keep = np.arange(1, starts.size - 1)                         # whole excursions only
+    # whole excursions only: one that touches an end of the history may be cut by it
+    keep = np.arange(int(first[0] == 0), starts.size - int(last[-1] == theta.size - 1))
     ext = np.array([lo + (np.argmax if sign[k] > 0 else np.argmin)(theta[lo:hi + 1])
                     for k, lo, hi in zip(keep, first[keep], last[keep])])   # one per swing
+    if ext.size == 0:
+        return empty
     tv, av = t[ext], theta[ext]
     up = sign[keep] > 0
     kind = np.where(up, 1, -1)
