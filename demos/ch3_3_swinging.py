@@ -8,15 +8,18 @@
 # * Figure 3.10: the cell swings (θ oscillates with its extrema inside ±90° while the membrane
 #   tank-treads, φ jumping by 180°) at (α, Ca) = (0.5, 1.818), (0.1, 0.364) and (0.05, 0.182);
 # * "the cell deformation appears to be stronger when the effect of shape memory is strong": at
-#   lower α the cell can hardly be deformed;
+#   lower α the cell can hardly be deformed (the three cases have α and Ca in the same ratio, so
+#   the stronger memory comes with the stronger flow: what is compared is the three cases);
 # * Figures 3.11 and 3.12: over one swing cycle (after which shape and θ are back and φ has moved
 #   by 180°) "swinging downwards takes much more effort than swinging upwards": θ rises from its
 #   minimum to its maximum in 27 ms (t = 1.739 → 1.766 s) and falls back in 164 ms
 #   (1.766 → 1.930 s), because the elastic force helps the marked particle from the rim back to the
 #   dimple and works against it from the dimple to the rim. The text does not say which (α, Ca)
-#   those two figures show.
+#   those two figures show; their cycle, 191 ms, is none of the three cases' (below).
 #
-# The three cases have the same Ca/α = 3.64: the shape memory and the flow are in the same ratio.
+# The three cases have the same Ca/α = 3.64: the shape-memory part of the bending energy and the
+# flow are in the same ratio; the uniform part of the bending, (1 - α) k_b, and the stretching
+# are not, they are stiffer against the flow at the lower Ca.
 #
 # Which channel. The caption of Figure 3.10 reads "a narrower channel 80 µm × 20 µm", but §3.2
 # calls 80 × 20 µm the *wider* channel and 80 × 10 µm the narrower one. We take the narrower
@@ -32,14 +35,14 @@
 # `dissertation` (80 µm long, h = 0.125 µm, explicit coupling, Δt = 1e-8 s: days of CPU).
 #
 # `[mpiexec -n 2] python demos/ch3_3_swinging.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
-# (quick: four cases, 10 min of CPU in all, the α = 0.05 case 5.6 min of it; with `mpiexec -n 2`
-# each rank runs its share)
+# (quick: four cases, 18 min of CPU in all measured beside another run, the α = 0.05 case 9.6 min
+# of it; with `mpiexec -n 2` each rank runs its share)
 #
-# What we find (quick profile, `docs/results/ch3_3_swinging.md`): all three cases swing, with the
-# same motion in strain units (θ = 10.5°-10.7° ± 7.0°-7.2°, a cycle of 23-24 γ̇t), as their equal
-# Ca/α suggests; the cell deforms more the stronger its memory (max D = 0.029, 0.007, 0.004 R0);
-# it swings down slower than up, but by a factor 1.5, not the 6.1 of Figures 3.11-3.12 (whose
-# case the text does not give).
+# What we find (quick profile, `docs/results/ch3_3_swinging.md`): all three cases swing, with
+# nearly the same motion in strain units (θ ≈ 10.5° ± 7°, a cycle of 23-24 γ̇t), as their equal
+# Ca/α suggests; the cell with the strongest memory (and flow) deforms most, the other two much
+# less, near the shape measure's own floor (see "The shape measure"); each swings down slower than
+# up, but by a factor 1.5, not the 6.1 of Figures 3.11-3.12 (whose case the text does not give).
 
 # +
 import time
@@ -69,17 +72,17 @@ R0 = base["cell"]["radius_um"] * 1e-6       # m
 # Name, channel width (µm), γ̇ (1/s), α, span in strain units γ̇t, the dissertation's outcome.
 # Ca = μγ̇R0³/B is 0.4553 at γ̇ = 500 1/s (README, "Capillary number"), so Ca = 1.818, 0.364,
 # 0.182 are γ̇ = 2000, 400, 200 1/s. The spans: the first φ jump comes ≈ 16 strain units after the
-# start and a swing cycle takes ≈ 23 (measured for the first case), so 90 strain units hold the
-# transient and three cycles; the first 20 % of each run is left out of the analysis.
+# start and a swing cycle takes ≈ 23-24 (measured), so 110 strain units leave three whole cycles
+# after the first 20 % of each run, which is left out of the analysis.
 #
 # Time step Δt = min(profile Δt, 0.02/γ̇) as in §3.2's demo, and the diagnostics every 0.02 strain
 # units (so that a swing of ≈ 10 strain units is resolved to 0.2 %).
 
 # +
 CASES = [
-    ("alpha0.5_Ca1.818", 10.0, 2000.0, 0.5, 90.0, "SW"),
-    ("alpha0.1_Ca0.364", 10.0, 400.0, 0.1, 90.0, "SW"),
-    ("alpha0.05_Ca0.182", 10.0, 200.0, 0.05, 90.0, "SW"),
+    ("alpha0.5_Ca1.818", 10.0, 2000.0, 0.5, 110.0, "SW"),
+    ("alpha0.1_Ca0.364", 10.0, 400.0, 0.1, 110.0, "SW"),
+    ("alpha0.05_Ca0.182", 10.0, 200.0, 0.05, 110.0, "SW"),
     ("W20_alpha0.5_Ca1.818", 20.0, 2000.0, 0.5, 60.0, "SW (caption's 80 × 20 µm)"),
 ]
 TRANSIENT = 0.2
@@ -101,9 +104,21 @@ def overrides(width, gamma, alpha, strain):
 # the rms distance between the membrane polygon and the rest polygon, each turned so that its
 # long axis lies along x (:func:`rbc_fem.analysis.aligned_shape_distance`), in units of
 # R0 = 2.8 µm; its largest value after the transient, and its range (how much the shape changes
-# during a swing cycle).
+# during a swing cycle). Its floor: the two polygons are drawn through different points of the
+# outline once the membrane has tank-treaded, so an unchanged shape has D > 0. We measure it as
+# D between the rest shape and the same shape with its particles slid half a spacing along it
+# (trigonometric interpolation of the particles' positions).
 
 # +
+def slid_half_spacing(X):
+    """The closed polygon X (N, 2) with its particles moved half a spacing along the outline
+    (the trigonometric interpolant of z = x + iy through the particles, shifted by half an index)."""
+    z = X[:, 0] + 1j * X[:, 1]
+    k = np.fft.fftfreq(z.size, d=1.0 / z.size)
+    w = np.fft.ifft(np.fft.fft(z) * np.exp(1j * np.pi * k / z.size))
+    return np.stack([w.real, w.imag], axis=1)
+
+
 def deformation(result, t_from):
     """(t, D(t)/R0) at the membrane frames with t >= t_from (rank of the case)."""
     frames = read_membrane(result.out / "membrane.xdmf")
@@ -129,9 +144,10 @@ def run_one(case, sub):
     transient = 0.0 if args.smoke else TRANSIENT * (t[-1] - t[0])
     m = classify_records(r.rows, transient=transient)
     d = deformation(r, t[0] + transient)
+    floor = aligned_shape_distance(slid_half_spacing(r.initial_X), r.initial_X, rms=True) / R0
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     print(f"{name}: {m.kind} ({m.events}), {r.summary['steps']} steps, wall {wall:.0f} s", flush=True)
-    return r, m, d, cpu, wall
+    return r, m, d, floor, cpu, wall
 
 
 t_farm = time.perf_counter()
@@ -159,11 +175,12 @@ def _ms_strain(p, gamma):
 
 rows, costs, found = [], [], {}
 for name, width, gamma, alpha, strain, paper in CASES:
-    r, m, (td, d), cpu, wall = results[name]
+    r, m, (td, d), floor, cpu, wall = results[name]
     up = _mean(m.swing.rise) if m.swing is not None else float("nan")
     down = _mean(m.swing.fall) if m.swing is not None else float("nan")
     found[name] = dict(kind=m.kind, up=up, down=down, d_max=float(d.max()) if d.size else float("nan"),
-                       d_range=float(np.ptp(d)) if d.size else float("nan"))
+                       d_range=float(np.ptp(d)) if d.size else float("nan"), floor=floor,
+                       cycle=_mean(m.tank_treading_periods) * gamma, amplitude=np.degrees(m.theta_amplitude))
     theta = ("—" if not np.isfinite(m.theta_mean) else
              f"{np.degrees(m.theta_mean):.1f}° ± {np.degrees(m.theta_amplitude):.2f}°")
     c = r.summary["cell"]
@@ -172,7 +189,7 @@ for name, width, gamma, alpha, strain, paper in CASES:
                  _ms_strain(_mean(m.tank_treading_periods), gamma), _ms_strain(_mean(m.tumbling_periods), gamma),
                  theta, _ms_strain(up, gamma), _ms_strain(down, gamma),
                  "—" if not np.isfinite(up) else f"{down / up:.2f}",
-                 f"{found[name]['d_max']:.3f}", f"{found[name]['d_range']:.3f}",
+                 f"{found[name]['d_max']:.4f}", f"{found[name]['d_range']:.4f}", f"{floor:.4f}",
                  f"{c['max_area_error']:.1e}", f"{c['max_perimeter_error']:.1e}"])
     costs.append([name, f"{r.summary['dt_s']:.3g}", r.summary["steps"], f"{r.summary['ms_per_step']:.1f}",
                   f"{wall:.0f}", f"{cpu:.0f}"])
@@ -189,12 +206,16 @@ text = "\n".join([
     "narrower channel is 80 × 10 µm: the three cases run at W = 10 µm, and the first also at W = 20 µm.",
     "",
     markdown_table(["case", "channel (µm)", "Ca", "γ̇ (1/s)", "α", "dissertation", "motion (ours)", "events",
-                    "swing cycle (γ̇T)", "TB period (γ̇T)", "θ mean ± amplitude", "up (γ̇t)", "down (γ̇t)",
-                    "down / up", "max D (R0)", "range of D (R0)", "max area error", "max perimeter error"], rows),
+                    "swing cycle, ms (γ̇T)", "TB period, ms (γ̇T)", "θ mean ± amplitude", "up, ms (γ̇t)",
+                    "down, ms (γ̇t)", "down / up", "max D (R0)", "range of D (R0)", "D floor (R0)",
+                    "max area error", "max perimeter error"], rows),
     "",
     f"After the transient (the first {100 * TRANSIENT:.0f} % of each run). D: rms distance of the membrane "
-    "from its rest shape, both turned to lie along x (`aligned_shape_distance`), in R0 = 2.8 µm. Ca from the "
-    "ring's bending modulus (0.14 % above the dissertation's labels at the same γ̇).",
+    "from its rest shape, both turned to lie along x (`aligned_shape_distance`), in R0 = 2.8 µm; D floor: "
+    "the same measure between the rest shape and itself with the particles slid half a spacing along it "
+    "(what tank-treading alone can show). Ca from the ring's bending modulus (0.08-0.17 % above the "
+    "dissertation's labels at the same γ̇). The dissertation's swing cycle in Figures 3.11-3.12, "
+    "27 + 164 = 191 ms, is none of these cases'.",
     "",
     markdown_table(["case", "Δt (s)", "steps", "ms/step", "wall (s)", "CPU (s)"], costs),
     "",
@@ -242,7 +263,10 @@ if comm.rank == 0:
 # ## Verification
 #
 # The three cases of Figure 3.10 swing; each swings down slower than up (Figures 3.11-3.12); the
-# cell with the strongest memory deforms the most (§3.3); conservation within §3.1.1's bounds.
+# cell with the strongest memory (and flow) deforms the most, above the measure's floor (§3.3);
+# conservation within §3.1.1's bounds. Our own findings, checked so that a change that alters
+# them is seen: at equal Ca/α the three swing alike in strain units (cycles within 5 %, θ
+# amplitudes within 0.5°), and the first case tumbles in the 20 µm channel of the caption.
 
 # +
 if not args.smoke:
@@ -252,6 +276,11 @@ if not args.smoke:
         assert f["kind"] in SWINGING, (name, f)
         assert f["down"] > f["up"], (name, f)
     assert found[fig310[0]]["d_max"] > max(found[n]["d_max"] for n in fig310[1:]), found
+    assert found[fig310[0]]["d_max"] > 5 * found[fig310[0]]["floor"], found
+    cycles = [found[n]["cycle"] for n in fig310]
+    amplitudes = [found[n]["amplitude"] for n in fig310]
+    assert max(cycles) < 1.05 * min(cycles) and np.ptp(amplitudes) < 0.5, (cycles, amplitudes)
+    assert found["W20_alpha0.5_Ca1.818"]["kind"] == "tumbling", found["W20_alpha0.5_Ca1.818"]
     for name, *_ in CASES:
         s = results[name][0].summary
         assert s["status"] == "completed", (name, s.get("guard"))
