@@ -34,6 +34,7 @@ import numpy as np
 from .._dolfinx import MPI, dolfinx
 import dolfinx.io.gmsh  # noqa: E402,F401,I001  (after .._dolfinx; gmsh itself is imported lazily)
 from .core import UM, Domain, refine_with_parents
+from ..geometry.constriction import CHANNEL_UM, channel_wall_um  # eq. (4.4), one definition
 
 __all__ = [
     "rectangle_gmsh",
@@ -48,23 +49,6 @@ __all__ = [
 
 AXES = "xyz"
 CELLS_GROUP = 100  # physical tag of the cells in the builders' models (not a boundary)
-
-#: Geometry of the constricted channel of §4.5 (µm): half width, length, constriction z-range,
-#: depth (3D: x in (-depth/2, depth/2)).
-CHANNEL_UM = {"half_width": 5.0, "length": 50.0, "z_start": 10.0, "z_end": 40.0, "depth": 10.0}
-
-
-def channel_wall_um(z_um):
-    """Lower wall Y1(z) of the constricted channel (µm), eq. (4.4) of the dissertation, §4.5.
-
-    ``Y1(z) = -(5/2) (1 + exp((5/2)(1 - z/10)))`` for 10 <= z <= 40 and -5 elsewhere; the upper wall
-    is ``Y2 = -Y1``. Y1 is continuous at z = 10 (a kink) and jumps from about -2.5014 back to -5 at
-    z = 40 (the abrupt step). Vectorised over ``z_um``.
-    """
-    z = np.asarray(z_um, dtype=float)
-    curved = -2.5 * (1.0 + np.exp(2.5 * (1.0 - z / 10.0)))
-    return np.where((z >= CHANNEL_UM["z_start"]) & (z <= CHANNEL_UM["z_end"]), curved, -5.0)
-
 
 def _channel_upper_wall_um(z_um):
     """Upper wall Y2(z) = -Y1(z) of eq. (4.4)."""
@@ -320,7 +304,7 @@ def rectangle_with_disc_gmsh(length_um: float, width_um: float, h_um: float, cen
                              comm: MPI.Comm = MPI.COMM_WORLD) -> Domain:
     """Body-fitted rectangle minus a disc (µm): gmsh T_2h (size 2h), T_h = refine(T_2h) (§2.3.2).
 
-    The body-fitted counterpart of a :class:`rbc_fem.fluid.dlm.Disc` obstacle (§2.3.6).
+    The body-fitted counterpart of a :class:`rbc_fem.fluid.obstacles.Disc` obstacle (§2.3.6).
     Boundaries ``xmin, xmax, ymin, ymax`` (as :func:`rectangle_gmsh`) and ``"disc"``; with
     ``periodic_x`` the nodes of x = x0 and x = x0 + L match. The disc must lie strictly inside
     the rectangle. Refined nodes on the circle lie on the chords of T_2h (error O((2h)^2)).

@@ -1,0 +1,1 @@
+"""Scene geometry shared by the meshes and the obstacles, without a mesh or a solver (numpy only)."""
