@@ -4,7 +4,10 @@ from .ring2d import (TERMS, Ring2DParameters, SpringRing2D, circle,  # noqa: F40
                      polygon_spring_length, signed_area, turning_angles)
 from .rest_shape import (RestShape, RestShapeSolver, get_rest_shape,  # noqa: F401
                          rest_shape_cache_dir)
+from .sphere import (R_SPHERE, SphereMesh, edge_length_stats, hinges,  # noqa: F401
+                     sphere_cache_dir, sphere_mesh)
 
 __all__ = ["TERMS", "Ring2DParameters", "SpringRing2D", "circle", "polygon_spring_length",
            "signed_area", "turning_angles", "RestShape", "RestShapeSolver", "get_rest_shape",
-           "rest_shape_cache_dir"]
+           "rest_shape_cache_dir", "R_SPHERE", "SphereMesh", "edge_length_stats", "hinges",
+           "sphere_cache_dir", "sphere_mesh"]
