@@ -2,7 +2,8 @@
 
 DOLFINx's XDMFFile writes one mesh per file; a membrane moves every step, so this writer produces
 the XDMF XML itself: each time is a grid with its own geometry (HDF5 dataset ``/X/<k>``), the
-fixed connectivity (polyline segments in 2D, triangles in 3D) and point data (forces, velocities).
+fixed connectivity (polyline segments of the 2D ring, or the triangles of a 3D membrane: topology
+"Triangle", geometry "XYZ") and point data (vectors such as forces and velocities, or scalars).
 Each write appends its grid in
 place of the closing tags and writes them again (one short write at the end of the file; the
 frames already written are never rewritten), so the file is valid (ParaView opens it) even if a
@@ -27,12 +28,23 @@ _FOOTER = "</Grid></Domain></Xdmf>\n"
 
 
 class MembraneWriter:
-    """Write membrane positions (and point data) at chosen times."""
+    """Write membrane positions (and point data) at chosen times.
+
+    cells: (m, 2) segments (XDMF "Polyline", the 2D ring: :meth:`ring_cells`) or (m, 3) triangles
+        (XDMF "Triangle", a 3D membrane such as :func:`rbc_fem.membrane.sphere.sphere_mesh`'s), node
+        indices into the rows of every ``X`` written.
+    """
 
     def __init__(self, path: str | Path, cells: np.ndarray, comm=None):
         self.path = Path(path)
         self.h5path = self.path.with_suffix(".h5")
-        self.cells = np.asarray(cells, dtype=np.int64)
+        c = np.asarray(cells)
+        if (c.ndim != 2 or c.shape[1] not in (2, 3) or c.shape[0] == 0
+                or not np.issubdtype(c.dtype, np.integer) or c.min() < 0):
+            raise ValueError(f"MembraneWriter: cells of shape {c.shape}, dtype {c.dtype}: accepted a "
+                             "non-empty (m, 2) (segments) or (m, 3) (triangles) array of node "
+                             "indices >= 0")
+        self.cells = c.astype(np.int64)
         self.rank = 0 if comm is None else comm.rank
         self.steps: list[tuple[float, int, int, list[str]]] = []
         if self.rank == 0:
@@ -41,16 +53,27 @@ class MembraneWriter:
                 h5["cells"] = self.cells
 
     def write(self, t: float, X: np.ndarray, **point_data: np.ndarray) -> None:
+        """Append the frame at time ``t``: positions ``X`` (n, 2) or (n, 3) and point data, each
+        (n, d) (a vector) or (n,) (a scalar)."""
         if self.rank != 0:
             return
         k = len(self.steps)
         X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] not in (2, 3) or X.shape[0] <= self.cells.max():
+            raise ValueError(f"MembraneWriter.write: X of shape {X.shape}: accepted (n, 2) or (n, 3) "
+                             f"with n > {self.cells.max()} (the largest node index of the cells)")
+        for name, v in point_data.items():
+            shape = np.shape(v)
+            if not (shape[:1] == (X.shape[0],) and len(shape) in (1, 2)):
+                raise ValueError(f"MembraneWriter.write: point data {name!r} of shape {shape}: "
+                                 f"accepted ({X.shape[0]},) (a scalar) or ({X.shape[0]}, d) (a vector)")
         with h5py.File(self.h5path, "a") as h5:
             h5[f"X/{k}"] = X
             for name, v in point_data.items():
                 h5[f"{name}/{k}"] = np.asarray(v, dtype=float)
         self.steps.append((t, k, X.shape[0], list(point_data)))
-        grid = self._grid_xml(t, k, X.shape[0], list(point_data), X.shape[1])
+        grid = self._grid_xml(t, k, X.shape[0], {nm: np.shape(v) for nm, v in point_data.items()},
+                              X.shape[1])
         if k == 0:  # a new file, whole (written to a temporary file, then renamed)
             tmp = self.path.with_suffix(".xdmf.tmp")
             tmp.write_text(_HEADER + grid + _FOOTER)
@@ -61,15 +84,15 @@ class MembraneWriter:
                 f.seek(-len(footer), 2)
                 f.write(("\n" + grid).encode() + footer)
 
-    def _grid_xml(self, t: float, k: int, n: int, names: list[str], gdim: int) -> str:
+    def _grid_xml(self, t: float, k: int, n: int, shapes: dict[str, tuple], gdim: int) -> str:
         h5 = self.h5path.name
         ncell, nv = self.cells.shape
         topo = {2: "Polyline", 3: "Triangle"}[nv]
         extra = ' NodesPerElement="2"' if nv == 2 else ""
         attrs = "".join(
-            f'<Attribute Name="{nm}" AttributeType="Vector" Center="Node">'
-            f'<DataItem Dimensions="{n} {gdim}" Format="HDF" NumberType="Float" Precision="8">{h5}:/{nm}/{k}</DataItem>'
-            f"</Attribute>" for nm in names)
+            f'<Attribute Name="{nm}" AttributeType="{"Vector" if len(sh) == 2 else "Scalar"}" Center="Node">'
+            f'<DataItem Dimensions="{" ".join(map(str, sh))}" Format="HDF" NumberType="Float" Precision="8">{h5}:/{nm}/{k}</DataItem>'
+            f"</Attribute>" for nm, sh in shapes.items())
         return (f'<Grid Name="membrane_{k}" GridType="Uniform"><Time Value="{t!r}"/>'
                 f'<Topology TopologyType="{topo}" NumberOfElements="{ncell}"{extra}>'
                 f'<DataItem Dimensions="{ncell} {nv}" Format="HDF" NumberType="Int" Precision="8">{h5}:/cells</DataItem></Topology>'
