@@ -108,3 +108,16 @@ def test_render_spheres_to_png_and_gif(tmp_path):
     assert frames.shape[:3] == (4, 160, 160)
     cover = [_non_background(f).mean() for f in frames]
     assert min(cover) > 0.1 and not np.array_equal(frames[0], frames[3])   # a moving shape
+
+
+
+def test_render3d_says_what_is_missing_without_pyvista(monkeypatch, tmp_path):
+    import sys
+
+    from rbc_fem.io import render3d
+
+    monkeypatch.setitem(sys.modules, "pyvista", None)      # as if the viz extra were not installed
+    m = sphere_mesh(0)
+    with pytest.raises(ImportError, match=r"render3d needs pyvista \(the 'viz' extra\)"):
+        render3d.render_membranes((m.X, m.triangles), tmp_path / "x.png")
+    assert not (tmp_path / "x.png").exists()
