@@ -1,11 +1,12 @@
-"""The Lie scheme against exact flows: Couette, Poiseuille (2D, 3D duct), start-up Poiseuille."""
+"""The Lie scheme against exact flows: Couette, Poiseuille (2D), start-up Couette and Poiseuille
+(the 3D duct: tests/test_flows.py)."""
 
 import numpy as np
 import ufl
 
 from rbc_fem.domain import box, rectangle
 from rbc_fem.fluid import BodyForce, FlowConditions, FluidSystem, LieSplitting, Wall
-from rbc_fem.fluid.exact import couette, couette_startup, duct_poiseuille, poiseuille, poiseuille_startup
+from rbc_fem.fluid.exact import couette, couette_startup, poiseuille, poiseuille_startup
 from rbc_fem.fluid.norms import errornorm
 from rbc_fem.fluid.spaces import owned_dof_coordinates
 from rbc_fem.params import FluidParameters
@@ -54,23 +55,6 @@ def test_couette_3d_steady():
     exact = s.from_callable(lambda x: np.vstack([couette(x[1], 0, W, -U, U), 0 * x[0],
                                                  couette(x[1], 0, W, 0.5 * U, -0.5 * U)]))
     assert np.abs(ls.u.getArray() - exact.getArray()).max() < 1e-10 * U
-
-
-def test_duct_poiseuille_3d_against_series():
-    """Rectangular duct (-5, 5) × (-2.5, 2.5) µm, periodic in z, flow driven by a body force along z."""
-    a, b, G = 5e-6, 2.5e-6, 1e5
-    hs, errs = [5 / 4, 5 / 8, 5 / 16], []
-    for h in hs:
-        dom = box((10, 5, 2 * h * 2), h, origin_um=(-5, -2.5, 0))
-        flow = FlowConditions(periodic=(2,), walls=[Wall(("xmin", "xmax", "ymin", "ymax"))],
-                              body_forces=[BodyForce((0, 0, G))])
-        s, ls = _steady(dom, flow, steps=40, advection=False)
-        x = owned_dof_coordinates(s.V)
-        uz = s.to_function(ls.u).x.array[: 3 * x.shape[0]].reshape(-1, 3)[:, 2]
-        exact = duct_poiseuille(x[:, 0], x[:, 1], a, b, G, FLUID.mu)
-        errs.append(np.abs(uz - exact).max() / np.abs(exact).max())
-    print("duct max nodal errors", errs, "rates", rates(hs, errs))
-    assert errs[-1] < 0.01 and rates(hs, errs)[-1] >= 1.8
 
 
 def test_startup_poiseuille_against_series():

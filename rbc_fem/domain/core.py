@@ -7,13 +7,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._dolfinx import MPI, dolfinx
+from ..units import UM  # noqa: F401  (re-exported for fluid/dlm.py)
 
 __all__ = [
     "Domain", "Lattice", "UM", "tag_boundary_facets", "refine_with_parents", "check_nested",
     "barycentric", "cell_vertex_coordinates", "boundary_measure",
 ]
-
-UM = 1.0e-6  # one micrometre in metres: the only place the API's µm meet the package's SI
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from .._dolfinx import MPI, dolfinx
-from .core import UM, Domain, Lattice, tag_boundary_facets
+from ..units import UM
+from .core import Domain, Lattice, tag_boundary_facets
 
 __all__ = ["rectangle", "box", "box_markers"]
 

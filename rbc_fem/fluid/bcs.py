@@ -14,6 +14,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .exact import poiseuille
+
 __all__ = [
     "Always", "GoAndStop", "Ramp", "Wall", "Inflow", "Outflow", "BodyForce", "FlowConditions",
     "parabolic_profile",
@@ -111,12 +113,12 @@ class BodyForce:
 
 
 def parabolic_profile(axis_flow: int, axis_across: int, lo: float, hi: float, u_max: float, d: int):
-    """The plane-Poiseuille inflow ``u_flow = 4 u_max (y - lo)(hi - y) / (hi - lo)²``."""
+    """The plane-Poiseuille inflow ``u_flow = 4 u_max (y - lo)(hi - y) / (hi - lo)²``
+    (:func:`rbc_fem.fluid.exact.poiseuille`)."""
 
     def profile(x):
         v = np.zeros((d, x.shape[1]))
-        y = x[axis_across]
-        v[axis_flow] = 4.0 * u_max * (y - lo) * (hi - y) / (hi - lo) ** 2
+        v[axis_flow] = poiseuille(x[axis_across], lo, hi, u_max=u_max)
         return v
 
     return profile
