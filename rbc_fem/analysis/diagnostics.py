@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..units import UM_PER_M
 from .angles import inclination_angle, unwrap_axis_angle
 
 __all__ = ["center_of_mass", "phase_angle", "orientation_angle", "unwrap_phase_angle",
@@ -248,7 +249,7 @@ def record_cell(membrane, X, t: float, reference: CellReference) -> dict:
     xc = center_of_mass(X)
     E = membrane.energies(X)
     row = (float(t), np.degrees(inclination_angle(X)), np.degrees(phase_angle(X, m)),
-           np.degrees(orientation_angle(X, m)), xc[0] * 1e6, xc[1] * 1e6,
+           np.degrees(orientation_angle(X, m)), xc[0] * UM_PER_M, xc[1] * UM_PER_M,
            membrane.area(X) / reference.area - 1.0,
            membrane.perimeter(X) / reference.perimeter - 1.0,
            E["stretch"], E["bend"], E["area"], E["total"])

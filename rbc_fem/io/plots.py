@@ -24,6 +24,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..units import UM_PER_M
+
 __all__ = ["plot_run", "AREA_ERROR_BOUND", "PERIMETER_ERROR_BOUND", "MAX_SNAPSHOTS"]
 
 #: Bound on the relative area error, §3.1.1 (0.1 %).
@@ -184,7 +186,7 @@ def _plot_shapes(plt, shapes, marked, name, path) -> Path | None:
     chosen = []
     for i in idx:
         t_s, X = snaps[i]
-        Y = (X - _centroid(X)) * 1e6  # µm, about the mass centre
+        Y = (X - _centroid(X)) * UM_PER_M  # µm, about the mass centre
         chosen.append((t_s, Y))
     width = max(float(np.ptp(Y[:, 0])) for _, Y in chosen)
     height = max(float(np.ptp(Y[:, 1])) for _, Y in chosen)

@@ -15,12 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..units import UM_PER_M
+
 __all__ = ["VIEWS", "render_membranes", "write_membrane_movie"]
 
 #: The camera views a panel may ask for: looking down -z ("xy"), along +y ("xz"), down -x ("yz"),
 #: or isometric ("iso").
 VIEWS = ("xy", "xz", "yz", "iso")
-_UM = 1e6   # metres -> µm for drawing (VTK's default clipping and picking assume O(1) scenes)
+_UM = UM_PER_M   # metres -> µm for drawing (VTK's default clipping and picking assume O(1) scenes)
 
 
 def _pyvista():
