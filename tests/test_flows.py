@@ -320,6 +320,10 @@ def test_bad_kinds_and_values_are_refused():
         ch.conditions("shear", wall_speed=1e-3, pressure_gradient=5.0)
     with pytest.raises(ValueError, match=r"exactly one of shear_rate, wall_speed; got shear_rate = 1.0, wall_speed"):
         ch.conditions("shear", shear_rate=1.0, wall_speed=1e-3)
+    with pytest.raises(ValueError, match=r"wall_speed = inf: must be a finite number"):
+        ch.conditions("shear", wall_speed=float("inf"))
+    with pytest.raises(ValueError, match=r"u_max = nan: must be a finite number"):
+        duct.exact("poiseuille", True, mu=MU, rho=RHO, u_max=float("nan"))
     with pytest.raises(ValueError, match=r"needs exactly one of pressure_gradient; got none"):
         ch.conditions("poiseuille")
     with pytest.raises(ValueError, match=r"needs u_max, or pressure_gradient and mu"):

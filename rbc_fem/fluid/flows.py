@@ -88,10 +88,14 @@ def _axis(name: str, value, dim: int) -> int:
 
 
 def _drive_args(geometry: str, kind: str, kinds: tuple[str, ...], given: dict, applies: tuple[str, ...]) -> None:
-    """``kind`` is one of ``kinds``, and no value that does not apply to it is given (None or 0 pass)."""
+    """``kind`` is one of ``kinds``, every value is finite, and none that does not apply to ``kind`` is
+    given (None or 0 pass)."""
     if kind not in kinds:
         raise ValueError(f"flow kind {kind!r} is not a flow of the {geometry}; accepted: "
                          + ", ".join(repr(k) for k in kinds))
+    bad = {k: v for k, v in given.items() if v is not None and not np.isfinite(v)}
+    if bad:
+        raise ValueError(f"{', '.join(f'{k} = {v!r}' for k, v in bad.items())}: must be a finite number (SI units)")
     stray = {k: v for k, v in given.items() if k not in applies and v is not None and v != 0}
     if stray:
         raise ValueError(f"{', '.join(f'{k} = {v!r}' for k, v in stray.items())} does not apply to "
