@@ -53,7 +53,8 @@ def _system(case: str, method: str, h: float):
     """(FluidSystem, PointConstraints | None) for a method at fine mesh size h (µm)."""
     from rbc_fem.domain import box, constricted_channel_2d, constricted_channel_3d, rectangle
     from rbc_fem.fluid import FluidSystem
-    from rbc_fem.fluid.dlm import ConstrictedChannel, PointConstraints
+    from rbc_fem.fluid.dlm import PointConstraints
+    from rbc_fem.fluid.obstacles import ConstrictedChannel
 
     if method == "bodyfitted":
         dom = constricted_channel_2d(h) if case == "2d" else constricted_channel_3d(h)
@@ -66,7 +67,7 @@ def _system(case: str, method: str, h: float):
 
 def _measures(s, u, case: str):
     """Flux through s = 25 µm and the centre-line maximum of the along-channel velocity in the throat."""
-    from rbc_fem.fluid.dlm import PointEvaluator
+    from rbc_fem.fluid.points import PointEvaluator
 
     d, axis = s.d, (0 if case == "2d" else 2)
     m = 201 if case == "2d" else 41

@@ -1,24 +1,7 @@
-"""Fictitious-domain obstacles by point multipliers, §2.3.6, (2.79)-(2.82): geometry, Λ_h, C,
-constraint satisfaction in the Lie scheme (both routes), no flow through blockages, DLM against
-body-fitted gmsh meshes (2D and 3D constricted channel of §4.5, a disc's drag), serial ≡ 2 ranks.
-
-Measured here (serial, this machine; printed by the tests):
-
-* constraint violation after 10 Lie steps: 1.6e-14 of max|u| (saddle), 7.7e-13 (Uzawa);
-* no flow: through a wall-to-wall band ≤ 1.1e-10 of the open channel's flux; the share of the flux
-  inside the constriction's blockage (57 sections) 9.0e-3, 2.7e-3 at h = 0.5, 0.25 µm;
-* 2D constricted channel, DLM lattice vs body-fitted at the same h = 0.5, 0.25, 0.125 µm: flux
-  7.8e-2, 4.3e-2, 2.4e-2 (rates 0.86, 0.82); throat u_max 7.0e-2, 4.0e-2, 2.3e-2 (0.81, 0.80);
-  profiles (relative L², worst of three sections) 7.8e-2, 4.3e-2, 2.7e-2 (0.85, 0.68);
-* 3D channel, h = 1.25, 0.625 µm: flux 6.6e-2, 4.8e-2; throat u_max 1.6e-1, 5.6e-2; profiles
-  7.9e-2, 5.0e-2;
-* disc drag, DLM vs body-fitted: 2.6 %, 1.3 % at h = 0.25, 0.125 µm (rate 1.0; 5.5 % at 0.5,
-  0.65 % at 0.0625 in a separate run);
-* the Lie scheme's steady state tends to the monolithic DLM solution as Δt^(1/2) (0.87, 0.36,
-  0.17 at Δt = 4, 1, 0.25 µs): the projection step ignores the obstacle and leaves a slip
-  O(Δt ∇p/ρ) that the diffusion step removes in a layer √(νΔt);
-* serial vs 2 ranks after 6 steps: ≤ 7.4e-14 (velocity), ≤ 2.2e-12 (multipliers).
-"""
+"""The fictitious-domain constraints, §2.3.6 (2.79)-(2.82): the points of Λ_h, C, constraint
+satisfaction in the Lie scheme (both routes), no flow through blockages, DLM against body-fitted
+gmsh meshes (2D and 3D constricted channel of §4.5, a disc's drag), the multipliers' state, serial
+≡ 2 ranks. The numbers these tests print are recorded in docs/dlm.md."""
 
 from __future__ import annotations
 
@@ -29,12 +12,14 @@ import numpy as np
 import pytest
 
 from rbc_fem._dolfinx import MPI, PETSc, dolfinx
-from rbc_fem.domain import (box, channel_wall_um, constricted_channel_2d, constricted_channel_3d, rectangle,
-                            rectangle_gmsh, rectangle_with_disc_gmsh)
+from rbc_fem.domain import (box, constricted_channel_2d, constricted_channel_3d, rectangle, rectangle_gmsh,
+                            rectangle_with_disc_gmsh)
 from rbc_fem.fluid import BodyForce, FlowConditions, FluidSystem, LieSplitting, Wall
-from rbc_fem.fluid.dlm import (Ball, ConstrictedChannel, Cylinder, Disc, FunctionObstacle, PointConstraints,
-                               PointEvaluator)
+from rbc_fem.fluid.dlm import PointConstraints
+from rbc_fem.fluid.obstacles import Ball, ConstrictedChannel, Cylinder, Disc, FunctionObstacle
+from rbc_fem.fluid.points import PointEvaluator
 from rbc_fem.fluid.stokes import StokesSolver
+from rbc_fem.geometry.constriction import channel_wall_um
 from rbc_fem.params import FluidParameters
 
 from conftest import rates, run_script
@@ -50,76 +35,9 @@ def _channel_2d_lattice(h, walls=None, body=(G, 0.0)):
                        FlowConditions(periodic=(0,), walls=walls, body_forces=[BodyForce(body)]))
 
 
-# ------------------------------------------------------------------------------------------------
-# Geometry
-# ------------------------------------------------------------------------------------------------
-
-
-def _brute_distance_to_walls(sy_um):
-    """Distance (µm) to the interface of eq. (4.4) by brute force on a 2e5-point sampling."""
-    s = np.linspace(10, 40, 200001)
-    y1 = channel_wall_um(np.clip(s, 10, 40))
-    step = np.stack([np.full(20001, 40.0), np.linspace(channel_wall_um(40.0), -5, 20001)], axis=1)
-    curve = np.vstack([np.stack([s, y1], axis=1), step])
-    curve = np.vstack([curve, curve * [1, -1]])
-    from scipy.spatial import cKDTree
-
-    return cKDTree(curve).query(sy_um)[0]
-
-
-def test_constriction_signed_distance_and_boundary_points():
-    ob = ConstrictedChannel(2)
-    ob.prepare(np.array([0, -5]) * UM, np.array([50, 5]) * UM, 0.25 * UM)
-    rng = np.random.default_rng(1)
-    x = np.column_stack([rng.uniform(0, 50, 4000), rng.uniform(-5, 5, 4000)])
-    phi = ob.signed_distance(x * UM) / UM
-    y1 = channel_wall_um(x[:, 0])
-    inside = (x[:, 1] < y1) | (x[:, 1] > -y1)
-    assert np.array_equal(phi < 0, inside)
-    near = np.abs(phi) < 3  # the brute-force sampling is accurate near the interface
-    err = np.abs(np.abs(phi[near]) - _brute_distance_to_walls(x[near])).max()
-    print("signed distance error vs brute force (µm)", err)
-    assert err < 2e-4
-    P = ob.boundary_points(0.25 * UM) / UM
-    assert np.abs(ob.signed_distance(P * UM)).max() < 1e-9 * UM  # on ∂ω
-    gaps = np.linalg.norm(np.diff(P[: np.argmax(np.diff(P[:, 1]) > 3)], axis=0), axis=1)  # lower wall
-    assert 0.2 < gaps.min() and gaps.max() < 0.3
-    assert np.any(np.all(np.isclose(P, [40.0, channel_wall_um(40.0)]), axis=1))  # the corner of the step
-    # 3D: the same interface, extruded along x
-    ob3 = ConstrictedChannel(3)
-    ob3.prepare(np.array([-5, -5, 0]) * UM, np.array([5, 5, 50]) * UM, 0.25 * UM)
-    x3 = np.column_stack([rng.uniform(-5, 5, x.shape[0]), x[:, 1], x[:, 0]])
-    assert np.allclose(ob3.signed_distance(x3 * UM), phi * UM, atol=1e-15)
-
-
-@pytest.mark.parametrize("kind", ["signed_distance", "levelset", "indicator"])
-def test_function_obstacle_kinds(kind):
-    c, r = np.array([3.0, 1.0]) * UM, 1.3 * UM
-    f = {"signed_distance": lambda x: np.hypot(x[0] - c[0], x[1] - c[1]) - r,
-         "levelset": lambda x: ((x[0] - c[0]) ** 2 + (x[1] - c[1]) ** 2) / r**2 - 1.0,
-         "indicator": lambda x: np.hypot(x[0] - c[0], x[1] - c[1]) < r}[kind]
-    ob = FunctionObstacle(f, kind=kind)
-    h = 0.25 * UM
-    ob.prepare(np.array([0, -2]) * UM, np.array([6, 4]) * UM, h)
-    P = ob.boundary_points(h)
-    on = np.abs(np.linalg.norm(P - c, axis=1) - r)
-    gaps = np.linalg.norm(P[:, None] - P[None], axis=2) + np.eye(len(P))
-    assert on.max() < 1e-9 * UM and gaps.min() > 0.99 * h and len(P) >= 2 * np.pi * r / (2 * h)
-    x = np.random.default_rng(0).uniform([0, -2], [6, 4], (3000, 2)) * UM
-    exact = np.linalg.norm(x - c, axis=1) - r
-    err = np.abs(ob.signed_distance(x) - exact)[np.abs(exact) < 2 * h].max()
-    print(kind, "distance error / h", err / h)
-    assert err < (1e-12 if kind == "signed_distance" else 0.08) * h  # 0.6 h / q, q = 8
-
-
 def test_bad_parameters_raise_clear_errors():
     s = _channel_2d_lattice(1.0)
     cases = [
-        (lambda: Disc((1, 2), -1.0), "radius_um"),
-        (lambda: Disc((1, 2, 3), 1.0), "center_um"),
-        (lambda: Cylinder((0, 0, 0), 1.0, axis=3), "axis"),
-        (lambda: ConstrictedChannel(4), "dim"),
-        (lambda: FunctionObstacle(lambda x: x[0], kind="mask"), "kind"),
         (lambda: PointConstraints(s, []), "obstacles"),
         (lambda: PointConstraints(s, Ball((0, 0, 0), 1.0)), "3D"),
         (lambda: PointConstraints(s, ConstrictedChannel(2), margin=-1e-7), "margin"),
@@ -270,6 +188,35 @@ def test_lie_steady_state_tends_to_the_monolithic_dlm_solution():
     r = rates(dts, errs)
     print("Lie vs monolithic DLM steady state: errors", errs, "rates", r)
     assert errs[-1] < errs[1] < errs[0] and r[-1] > 0.35
+
+
+def test_multiplier_state_round_trip_reproduces_the_next_step_bit_for_bit():
+    """state()/set_state() carry the multipliers, which the Uzawa route warm-starts from: restoring
+    them with the fluid's (u, p, t, n) repeats the next step bit for bit (u and λ); a step from other
+    multipliers (here λ = 0) differs, so the test sees a state that is not restored."""
+    s = _channel_2d_lattice(0.5, walls=[Wall(("ymin",)), Wall(("ymax",), (1e-3, 0.0))])
+    pc = PointConstraints(s, Disc((25.0, 0.0), 2.0), route="uzawa")
+    ls = LieSplitting(s, 1e-7, constraints=pc, advection=False)
+    for _ in range(3):
+        ls.step()
+    saved = {"u": ls.u.getArray().copy(), "p": ls.p.getArray().copy(), "t": ls.t, "n": ls.n, **pc.state()}
+    assert set(pc.state()) == {"lam"} and pc.state()["lam"] is not pc.lam and np.abs(saved["lam"]).max() > 0
+
+    def next_step(lam):
+        ls.u.array[:], ls.p.array[:], ls.t, ls.n = saved["u"], saved["p"], saved["t"], saved["n"]
+        pc.set_state({"lam": lam})
+        ls.step()
+        return ls.u.getArray().copy(), pc.lam.copy(), pc.force_on_fluid()
+
+    u1, lam1, F1 = next_step(saved["lam"])
+    u2, lam2, F2 = next_step(saved["lam"])
+    assert np.array_equal(u1, u2) and np.array_equal(lam1, lam2) and np.array_equal(F1, F2)
+    u0, lam0, _ = next_step(np.zeros_like(saved["lam"]))
+    assert not np.array_equal(u0, u1) and not np.array_equal(lam0, lam1)
+    with pytest.raises(ValueError, match="key 'lam' missing"):
+        pc.set_state({"lambda": saved["lam"]})
+    with pytest.raises(ValueError, match=r"lam of shape \(3, 2\)"):
+        pc.set_state({"lam": np.zeros((3, 2))})
 
 
 # ------------------------------------------------------------------------------------------------
@@ -496,7 +443,8 @@ if route == "uzawa":
     opts["rbc_dlm_uzawa_ksp_rtol"] = 1e-14
 from rbc_fem.domain import box, rectangle
 from rbc_fem.fluid import BodyForce, FlowConditions, FluidSystem, LieSplitting, Wall
-from rbc_fem.fluid.dlm import ConstrictedChannel, Disc, PointConstraints
+from rbc_fem.fluid.dlm import PointConstraints
+from rbc_fem.fluid.obstacles import ConstrictedChannel, Disc
 from rbc_fem.fluid.spaces import owned_dof_coordinates
 comm = MPI.COMM_WORLD
 if sys.argv[1] == "2d":
@@ -541,40 +489,3 @@ def test_serial_equals_two_ranks(tmp_path, case, route):
         rel = np.abs(x - y).max() / np.abs(x).max()
         print(case, route, key, "relative difference", rel)
         assert rel < 1e-10, (case, route, key, rel)
-
-
-def test_obstacle_from_a_gmsh_mesh(tmp_path):
-    """A disc meshed by gmsh gives the same constraint points (away from ∂ω) as the analytic Disc."""
-    import gmsh
-
-    from rbc_fem.fluid.dlm import Disc, PointConstraints, mesh_obstacle
-
-    path = tmp_path / "disc.msh"
-    gmsh.initialize()
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.model.add("disc")
-        gmsh.model.occ.addDisk(0.0, 0.0, 0.0, 1.5, 1.5)
-        gmsh.model.occ.synchronize()
-        gmsh.model.addPhysicalGroup(2, [1], name="disc")
-        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.05)
-        gmsh.model.mesh.generate(2)
-        gmsh.write(str(path))
-    finally:
-        gmsh.finalize()
-    ob = mesh_obstacle(path)
-    x = np.zeros((3, 5))
-    x[0] = [0.0, 1.4e-6, 1.6e-6, -1.0e-6, 0.0]
-    x[1] = [0.0, 0.0, 0.0, -1.0e-6, 1.49e-6]
-    assert ob.inside(x[:2].T).tolist() == [True, True, False, True, True]
-    from rbc_fem.domain import rectangle
-    from rbc_fem.fluid import FlowConditions, FluidSystem, Wall
-    from rbc_fem.params import FluidParameters
-
-    s = FluidSystem(rectangle(8, 6, 0.25, origin_um=(-4, -3)), FluidParameters(),
-                    FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
-    a = PointConstraints(s, [Disc((0, 0), 1.5)], boundary_points=False)
-    b = PointConstraints(s, [ob], boundary_points=False)
-    assert a.n_global == b.n_global > 0
-    with pytest.raises(ValueError, match="accepted are 'um' and 'm'"):
-        mesh_obstacle(path, unit="mm")

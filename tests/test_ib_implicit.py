@@ -138,7 +138,8 @@ def test_semi_implicit_serial_equals_two_ranks(tmp_path, fluid):
 def test_semi_implicit_with_a_dlm_obstacle():
     """A cell next to a disc obstacle (DLM), semi-implicit at 100x the explicit limit: stable, area
     kept, the fluid held at rest at the obstacle's points, the cell kept out of the disc."""
-    from rbc_fem.fluid.dlm import Disc, PointConstraints
+    from rbc_fem.fluid.dlm import PointConstraints
+    from rbc_fem.fluid.obstacles import Disc
 
     s = FluidSystem(rectangle(24, 12, 0.25, origin_um=(-12, -6)), FluidParameters(),
                     FlowConditions(periodic=(0,), walls=[Wall(("ymax",), (3e-3, 0)), Wall(("ymin",), (-3e-3, 0))]))

@@ -194,7 +194,8 @@ def test_semi_implicit_3d_next_to_a_dlm_ball():
     from a DLM ball (r = 0.8 µm, centred 2.8 µm above the sphere's centre), both solves: stable,
     volume within 0.1 %, the fluid held at the ball's points, the membrane kept out of the ball,
     the two solves agreeing; the ball deflects the cell (it moves against the flow above it)."""
-    from rbc_fem.fluid.dlm import Ball, PointConstraints
+    from rbc_fem.fluid.dlm import PointConstraints
+    from rbc_fem.fluid.obstacles import Ball
 
     g, c = 2000.0, np.array([0.0, 2.8e-6, 0.0])
     s = shear_box(shear_rate=g)

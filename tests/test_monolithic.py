@@ -218,7 +218,8 @@ def test_lattice_saddle_solver_declines_what_it_cannot_solve():
     from rbc_fem._dolfinx import MPI
     from rbc_fem.domain import rectangle_gmsh
     from rbc_fem.fluid import Outflow
-    from rbc_fem.fluid.dlm import Disc, PointConstraints
+    from rbc_fem.fluid.dlm import PointConstraints
+    from rbc_fem.fluid.obstacles import Disc
     from rbc_fem.fluid.stokes import StokesSolver
 
     closed = FluidSystem(rectangle(4, 4, 0.25), FLUID, FlowConditions(walls=[Wall(("xmin", "xmax", "ymin", "ymax"))]))

@@ -102,7 +102,8 @@ class DiffusionStep:
 
     def _setup_constraints(self, constraints, defaults) -> None:
         """The DLM solver of the scalar component system ((2.40) with ⟨λ, v⟩, (2.82)), built once."""
-        from .dlm import PointConstraints, SaddlePointSolve, UzawaSolve
+        from .dlm import PointConstraints
+        from .dlm_solvers import SaddlePointSolve, UzawaSolve
 
         s = self.sys
         if not isinstance(constraints, PointConstraints):
