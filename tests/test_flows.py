@@ -221,6 +221,30 @@ def test_duct_lie_run_converges_to_the_series():
     assert errs[-1] < 0.01 and rates(hs, errs)[-1] >= 1.8
 
 
+def test_duct_lie_startup_converges_to_the_double_series():
+    """The duct from rest (§4.4: G switched on at t = 0): the Lie scheme against the start-up double
+    series at t = 0.02 and 0.1 W²/ν (W the short side), with dt ∝ h: the error falls at least at first order."""
+    G = 1e5
+    hs, errs = [5 / 8, 5 / 16], []
+    for h in hs:
+        dom = box((10, 5, 2 * h * 2), h, origin_um=(-5, -2.5, 0))
+        geo = flow_geometry(dom, "duct")
+        s = FluidSystem(dom, FLUID, geo.conditions("poiseuille", pressure_gradient=G))
+        tw = geo.widths[1] ** 2 / FLUID.nu
+        ls = LieSplitting(s, 3.2e-3 * tw * h, advection=False)
+        ref = geo.exact("poiseuille", True, mu=MU, rho=RHO, pressure_gradient=G)
+        x = owned_dof_coordinates(s.V)
+        worst = 0.0
+        for t_check in (0.02 * tw, 0.1 * tw):
+            while ls.t < t_check - 1e-9 * ls.dt:
+                ls.step()
+            uz = s.to_function(ls.u).x.array[: 3 * x.shape[0]].reshape(-1, 3)[:, 2]
+            worst = max(worst, np.abs(uz - ref(x.T, ls.t)).max() / geo.u_max_of(G, MU))
+        errs.append(worst)
+    print("duct start-up errors / u_max", errs, "rates", rates(hs, errs))
+    assert errs[-1] < 5e-3 and rates(hs, errs)[-1] >= 0.9
+
+
 def test_u_max_and_pressure_gradient_round_trip():
     """Plane channel: u_max = G W²/(8μ); the duct: the series' centre value, golden for the square
     (u_max = 0.29469 G a²/μ, half side a; u_max/U_ave = 2.0963), and the Reynolds numbers ρ H u_max/μ
