@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._dolfinx import MPI, PETSc
-from ..domain.core import UM
+from ..units import UM
 from .linalg import matrix_from_triplets
 from .obstacles import Obstacle, _positive
 from .obstacles import Ball, Disc  # noqa: F401  # transitional: simulation.py is being split

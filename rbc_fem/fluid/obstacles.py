@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import abc
 import math
-from numbers import Integral, Real
 from collections.abc import Callable, Sequence
+from numbers import Integral, Real
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..domain.core import UM
 from ..geometry.constriction import CHANNEL_UM, channel_wall_um
+from ..units import UM
 
 __all__ = [
     "Obstacle", "Disc", "Ball", "Cylinder", "ConstrictedChannel", "FunctionObstacle",
