@@ -257,6 +257,7 @@ def test_u_max_and_pressure_gradient_round_trip():
         assert abs(ch.mean_velocity_of(G, MU) / um - 2 / 3) < 1e-15
     assert ch.u_max_of(1e5, MU) == 1e5 * ch.width**2 / (8.0 * MU)        # effects.imposed_flow's order
     assert ch.pressure_gradient_of(2.5e-2, MU) == 8.0 * MU * 2.5e-2 / ch.width**2
+    assert ch.wall_speed_of(500.0) == 500.0 * ch.width / 2.0 and ch.shear_rate_of(1e-3) == 2.0 * 1e-3 / ch.width
     a = 5e-6
     square = RectangularDuct((-a, -a, 0.0), (a, a, 1e-6))
     assert abs(square.u_max_of(1.0, 1.0) / a**2 - 0.2946854) < 1e-6

@@ -201,13 +201,17 @@ class PlaneChannel:
         """U = γ̇ W / 2: the walls move at ±U."""
         return shear_rate * self.width / 2.0
 
+    def shear_rate_of(self, wall_speed: float) -> float:
+        """γ̇ = 2U / W."""
+        return 2.0 * wall_speed / self.width
+
     def _wall_speed(self, shear_rate, wall_speed) -> float:
         key, value = _one_of("shear", shear_rate=shear_rate, wall_speed=wall_speed)
         return float(value) if key == "wall_speed" else self.wall_speed_of(value)
 
     def _shear_rate(self, shear_rate, wall_speed) -> float:
         key, value = _one_of("shear", shear_rate=shear_rate, wall_speed=wall_speed)
-        return float(value) if key == "shear_rate" else 2.0 * value / self.width
+        return float(value) if key == "shear_rate" else self.shear_rate_of(value)
 
     # the flow
     def conditions(self, kind: str, *, shear_rate: float | None = None, wall_speed: float | None = None,
