@@ -171,6 +171,9 @@ class SteadyNavierStokes:
             raise ValueError(f"method = {method!r}: accepted are {METHODS}")
         s = self.sys = system
         self.method, self.prefix, self.constraints = method, prefix, constraints
+        if not (0 < rtol < 1) or int(max_it) < 1:
+            raise ValueError(f"rtol = {rtol!r}, max_it = {max_it!r}: accepted are 0 < rtol < 1 and max_it >= 1")
+        self.rtol, self.max_it = float(rtol), int(max_it)
         self.convection = Convection(s)
         kind = method
         A = self.convection.matrix(None, kind)  # u = 0: the pattern (values replaced each step)
@@ -236,7 +239,7 @@ class SteadyNavierStokes:
     # -- SNES -----------------------------------------------------------------------------------
     def _make_snes(self) -> PETSc.SNES:
         s = self.sys
-        defaults = dict(DEFAULTS)
+        defaults = {**DEFAULTS, "snes_rtol": self.rtol, "snes_max_it": self.max_it}
         if self.method == "picard":
             defaults["snes_linesearch_type"] = "basic"
         elif self.method == "stokes":
