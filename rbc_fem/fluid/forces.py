@@ -68,7 +68,9 @@ class BoundaryForce:
     Args:
         system: the fluid system.
         boundaries: a boundary name or names (``domain.boundary_ids``; their union is Γ).
-        torque_about_um: the torque's centre (µm); default the centroid of Γ's nodes.
+        torque_about_um: the torque's centre (µm); default the centroid of Γ. (Torques on a
+            boundary that crosses a periodic seam use the nodes' reduced positions: choose a
+            centre that makes sense there, or none.)
     """
 
     def __init__(self, system: FluidSystem, boundaries: str | Sequence[str], torque_about_um=None):
@@ -100,16 +102,18 @@ class BoundaryForce:
         if self.n_nodes == 0:
             raise ValueError(f"boundaries {names}: no velocity nodes on them")
         self.x = s.node_coordinates()[self.mask]  # (n_local_Γ, d) m
-        if torque_about_um is None:
-            tot = s.comm.allreduce(self.x.sum(axis=0))
-            self.centre = np.asarray(tot) / self.n_nodes
+        ds = ufl.Measure("ds", domain=dom.fine, subdomain_data=dom.facet_tags)
+        self._ds = sum((ds(dom.boundary_ids[n]) for n in names[1:]), ds(dom.boundary_ids[names[0]]))
+        if torque_about_um is None:  # the centroid of Γ, ∫_Γ x ds / |Γ|
+            x = ufl.SpatialCoordinate(dom.fine)
+            m = [s.comm.allreduce(fem.assemble_scalar(fem.form(f * self._ds)), op=MPI.SUM)
+                 for f in (1.0 + 0 * x[0], *[x[i] for i in range(d)])]
+            self.centre = np.array(m[1:]) / m[0]
         else:
             c = np.asarray(torque_about_um, dtype=float).reshape(-1)
             if c.shape != (d,) or not np.all(np.isfinite(c)):
                 raise ValueError(f"torque_about_um = {torque_about_um!r}: expected {d} finite coordinates (µm)")
             self.centre = c * UM
-        ds = ufl.Measure("ds", domain=dom.fine, subdomain_data=dom.facet_tags)
-        self._ds = sum((ds(dom.boundary_ids[n]) for n in names[1:]), ds(dom.boundary_ids[names[0]]))
         self._surface_forms = None
         self._convection: Convection | None = None
 
