@@ -180,3 +180,32 @@ def test_serial_equals_two_ranks(tmp_path):
     assert one[0] == two[0]
     scale = np.abs(one[1:]).max()
     assert np.abs(one - two).max() < 1e-9 * scale
+
+
+def test_obstacle_multipliers_hold_the_disc_and_match_the_stokes_solver():
+    """A DLM disc (:class:`PointConstraints`) in a periodic channel: the Stokes route equals
+    :class:`StokesSolver` with the same constraints; at Re ≈ 20 Newton converges and the fluid is
+    held at the constraint points to round-off (the multipliers are a third block of the Jacobian)."""
+    from rbc_fem.fluid.dlm import PointConstraints
+    from rbc_fem.fluid.obstacles import Disc
+    from rbc_fem.fluid.stokes import StokesSolver
+
+    fl = FluidParameters(rho=1000.0, mu=1e-5)
+
+    def build(G):
+        s = FluidSystem(rectangle(8, 4, 0.25), fl, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))],
+                                                                 body_forces=[BodyForce((G, 0.0))]))
+        return s, PointConstraints(s, Disc((3.0, 2.2), 0.8))
+    s, pc = build(1e6)
+    u, p, info = SteadyNavierStokes(s, method="stokes", constraints=pc).solve()
+    lam = pc.force_on_fluid().copy()
+    u2, _ = StokesSolver(s, constraints=pc).solve(None)
+    assert np.abs(u.array - u2.array).max() < 1e-10 * s.max_speed(u2)
+    assert np.allclose(lam, pc.force_on_fluid(), rtol=1e-9, atol=0)
+    s, pc = build(1e6)
+    u, p, info = SteadyNavierStokes(s, constraints=pc).solve()
+    re = fl.rho * s.max_speed(u) * 1.6e-6 / fl.mu  # the disc's diameter, the fastest speed
+    assert info.converged and 5 < re < 40
+    assert pc.max_violation(u) < 1e-12 * s.max_speed(u)
+    # inertia: the drag differs from the Stokes flow's at the same body force
+    assert abs(pc.force_on_fluid()[0, 0] - lam[0, 0]) > 1e-3 * abs(lam[0, 0])
