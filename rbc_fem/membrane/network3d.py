@@ -10,7 +10,8 @@ triangle (j, i, l) on the other side. The energies (J) are
   C = k_b N_s / (2 Σ_i l^S_i),
 * local area (2.19): E_a = k_a/2 Σ_j ((A_j - A^0_j)/A^0_j)² A^0_j,
 * global area (2.20): E_A = k_A/2 ((Σ_j A_j - A^0)/A^0)² A^0,
-* volume (2.21): Γ_V = k_V/2 ((V - V_t)/V_t)² V_t, V = Σ_j X_a · (X_b × X_c)/6,
+* volume (2.21): Γ_V = k_V/2 ((V - V_t)/V_t)² V_t, V = Σ_j X_a · (X_b × X_c)/6 (V_t: the
+  ``volume_reference``, by default the target volume),
 
 and the force on node i is F_i = -∂W/∂X_i, W their sum (2.22).
 
@@ -277,16 +278,22 @@ def _outer(g, w):
     return w[:, None, None] * v[:, :, None] * v[:, None, :]
 
 
-def _complex_step_blocks(grad, Xe, coef, h):
-    """Element Hessian blocks Σ coef ∂(∇q)/∂X by complex steps of the element gradient ``grad``
-    (a function of (m, k, 3) coordinates returning (m, k, 3)); (m, 3k, 3k), symmetrised."""
-    m, k, _ = Xe.shape
+def _complex_step_blocks_T(kernel, nodes, h):
+    """Element Hessian blocks (M, 3k, 3k) by complex steps of an element-gradient ``kernel``:
+    ``nodes`` k arrays (3, M), ``kernel(batched, d)`` takes the k nodes' (3, d·M) arrays with
+    dof b (node b // 3, component b % 3) stepped by i h in batch b and returns the k gradient
+    arrays; exact to round-off (no subtraction), symmetrised."""
+    k, M = len(nodes), nodes[0].shape[1]
     d = 3 * k
-    Z = np.broadcast_to(Xe, (d, m, k, 3)).astype(complex)
-    Zf = Z.reshape(d, m, d)
-    Zf[np.arange(d), :, np.arange(d)] += 1j * h
-    G = grad(Z.reshape(d * m, k, 3)).reshape(d, m, d).imag / h    # G[c, m, r] = ∂g_r/∂x_c
-    B = coef[:, None, None] * np.transpose(G, (1, 2, 0))
+    batched = []
+    for a, x in enumerate(nodes):
+        z = np.tile(x.astype(complex), (1, d))
+        for c in range(3):
+            b = 3 * a + c
+            z[c, b * M:(b + 1) * M] += 1j * h
+        batched.append(z)
+    G = np.stack(kernel(batched, d)).reshape(d, d, M).imag / h   # [row dof, column dof, element]
+    B = np.transpose(G, (2, 0, 1))
     return 0.5 * (B + np.transpose(B, (0, 2, 1)))
 
 
@@ -315,6 +322,10 @@ class SpringNetwork3D:
         oriented by :func:`orient_hinges`.
     volume_penalty:
         False drops Γ_V (2.21).
+    volume_reference:
+        the volume in (2.21) in place of V_t (m³; default ``params.V_t``): the rest shape of
+        :mod:`rbc_fem.membrane.rest_shape3d` sets it so that the penalty's equilibrium volume is
+        V_t itself (with V_t in (2.21) and k_V = 50 N/m² the cell settles ~1 % above V_t).
     """
 
     dim: int = 3
@@ -322,7 +333,8 @@ class SpringNetwork3D:
     stiff_terms: tuple[str, ...] = STIFF_TERMS_3D
 
     def __init__(self, X_sphere, triangles, params: Network3DParameters | None = None,
-                 l0=None, theta0=None, hinges=None, volume_penalty: bool = True):
+                 l0=None, theta0=None, hinges=None, volume_penalty: bool = True,
+                 volume_reference: float | None = None):
         self.params = Network3DParameters() if params is None else params
         if not isinstance(self.params, Network3DParameters):
             raise ValueError(f"params = {params!r}: expected a Network3DParameters")
@@ -353,6 +365,9 @@ class SpringNetwork3D:
         self.A0 = float(np.sum(self.A0_local))
         self.C_bend = self.params.k_b * len(H) / (2.0 * float(np.sum(self.l_S)))
         self.volume_penalty = bool(volume_penalty)
+        self.volume_reference = (self.params.V_t if volume_reference is None else
+                                 _check_real("SpringNetwork3D", "volume_reference", volume_reference,
+                                             0.0, math.inf, True, True, "m³"))
         ns = len(H)
         self.l0 = self._edge_values("l0", self.l_S if l0 is None else l0, ns, positive=True)
         self.theta0 = self._edge_values("theta0", np.zeros(ns) if theta0 is None else theta0, ns)
@@ -377,10 +392,15 @@ class SpringNetwork3D:
         return a.copy()
 
     # ---- variants ---------------------------------------------------------------------------
-    def _copy(self, params=None, l0=None, theta0=None, volume_penalty=None):
+    def _copy(self, params=None, l0=None, theta0=None, volume_reference=None):
         return SpringNetwork3D(self.X_sphere, self.triangles, self.params if params is None else params,
                                self.l0 if l0 is None else l0, self.theta0 if theta0 is None else theta0,
-                               self.hinges, self.volume_penalty if volume_penalty is None else volume_penalty)
+                               self.hinges, self.volume_penalty,
+                               self.volume_reference if volume_reference is None else volume_reference)
+
+    def with_volume_reference(self, volume: float) -> "SpringNetwork3D":
+        """The same network with another reference volume in (2.21) (m³)."""
+        return self._copy(volume_reference=volume)
 
     def with_alpha(self, alpha: float) -> "SpringNetwork3D":
         """The same network (and memory) with another shape-memory coefficient α."""
@@ -452,9 +472,10 @@ class SpringNetwork3D:
         return {"volume": self.volume(X), "area": self.area(X)}
 
     # ---- scalar functions f(q): value, f', f'' ------------------------------------------------------
-    def _stretch_f(self, l):
+    def _stretch_f(self, l, l_S=None, l0=None):
         k, a = self.params.k_l, self.params.alpha
-        d1, d2 = l - self.l_S, l - self.l0
+        d1 = l - (self.l_S if l_S is None else l_S)
+        d2 = l - (self.l0 if l0 is None else l0)
         return (0.5 * k * (d1 * d1 + a * d2 * d2), k * (d1 + a * d2),
                 np.full_like(l, k * (1.0 + a)))
 
@@ -471,7 +492,7 @@ class SpringNetwork3D:
     def _volume_f(self, V):
         if not self.volume_penalty:
             return 0.0, 0.0, 0.0
-        k, Vt = self.params.k_V, self.params.V_t
+        k, Vt = self.params.k_V, self.volume_reference
         d = (V - Vt) / Vt
         return 0.5 * k * d * d * Vt, k * d, k / Vt
 
@@ -566,7 +587,17 @@ class SpringNetwork3D:
         """The element contributions (3, 4 N_s + 3 m) of ∂W/∂X at nodes (3, n) (real or complex),
         in the order of ``_scatter_index``."""
         Hn, T = self.hinges, self.triangles
-        xi, xj, xk, xl = P[:, Hn[:, 0]], P[:, Hn[:, 1]], P[:, Hn[:, 2]], P[:, Hn[:, 3]]
+        g = self._hinge_kernel([P[:, Hn[:, c]] for c in range(4)], (self._t0, self.l_S, self.l0),
+                               1.0, 1.0)
+        g += self._tri_kernel([P[:, T[:, c]] for c in range(3)], self.A0_local, 1.0, None, None)
+        return np.concatenate(g, axis=1)
+
+    def _hinge_kernel(self, x, ref, w_stretch, w_bend):
+        """∂/∂(X_i, X_j, X_k, X_l) of w_stretch·(2.17) + w_bend·(2.18) per hinge, from the four
+        nodes' (3, M) arrays (real or complex) and the hinges' (tan(θ⁰/2), l^S, l^0); four
+        (3, M) arrays."""
+        xi, xj, xk, xl = x
+        t0, l_S, l0 = ref
         e = xj - xi
         ee = np.einsum("ij,ij->j", e, e)
         le = np.sqrt(ee)
@@ -575,27 +606,36 @@ class SpringNetwork3D:
         q1, q2 = np.einsum("ij,ij->j", n1, n1), np.einsum("ij,ij->j", n2, n2)
         s = np.einsum("ij,ij->j", _cross3(n1, n2), e) / le
         t = s / (np.sqrt(q1 * q2) + np.einsum("ij,ij->j", n1, n2))
-        _, cl, cth = self._bend_parts(t, le)
-        cl = cl + self._stretch_f(le)[1]                   # dW/dl: stretching and bending
+        _, cl, cth = self._bend_parts(t, le, t0)
+        cl = w_bend * cl + w_stretch * self._stretch_f(le, l_S, l0)[1]     # dW/dl
+        cth = w_bend * cth
         gk = (-cth * le / q1) * n1
         gl = (-cth * le / q2) * n2
         a1 = np.einsum("ij,ij->j", xk - xi, e) / ee
         a2 = np.einsum("ij,ij->j", xl - xi, e) / ee
         u = (cl / le) * e
-        gi = -(1.0 - a1) * gk - (1.0 - a2) * gl - u
-        gj = -a1 * gk - a2 * gl + u
-        a, b, c = P[:, T[:, 0]], P[:, T[:, 1]], P[:, T[:, 2]]
+        return [-(1.0 - a1) * gk - (1.0 - a2) * gl - u, -a1 * gk - a2 * gl + u, gk, gl]
+
+    def _tri_kernel(self, x, A0, w_local, c_global, c_volume):
+        """∂/∂(X_a, X_b, X_c) of w_local·(2.19) + c_global A_j + c_volume V_j per triangle (the
+        coefficients f' of (2.20)-(2.21); None: at this state); three (3, M) arrays."""
+        a, b, c = x
         n = _cross3(b - a, c - a)
         nn = np.sqrt(np.einsum("ij,ij->j", n, n))
         A = 0.5 * nn
-        cA = self._local_f(A)[1] + self._global_f(np.sum(A))[1]
+        if c_global is None:
+            c_global = self._global_f(np.sum(A))[1]
+        cA = w_local * self.params.k_a * (A - A0) / A0 + c_global
         w = (0.5 * cA / nn) * n
         ga, gb, gc = _cross3(w, c - b), _cross3(w, a - c), _cross3(w, b - a)
         if self.volume_penalty:
             bc, ca, ab = _cross3(b, c), _cross3(c, a), _cross3(a, b)
-            cV = self._volume_f(np.einsum("ij,ij->", a, bc) / 6.0)[1] / 6.0
-            ga, gb, gc = ga + cV * bc, gb + cV * ca, gc + cV * ab
-        return np.concatenate([gi, gj, gk, gl, ga, gb, gc], axis=1)
+            if c_volume is None:
+                c_volume = self._volume_f(np.einsum("ij,ij->", a, bc) / 6.0)[1]
+            if not (np.isscalar(c_volume) and c_volume == 0.0):
+                cV = c_volume / 6.0
+                ga, gb, gc = ga + cV * bc, gb + cV * ca, gc + cV * ab
+        return [ga, gb, gc]
 
     def forces(self, X) -> np.ndarray:
         """F_i = -∂W/∂X_i, eq. (2.22), (n, 3) in N."""
@@ -618,67 +658,62 @@ class SpringNetwork3D:
         ``terms``: names of :attr:`terms`, 'all', or None (the stiff terms)."""
         X = self._positions(X)
         terms = self._terms(terms)
-        p, h = self.params, self._h
-        blocks = {"edge": [], "hinge": [], "tri": []}
+        p = self.params
+        blocks = {}
         U, w = [], []
-        if "stretch" in terms:
-            XE = X[self.edges]
-            l, gl = _edge_grad(XE)
-            _, f1, f2 = self._stretch_f(l)
-            blocks["edge"].append(_outer(gl, f2))
-            if not psd:
-                blocks["edge"].append(_complex_step_blocks(lambda Z: _edge_grad(Z)[1], XE, f1, h))
-        if "bend" in terms:
-            XH = X[self.hinges]
-            t, le, gth, gle = _hinge_geometry(XH)
-            C, a = self.C_bend, p.alpha
-            if psd:
+        XT = X[self.triangles]
+        A, gA = _tri_grad(XT)
+        if "global_area" in terms:
+            _, fA1, fA2 = self._global_f(float(np.sum(A)))
+            U.append(self._scatter("tri", gA).ravel())
+            w.append(fA2)
+        if "volume" in terms and self.volume_penalty:
+            V, gV = _vol_grad(XT)
+            _, fV1, fV2 = self._volume_f(float(np.sum(V)))
+            U.append(self._scatter("tri", gV).ravel())
+            w.append(fV2)
+        ws = 1.0 if "stretch" in terms else 0.0
+        wb = 1.0 if "bend" in terms else 0.0
+        wl = 1.0 if "local_area" in terms else 0.0
+        cg = fA1 if "global_area" in terms else 0.0
+        cv = fV1 if ("volume" in terms and self.volume_penalty) else 0.0
+        if psd:
+            hb = []
+            if ws or wb:
+                XE = X[self.edges]
+                l, gl = _edge_grad(XE)
+                E = np.zeros((len(l), 12, 12))
+                if ws:
+                    E[:, :6, :6] = _outer(gl, self._stretch_f(l)[2])
+                hb.append(E)
+            if wb:
+                t, le, gth, gle = _hinge_geometry(X[self.hinges])
+                C, a = self.C_bend, p.alpha
+
                 def residual_grad(tt):
                     return (np.sqrt(C / le) * 0.5 * tt)[:, None, None] * gle + \
                         (np.sqrt(C * le) * 0.5 * (1.0 + tt * tt))[:, None, None] * gth
-                blocks["hinge"].append(_outer(residual_grad(t), np.full(len(t), 2.0)))
+                hb.append(_outer(residual_grad(t), np.full(len(t), 2.0)))
                 if a != 0.0:
-                    blocks["hinge"].append(_outer(residual_grad(_memory_tan(t, self._t0)),
-                                                  np.full(len(t), 2.0 * a)))
-            else:
-                t0 = self._t0
-
-                def grad(Z):
-                    tt, ll, gt, gl_ = _hinge_geometry(Z)
-                    _, cl, cth = self._bend_parts(tt, ll, np.tile(t0, len(tt) // len(t0)))
-                    return cl[:, None, None] * gl_ + cth[:, None, None] * gt
-
-                blocks["hinge"].append(_complex_step_blocks(grad, XH, np.ones(len(t)), h))
-        if any(k in terms for k in ("local_area", "global_area")):
-            XT = X[self.triangles]
-            A, gA = _tri_grad(XT)
-            coef = np.zeros(len(A))
-            if "local_area" in terms:
-                _, f1, f2 = self._local_f(A)
-                blocks["tri"].append(_outer(gA, f2))
-                coef = coef + f1
-            if "global_area" in terms:
-                _, f1, f2 = self._global_f(float(np.sum(A)))
-                U.append(self._scatter("tri", gA).ravel())
-                w.append(f2)
-                coef = coef + f1
-            if not psd:
-                blocks["tri"].append(_complex_step_blocks(lambda Z: _tri_grad(Z)[1], XT, coef, h))
-        if "volume" in terms and self.volume_penalty:
-            XT = X[self.triangles]
-            V, gV = _vol_grad(XT)
-            _, f1, f2 = self._volume_f(float(np.sum(V)))
-            U.append(self._scatter("tri", gV).ravel())
-            w.append(f2)
-            if not psd:
-                blocks["tri"].append(_complex_step_blocks(lambda Z: _vol_grad(Z)[1], XT,
-                                                          np.full(len(V), f1), h))
-        if blocks["edge"]:                 # the edges are the hinges' first two nodes, same order
-            E = sum(blocks.pop("edge"))
-            if not blocks["hinge"]:
-                blocks["hinge"].append(np.zeros((len(E), 12, 12)))
-            blocks["hinge"][0][:, :6, :6] += E
-        Hs = self._pattern.assemble({k: sum(v) for k, v in blocks.items() if v})
+                    hb.append(_outer(residual_grad(_memory_tan(t, self._t0)),
+                                     np.full(len(t), 2.0 * a)))
+            if hb:
+                blocks["hinge"] = sum(hb)
+            if wl:
+                blocks["tri"] = _outer(gA, self._local_f(A)[2])
+        else:
+            h, P = self._h, X.T
+            if ws or wb:
+                Hn, ref = self.hinges, (self._t0, self.l_S, self.l0)
+                blocks["hinge"] = _complex_step_blocks_T(
+                    lambda x, d: self._hinge_kernel(x, [np.tile(r, d) for r in ref], ws, wb),
+                    [P[:, Hn[:, c]] for c in range(4)], h)
+            if wl or cg or cv:
+                T, A0 = self.triangles, self.A0_local
+                blocks["tri"] = _complex_step_blocks_T(
+                    lambda x, d: self._tri_kernel(x, np.tile(A0, d), wl, cg, cv),
+                    [P[:, T[:, c]] for c in range(3)], h)
+        Hs = self._pattern.assemble(blocks)
         Um = np.column_stack(U) if U else np.zeros((3 * self.n_nodes, 0))
         return Hs, Um, np.asarray(w, dtype=float)
 
