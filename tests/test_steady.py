@@ -209,3 +209,27 @@ def test_obstacle_multipliers_hold_the_disc_and_match_the_stokes_solver():
     assert pc.max_violation(u) < 1e-12 * s.max_speed(u)
     # inertia: the drag differs from the Stokes flow's at the same body force
     assert abs(pc.force_on_fluid()[0, 0] - lam[0, 0]) > 1e-3 * abs(lam[0, 0])
+
+
+def test_fieldsplit_schur_through_the_options_prefix_gives_the_mumps_solution():
+    """``-rbc_steady_pc_type fieldsplit`` (Schur, full factorisation, selfp) with the fields u and p set
+    by the solver: the same Kovasznay solution as the default MUMPS route, a few FGMRES iterations per
+    Newton step."""
+    fieldsplit = {"ksp_type": "fgmres", "ksp_rtol": 1e-11, "pc_type": "fieldsplit", "pc_fieldsplit_type": "schur",
+                  "pc_fieldsplit_schur_fact_type": "full", "pc_fieldsplit_schur_precondition": "selfp",
+                  "fieldsplit_u_ksp_type": "preonly", "fieldsplit_u_pc_type": "lu",
+                  "fieldsplit_p_ksp_type": "gmres", "fieldsplit_p_ksp_rtol": 1e-11, "fieldsplit_p_pc_type": "jacobi"}
+    s, load = kovasznay_system(1 / 8)
+    u0, p0, _ = SteadyNavierStokes(s).solve(load=load)
+    opts = PETSc.Options()
+    for k, v in fieldsplit.items():
+        opts[f"rbc_steady_{k}"] = v
+    try:
+        st = SteadyNavierStokes(s)
+    finally:
+        for k in fieldsplit:
+            opts.delValue(f"rbc_steady_{k}")
+    assert st.snes.getKSP().getPC().getType() == "fieldsplit"
+    u, p, info = st.solve(load=load)
+    assert info.converged and 0 < max(info.linear_iterations) <= 10
+    assert np.abs(u.array - u0.array).max() < 1e-9 * KOV_U and np.abs(p.array - p0.array).max() < 1e-9

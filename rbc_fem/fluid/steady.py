@@ -231,12 +231,16 @@ class SteadyNavierStokes:
         self._zero_fixed_rows(self.J)
         self._u, self._p, self._r = s.new_velocity(), s.new_pressure(), s.new_velocity()
         self._load: PETSc.Vec | None = None
-        self.rhs_pressure = None  # -B u residual work vector
         self._rp = s.new_pressure()
         self._snes = self._make_snes()
         self.setup_seconds = time.perf_counter() - c0
 
     # -- SNES -----------------------------------------------------------------------------------
+    @property
+    def snes(self) -> PETSc.SNES:
+        """The PETSc SNES (its KSP and PC: ``snes.getKSP()``), configured from the options prefix."""
+        return self._snes
+
     def _make_snes(self) -> PETSc.SNES:
         s = self.sys
         defaults = {**DEFAULTS, "snes_rtol": self.rtol, "snes_max_it": self.max_it}

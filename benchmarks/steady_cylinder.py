@@ -1,0 +1,213 @@
+"""Benchmark: steady flow past a cylinder in a channel at Re = 20 (Schäfer & Turek 1996, test 2D-1).
+
+Geometry (lengths in µm, the package's unit at the API, the benchmark's metres scaled by 1e-6):
+channel (0, 2.2) × (0, 0.41), cylinder of diameter D = 0.1 centred at (0.2, 0.2); inflow
+u = 4 U_m y (H - y)/H² with U_m = 0.3 m/s at x = 0, no-slip walls and cylinder, "do nothing"
+outflow at x = 2.2; ρ = 1 kg/m³, μ = 1e-9 Pa·s so that Re = Ū D / ν = 20 (Ū = 2 U_m / 3).
+Body-fitted gmsh mesh T_2h (built here with the gmsh API: element size ``size`` at the cylinder
+growing to 4·size away from it), T_h = refine(T_2h), P1-iso-P2 / P1, Newton by
+:class:`rbc_fem.fluid.steady.SteadyNavierStokes` (MUMPS). Reported per mesh (each row in its own
+process: its peak resident memory is its own): velocity unknowns, Newton iterations, the time of
+the mesh + system set-up and of the solve (SNES set-up and solve), peak RSS, c_D and c_L by the
+consistent residual form and by the surface integral of σ n, and Δp = p(0.15, 0.2) - p(0.25, 0.2),
+with their errors against the reference values c_D = 5.57953523384, c_L = 0.010618948146,
+Δp = 0.11752016697 (John & Matthies 2001; Nabh 1998; the benchmark's interval 5.57–5.59,
+0.0104–0.0110, 0.1172–0.1176).
+
+    python benchmarks/steady_cylinder.py                       # three meshes, ~200 k velocity unknowns last
+    python benchmarks/steady_cylinder.py --sizes 0.02 0.01     # coarse cylinder sizes (µm) of the rows
+    mpiexec -n 2 python benchmarks/steady_cylinder.py --sizes 0.02   # (the rows then run on 2 ranks)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+L_CH, H_CH, XC, YC, R = 2.2, 0.41, 0.2, 0.2, 0.05  # µm
+U_M = 0.3  # m/s
+RHO, MU = 1.0, 1e-9
+D = 2 * R * 1e-6  # m
+U_BAR = 2.0 * U_M / 3.0
+REF = {"c_D": 5.57953523384, "c_L": 0.010618948146, "dp": 0.11752016697}
+DEFAULT_SIZES = [0.0084, 0.0042, 0.0021]  # coarse (T_2h) element size at the cylinder, µm
+
+
+def write_mesh(path: str, size: float) -> int:
+    """The channel minus the cylinder as T_2h (µm), size ``size`` at the cylinder growing linearly
+    to 4·size at distance 0.3 from it; physical groups inflow, outflow, walls, cylinder, fluid.
+    Returns the number of gmsh nodes."""
+    import gmsh
+
+    gmsh.initialize(interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("schaefer_turek_2d1")
+        occ = gmsh.model.occ
+        rect = occ.addRectangle(0.0, 0.0, 0.0, L_CH, H_CH)
+        disc = occ.addDisk(XC, YC, 0.0, R, R)
+        occ.cut([(2, rect)], [(2, disc)])
+        occ.synchronize()
+        groups = {"inflow": [], "outflow": [], "walls": [], "cylinder": []}
+        for _, tag in gmsh.model.getEntities(1):
+            x0, y0, _, x1, y1, _ = gmsh.model.getBoundingBox(1, tag)
+            if x1 < 1e-4:
+                groups["inflow"].append(tag)
+            elif x0 > L_CH - 1e-4:
+                groups["outflow"].append(tag)
+            elif y1 < 1e-4 or y0 > H_CH - 1e-4:
+                groups["walls"].append(tag)
+            else:
+                groups["cylinder"].append(tag)
+        gmsh.model.addPhysicalGroup(2, [t for _, t in gmsh.model.getEntities(2)], 100, name="fluid")
+        for k, (name, tags) in enumerate(groups.items(), start=1):
+            gmsh.model.addPhysicalGroup(1, tags, k, name=name)
+        f = gmsh.model.mesh.field
+        dist = f.add("Distance")
+        f.setNumbers(dist, "CurvesList", groups["cylinder"])
+        f.setNumber(dist, "Sampling", 400)
+        thr = f.add("Threshold")
+        f.setNumber(thr, "InField", dist)
+        f.setNumber(thr, "SizeMin", size)
+        f.setNumber(thr, "SizeMax", 4 * size)
+        f.setNumber(thr, "DistMin", 0.0)
+        f.setNumber(thr, "DistMax", 0.3)
+        f.setAsBackgroundMesh(thr)
+        for opt in ("Mesh.MeshSizeFromPoints", "Mesh.MeshSizeFromCurvature", "Mesh.MeshSizeExtendFromBoundary"):
+            gmsh.option.setNumber(opt, 0)
+        gmsh.model.mesh.generate(2)
+        n = len(gmsh.model.mesh.getNodes()[0])
+        gmsh.write(path)
+        return n
+    finally:
+        gmsh.finalize()
+
+
+def row(size: float) -> dict:
+    """One mesh: build, solve, measure (all ranks; rank 0 returns the row)."""
+    from mpi4py import MPI
+
+    from rbc_fem.domain import from_msh
+    from rbc_fem.fluid import FlowConditions, FluidSystem, Inflow, Outflow, Wall, parabolic_profile
+    from rbc_fem.fluid.forces import BoundaryForce, PointValues
+    from rbc_fem.fluid.steady import SteadyNavierStokes
+    from rbc_fem.params import FluidParameters
+
+    comm = MPI.COMM_WORLD
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "cylinder.msh")
+        path = comm.bcast(path if comm.rank == 0 else None)
+        if comm.rank == 0:
+            write_mesh(path, size)
+        comm.barrier()
+        dom = from_msh(path, unit="um", comm=comm)
+        comm.barrier()
+    t_mesh = time.perf_counter() - t0
+    flow = FlowConditions(walls=[Wall(("walls", "cylinder"))],
+                          inflows=[Inflow(("inflow",), parabolic_profile(0, 1, 0.0, H_CH * 1e-6, U_M, 2))],
+                          outflows=[Outflow(("outflow",))])
+    s = FluidSystem(dom, FluidParameters(rho=RHO, mu=MU), flow)
+    t_system = time.perf_counter() - t0 - t_mesh
+    cpu_setup = time.process_time() - cpu0
+    c1, cpu1 = time.perf_counter(), time.process_time()
+    solver = SteadyNavierStokes(s)
+    u, p, info = solver.solve()
+    t_solve, cpu_solve = time.perf_counter() - c1, time.process_time() - cpu1
+    cyl = BoundaryForce(s, "cylinder", torque_about_um=(XC, YC))
+    scale = 2.0 / (RHO * U_BAR**2 * D)
+    fr, fs = cyl.residual(u, p), cyl.surface(u, p)
+    pv = PointValues(s, np.array([[XC - R - 1e-12, YC], [XC + R + 1e-12, YC]]) * 1e-6)
+    pa, pb = pv.pressure(p)
+    peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX)
+    return {
+        "size_um": size, "ranks": comm.size, "velocity_unknowns": s.Ru.n_reduced_global,
+        "pressure_unknowns": s.Rp.n_reduced_global, "h_cyl_um": size / 2,
+        "newton_its": info.iterations, "residuals": info.residuals,
+        "t_mesh_s": t_mesh, "t_system_s": t_system, "t_solve_s": t_solve, "peak_mib": peak,
+        "cpu_setup_s": comm.allreduce(cpu_setup, op=MPI.MAX), "cpu_solve_s": comm.allreduce(cpu_solve, op=MPI.MAX),
+        "c_D": fr.force[0] * scale, "c_L": fr.force[1] * scale,
+        "c_D_surface": fs.force[0] * scale, "c_L_surface": fs.force[1] * scale,
+        "dp": float(pa - pb), "divergence": info.divergence,
+    }
+
+
+def table(rows: list[dict]) -> str:
+    """The rows as a Markdown table, then the observed orders of the errors between rows."""
+    def err(v, k):
+        return (v - REF[k]) / REF[k]
+
+    head = ("| size at cylinder (µm, T_2h) | velocity unknowns | Newton its | set-up s (CPU s) | solve s (CPU s) "
+            "| peak MiB | c_D residual | err | c_D surface | err | c_L residual | err | c_L surface | err | Δp | err |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        setup = r["t_mesh_s"] + r["t_system_s"]
+        lines.append(
+            f"| {r['size_um']:g} | {r['velocity_unknowns']} | {r['newton_its']} | {setup:.1f} ({r['cpu_setup_s']:.1f}) "
+            f"| {r['t_solve_s']:.1f} ({r['cpu_solve_s']:.1f}) | {r['peak_mib']:.0f} "
+            f"| {r['c_D']:.5f} | {err(r['c_D'], 'c_D'):+.2e} | {r['c_D_surface']:.5f} | {err(r['c_D_surface'], 'c_D'):+.2e} "
+            f"| {r['c_L']:.6f} | {err(r['c_L'], 'c_L'):+.2e} | {r['c_L_surface']:.6f} | {err(r['c_L_surface'], 'c_L'):+.2e} "
+            f"| {r['dp']:.5f} | {err(r['dp'], 'dp'):+.2e} |")
+    lines.append(f"| reference | | | | | | {REF['c_D']} | | | | {REF['c_L']} | | | | {REF['dp']} | |")
+    if len(rows) > 1:
+        lines.append("")
+        lines.append("Observed orders in h between consecutive rows, log(e_i / e_i+1) / log(size_i / size_i+1):")
+        for key, ref in (("c_D", "c_D"), ("c_D_surface", "c_D"), ("c_L", "c_L"), ("c_L_surface", "c_L"), ("dp", "dp")):
+            e = [abs(err(r[key], ref)) for r in rows]
+            o = [np.log(e[i] / e[i + 1]) / np.log(rows[i]["size_um"] / rows[i + 1]["size_um"]) for i in range(len(e) - 1)]
+            lines.append(f"- {key}: " + ", ".join(f"{v:.2f}" for v in o))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", type=float, nargs="+", default=DEFAULT_SIZES,
+                    help="coarse element sizes at the cylinder (µm), one row each (default %(default)s)")
+    ap.add_argument("--json", type=str, default=None, help="write the rows to this JSON file")
+    ap.add_argument("--row", type=float, default=None, help=argparse.SUPPRESS)  # internal: one row
+    args = ap.parse_args(argv)
+    if any(not (0 < v < 0.1) for v in args.sizes):
+        ap.error(f"--sizes {args.sizes}: each must be in (0, 0.1) µm")
+    if args.row is not None:
+        r = row(args.row)
+        from mpi4py import MPI
+
+        if MPI.COMM_WORLD.rank == 0:
+            print("ROW " + json.dumps(r), flush=True)
+        return
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    rows = []
+    for size in args.sizes:
+        if comm.size > 1:  # under mpiexec: the rows run here (peak memory then cumulative)
+            rows.append(row(size))
+            continue
+        out = subprocess.run([sys.executable, __file__, "--row", str(size)], capture_output=True, text=True,
+                             env=dict(os.environ, PYTHONPATH=str(ROOT)))
+        line = [ln for ln in out.stdout.splitlines() if ln.startswith("ROW ")]
+        if out.returncode != 0 or not line:
+            sys.exit(f"row size = {size} failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
+        rows.append(json.loads(line[-1][4:]))
+        print(f"size {size:g} µm: {rows[-1]['velocity_unknowns']} velocity unknowns, solve {rows[-1]['t_solve_s']:.1f} s, "
+              f"c_D {rows[-1]['c_D']:.5f}", flush=True)
+    if comm.rank == 0:
+        print(table(rows))
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
