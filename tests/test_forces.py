@@ -68,6 +68,25 @@ def test_couette_wall_forces_and_torque_about_a_point():
         BoundaryForce(s, "wall")
 
 
+def test_couette_3d_wall_force_and_torque():
+    """3D plane Couette flow in a box periodic in x and z: wall forces μ U / W × area by both forms
+    to round-off; the torque's z component about (1, 2, 0.5) µm is the lever arm 2 µm × F_x. (Its y
+    component is not checked: on a wall that crosses a periodic seam the residual form puts the
+    seam's nodes at their reduced positions.)"""
+    from rbc_fem.domain import box
+
+    U = 1e-3
+    s = FluidSystem(box((2, 1, 1), 0.25), FLUID,
+                    FlowConditions(periodic=(0, 2), walls=[Wall(("ymin",)), Wall(("ymax",), (U, 0.0, 0.0))]))
+    u, p, _ = SteadyNavierStokes(s).solve()
+    exact = FLUID.mu * U / 1e-6 * 2e-12
+    bf = BoundaryForce(s, "ymin", torque_about_um=(1.0, 2.0, 0.5))
+    for f in (bf.residual(u, p), bf.surface(u, p)):
+        assert np.allclose(f.force, [exact, 0.0, 0.0], rtol=0, atol=1e-11 * exact)
+        assert f.torque.shape == (3,)
+        assert abs(f.torque[2] - 2e-6 * exact) < 1e-11 * 2e-6 * exact and abs(f.torque[0]) < 1e-11 * 2e-6 * exact
+
+
 def test_point_values_reproduce_linear_fields_velocity_and_pressure():
     """u and p linear in x are P1 on T_h and T_2h: exact at arbitrary points (in cells, on the
     seam, on walls); points outside the mesh are NaN."""
