@@ -1,17 +1,26 @@
 """``rbc-fem``: run scenes and list the bundled ones.
 
     rbc-fem run [SCENE] [--profile NAME] [--out DIR] [--steps N] [--restart CHECKPOINT]
+                [--max-memory SIZE]
         (without SCENE: the bundled default scene)
     rbc-fem scenes
 
-Exit status: 0 done, 2 invalid scene or arguments, 3 stopped by the run-time guard, 128 + the
-signal's number (143 SIGTERM, 130 SIGINT) interrupted after writing a checkpoint.
+Before anything is built the scene is validated (questionable values are warned about), the output
+folder is checked to be writable, a --restart file to be a readable checkpoint of as many ranks,
+and the run's memory is estimated from its unknown counts against the memory available
+(MemAvailable, or --max-memory / RBC_FEM_MAX_MEMORY, e.g. 8G; 0 turns the check off).
+
+Exit status: 0 done, 2 invalid scene or arguments (or a run too large), 3 stopped by the run-time
+guard, 128 + the signal's number (143 SIGTERM, 130 SIGINT) interrupted after writing a checkpoint.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
+import warnings
 from pathlib import Path
 
 __all__ = ["main"]
@@ -27,26 +36,103 @@ def _cmd_scenes(args) -> int:
     return 0
 
 
+def _output_problem(out: Path) -> str | None:
+    """Why the run cannot write its outputs under ``out`` (None: it can): a file there or above it,
+    a folder it may not write in. The folder the run will create or fill (``out``, or ``out-2``, ...
+    beside it when ``out`` holds files: :func:`rbc_fem.run.fresh_folder`) is probed by creating a
+    file in its nearest existing folder."""
+    if out.name in ("", ".", ".."):  # ., /, ..: no folder of the run's own (and no out-2 beside it)
+        return (f"--out {str(out)!r} names no folder of its own; accepted: a folder path such as results/run1 "
+                "(a new folder, or one whose files are kept: the run then writes beside it in run1-2)")
+    if out.exists() and not out.is_dir():
+        return f"--out {str(out)!r} is a file, not a folder; accepted: a new or an existing folder"
+    cand, k = out, 1
+    while cand.exists():
+        if not cand.is_dir():
+            return f"--out {str(out)!r}: {str(cand)!r}, where this run would write, is a file"
+        if not any(cand.iterdir()):
+            break
+        k += 1
+        cand = out.with_name(f"{out.name}-{k}")
+    probe = cand
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"--out {str(out)!r} lies under {str(probe)!r}, which is a file; accepted: a folder path"
+    try:
+        fd, name = tempfile.mkstemp(dir=probe, prefix=".rbc-fem-probe-")
+        os.close(fd)
+        os.unlink(name)
+    except OSError as e:
+        return (f"--out {str(out)!r}: cannot write in {str(probe)!r} ({e.strerror or e}); accepted: a folder "
+                "this user may write in")
+    return None
+
+
+def _load_scene_warned(args, say):
+    """The scene, validated; its :class:`~rbc_fem.scene.SceneWarning` s printed, one line each."""
+    from .scene import SceneWarning, load_scene
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", SceneWarning)
+        scene = load_scene(args.scene, profile=args.profile)
+    for w in caught:
+        if issubclass(w.category, SceneWarning):
+            say(f"rbc-fem: WARNING: {w.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return scene
+
+
+def _check_before_setup(args, scene, comm, say) -> Path:
+    """The output folder, the restart file and the memory estimate, before anything is built;
+    SceneError (exit status 2) for each problem. Returns the output folder."""
+    from .checkpoint import read_checkpoint
+    from .resources import check_memory
+    from .scene import SceneError
+
+    out = Path(args.out) if args.out else Path("output") / scene.name
+    problem = comm.bcast(_output_problem(out) if comm.rank == 0 else None, root=0)
+    if problem:
+        raise SceneError(problem)
+    if args.restart:
+        read_checkpoint(Path(args.restart), comm)  # CheckpointError: missing, empty, truncated, corrupt, foreign
+    est = check_memory(scene, comm, args.max_memory)
+    if est is not None:
+        say(f"  memory estimate  {est.describe()}")
+    return out
+
+
+def _runner():
+    """The run (imported only when a run is asked for: DOLFINx takes seconds to load)."""
+    from .simulation import run_scene
+
+    return run_scene
+
+
 def _cmd_run(args) -> int:
     from ._dolfinx import MPI
     from .interrupt import RunInterrupted
-    from .scene import SceneError, load_scene
-    from .simulation import run_scene
+    from .scene import SceneError
 
+    run_scene = _runner()
     comm = MPI.COMM_WORLD
     say = print if comm.rank == 0 else (lambda *a, **k: None)
     try:
-        scene = load_scene(args.scene, profile=args.profile)  # validated before anything is built or written
-        out = Path(args.out) if args.out else Path("output") / scene.name
+        scene = _load_scene_warned(args, say)  # validated before anything is built or written
         say(f"rbc-fem: scene {scene.name!r}" + (f" (profile {scene.profile!r})" if scene.profile else "")
             + f": {scene.description}")
         if scene.changed:
             say("  profile sets     " + ", ".join(f"{k} = {v!r}" for k, v in scene.changed.items()))
+        out = _check_before_setup(args, scene, comm, say)
         s = run_scene(scene, out, comm, steps=args.steps, progress=not args.quiet,
                       restart=Path(args.restart) if args.restart else None, log=say)
     except SceneError as e:
         say(f"rbc-fem: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # a second Ctrl-C (or a third during a checkpoint write): stopped at once
+        say("rbc-fem: stopped by Ctrl-C (SIGINT)", file=sys.stderr)
+        return 130
     except RunInterrupted as e:
         say(f"rbc-fem: {e}; checkpoint written: continue with --restart {e.summary['output']}/checkpoint.npz",
             file=sys.stderr)
@@ -97,6 +183,9 @@ def main(argv=None) -> int:
     run.add_argument("--profile", default=None, help="a [profiles.NAME] of the scene (e.g. quick, dissertation)")
     run.add_argument("--restart", default=None, metavar="CHECKPOINT",
                      help="continue from a checkpoint.npz of an earlier run of the same scene (bit for bit)")
+    run.add_argument("--max-memory", default=None, metavar="SIZE",
+                     help="refuse a run whose estimated memory exceeds SIZE (e.g. 8G, 500M; 0: no check; "
+                          "default: RBC_FEM_MAX_MEMORY, else the memory available, MemAvailable)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
     sc = sub.add_parser("scenes", help="list the bundled scenes")

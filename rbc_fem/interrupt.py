@@ -12,14 +12,23 @@ background job of a non-interactive shell) stays ignored.
 
 Under MPI the ranks agree on stopping by one collective every ``every`` steps (mpiexec forwards the
 signal to every rank, but not at the same step).
+
+:func:`deferred_signals` holds SIGTERM/SIGINT back during a block that must not be cut (a
+checkpoint being written and renamed): the first and second signal are recorded and delivered,
+in order, to the handlers in place before the block once it ends; a third abandons the block at
+once (KeyboardInterrupt for SIGINT, SystemExit(128 + 15) for SIGTERM), so that a write hung on a
+dead file system can still be stopped, and the block's own clean-up (removing its temporary file)
+runs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
+from collections.abc import Iterator
 
-__all__ = ["Interrupt", "RunInterrupted"]
+__all__ = ["Interrupt", "RunInterrupted", "deferred_signals"]
 
 
 class RunInterrupted(Exception):
@@ -72,3 +81,40 @@ class Interrupt:
         if names:
             self.name = names[0]
         return bool(names)
+
+
+@contextlib.contextmanager
+def deferred_signals(signals=Interrupt.SIGNALS, abandon_after: int = 3) -> Iterator[list[int]]:
+    """Hold ``signals`` back during the block; yields the list of those received so far.
+
+    The first ``abandon_after - 1`` signals are recorded; when the block ends (normally or by an
+    exception) the previous handlers are put back and each recorded signal is raised again, in
+    order, so the run's :class:`Interrupt` (or the default action: SIGTERM ends the process) sees
+    it after the block. The ``abandon_after``-th signal raises in the block at once:
+    KeyboardInterrupt for SIGINT, ``SystemExit(128 + signum)`` otherwise. Outside the main thread
+    (where Python cannot set handlers) and for signals the process ignores, nothing changes.
+    """
+    received: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield received
+        return
+
+    def hold(signum, frame):
+        received.append(signum)
+        if len(received) >= abandon_after:
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            raise SystemExit(128 + signum)
+
+    old = {}
+    for s in signals:
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            old[s] = signal.signal(s, hold)
+    try:
+        yield received
+    finally:
+        for s, h in old.items():
+            signal.signal(s, signal.SIG_DFL if h is None else h)  # None: a handler not set from Python
+        if len(received) < abandon_after:
+            for s in received:  # delivered now to the handlers of before the block
+                signal.raise_signal(s)

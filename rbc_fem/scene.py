@@ -26,12 +26,13 @@ import copy
 import difflib
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SceneError", "Scene", "load_scene", "validate", "bundled_scenes", "DEFAULT_SCENE",
+__all__ = ["SceneError", "SceneWarning", "Scene", "load_scene", "validate", "bundled_scenes", "DEFAULT_SCENE",
            "capillary_time"]
 
 DEFAULT_SCENE = "poiseuille_startup_2d"
@@ -41,6 +42,53 @@ _num = (int, float)
 
 class SceneError(ValueError):
     """A scene file is invalid; the message names the key, the value and what is accepted."""
+
+
+class SceneWarning(UserWarning):
+    """A scene runs, but a value is questionable (a judgement, not an error): the message says why."""
+
+
+#: the fastest imposed flow accepted (m/s): Mach 0.1 in water, where incompressibility ends
+MAX_SPEED = 150.0
+_MACH = "faster is not incompressible flow: Mach 0.1 in water"
+#: the smallest time step accepted (s): below it t + Δt loses the step's digits over a run
+MIN_DT = 1e-14
+#: the most time steps a scene may ask for (t_end / dt), and the count above which it is warned
+MAX_STEPS, WARN_STEPS = 1e10, 1e8
+
+#: (section, key) -> (low, high, why): a value outside runs, with a SceneWarning (a judgement)
+_PLAUSIBLE: dict[tuple[str, str], tuple[float, float, str]] = {
+    ("fluid", "rho"): (500.0, 5000.0, "liquids lie within; plasma 1000-1025 kg/m³"),
+    ("fluid", "mu"): (1e-4, 10.0, "liquids from water (1e-3) to glycerol (1.4 Pa·s); plasma 1.2e-3"),
+    ("flow", "shear_rate"): (0.0, 1e5, "shear rates in blood stay below ~1e4 1/s"),
+    ("flow", "wall_speed"): (0.0, 1.0, "blood moves at up to ~1 m/s (the aorta)"),
+    ("flow", "u_max"): (0.0, 1.0, "blood moves at up to ~1 m/s (the aorta)"),
+    ("flow", "capillary_number"): (0.0, 100.0, "the dissertation's cells go up to Ca = 36"),
+    ("time", "t_end"): (0.0, 1.0, "the dissertation's runs last at most 0.2 s"),
+    ("domain", "h_um"): (0.01, 1e3, "below 10 nm the continuum model does not hold"),
+    ("numerics", "diffusion_rtol"): (1e-14, 1e-2, "below 1e-14 double precision cannot reach it (the KSP runs "
+                                     "to its iteration cap); above 1e-2 the diffusion step is inaccurate"),
+    ("numerics", "uzawa_eps"): (1e-30, 1e-4, "the squared-residual criterion (2.59): default 1e-16"),
+    ("guard", "area_tolerance"): (0.0, 1.0, "a drift of 100 % or more checks nothing"),
+    ("guard", "perimeter_tolerance"): (0.0, 1.0, "a drift of 100 % or more checks nothing"),
+    ("guard", "energy_growth"): (1.0, 1e6, "a growth of 1e6 is a blow-up already"),
+}
+
+
+def _warn(message: str) -> None:
+    """A questionable value: a :class:`SceneWarning` (the CLI prints it before the run)."""
+    warnings.warn(message, SceneWarning, stacklevel=4)
+
+
+def _nonfinite(v) -> bool:
+    """Whether ``v`` (a number, or a list of them, nested) holds NaN or ±inf."""
+    if isinstance(v, float):
+        return not math.isfinite(v)
+    return isinstance(v, list) and any(_nonfinite(a) for a in v)
+
+
+def _has_bool(v) -> bool:
+    return isinstance(v, list) and any(isinstance(a, bool) or _has_bool(a) for a in v)
 
 
 def _vec(n):
@@ -62,15 +110,19 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "h_um": ((_num,), None, lambda v: v > 0, "a positive mesh size in µm"),
     },
     "fluid": {
-        "rho": ((_num,), 1000.0, lambda v: v > 0, "a positive density in kg/m³"),
-        "mu": ((_num,), 1.2e-3, lambda v: v > 0, "a positive viscosity in Pa·s"),
+        "rho": ((_num,), 1000.0, lambda v: 1e-2 <= v <= 1e5,
+                "a density in [0.01, 1e5] kg/m³ (from a rarefied gas to beyond the densest metal; plasma 1000)"),
+        "mu": ((_num,), 1.2e-3, lambda v: 1e-7 <= v <= 1e6,
+               "a viscosity in [1e-7, 1e6] Pa·s (from below any gas to pitch; plasma 1.2e-3)"),
     },
     "flow": {
         "kind": ((str,), "rest", lambda v: v in ("rest", "shear", "poiseuille"), "'rest', 'shear' or 'poiseuille'"),
-        "shear_rate": ((_num,), None, lambda v: v >= 0, "a shear rate >= 0 in 1/s"),
-        "wall_speed": ((_num,), None, lambda v: v >= 0, "a wall speed >= 0 in m/s (walls move at ±wall_speed)"),
+        "shear_rate": ((_num,), None, lambda v: 0 <= v <= 1e9, "a shear rate in [0, 1e9] 1/s"),
+        "wall_speed": ((_num,), None, lambda v: 0 <= v <= MAX_SPEED,
+                       f"a wall speed in [0, {MAX_SPEED:g}] m/s (walls move at ±wall_speed; {_MACH})"),
         "capillary_number": ((_num,), None, lambda v: v >= 0, "a capillary number >= 0 (§3.2, §3.5)"),
-        "u_max": ((_num,), None, lambda v: v >= 0, "a steady centre-line speed >= 0 in m/s"),
+        "u_max": ((_num,), None, lambda v: 0 <= v <= MAX_SPEED,
+                  f"a steady centre-line speed in [0, {MAX_SPEED:g}] m/s ({_MACH})"),
         "pressure_gradient": ((_num,), None, lambda v: v >= 0, "a driving pressure gradient -dp/dx >= 0 in Pa/m"),
         "schedule": ((str,), "steady", lambda v: v in ("steady", "go-and-stop"), "'steady' or 'go-and-stop'"),
         "t_stop": ((_num,), None, lambda v: v > 0, "a positive time in s (the walls stop then)"),
@@ -214,10 +266,18 @@ def _check_table(name, section, given, spec, where_prefix):
             out[key] = default
             continue
         v = given[key]
-        if isinstance(v, bool) and bool not in types or not isinstance(v, types):
+        if isinstance(v, dict) and dict not in types:  # [section.key] or key = {...}
+            raise SceneError(f"{name}: {where} is a table ({v!r}), not a value; accepted: {accepted}")
+        if isinstance(v, bool) and bool not in types or not isinstance(v, types) or _has_bool(v):
             raise SceneError(f"{name}: {where} = {v!r} has the wrong type; accepted: {accepted}")
+        if _nonfinite(v):  # every key: TOML's nan and inf are numbers, none a scene can run on
+            raise SceneError(f"{name}: {where} = {v!r} is not a finite number; accepted: {accepted}")
         if check is not None and not check(v):
             raise SceneError(f"{name}: {where} = {v!r} is not accepted; accepted: {accepted}")
+        lo, hi, why = _PLAUSIBLE.get((section, key), (-math.inf, math.inf, ""))
+        if isinstance(v, _num) and not isinstance(v, bool) and not lo <= v <= hi:
+            _warn(f"{name}: {where} = {v!r} lies outside [{lo:g}, {hi:g}] ({why}); it runs, but check the "
+                  "value and its unit")
         out[key] = v
     return out
 
@@ -262,6 +322,11 @@ def validate(raw: dict, name: str = "scene", profile: str | None = None,
     sections = [s for s in _SCHEMA if s]
     for key, v in raw.items():
         tables = isinstance(v, list) and v and all(isinstance(o, dict) for o in v)
+        if key in sections and not isinstance(v, dict):  # domain = 3 instead of [domain]
+            raise SceneError(f"{name}: {key} = {v!r} is a value, but {key} is a section; accepted: a table "
+                             f"[{key}] with its keys on the lines below it")
+        if isinstance(v, dict) and key in _SCHEMA[""]:  # [description] instead of description = "..."
+            raise SceneError(f"{name}: {key} is a table ({v!r}), not a value; accepted: {_SCHEMA[''][key][3]}")
         if isinstance(v, dict) and key not in _SCHEMA or tables:
             kind = f"[[{key}]]" if tables else f"[{key}]"
             raise SceneError(f"{name}: unknown section {kind}{_suggest(key, sections + ['obstacles'])}; "
@@ -288,10 +353,11 @@ def _check_consistency(name: str, values: dict) -> None:
         raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} does not fit domain.kind = {d['kind']!r} "
                          "(a rectangle has 2 lengths, a box 3)")
     try:
-        cells_per_axis(d["size_um"], d["h_um"])
+        coarse = cells_per_axis(d["size_um"], d["h_um"])
     except ValueError as e:
         raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} with domain.h_um = {d['h_um']!r}: {e}; "
                          "accepted: lengths that are whole multiples of 2·h_um") from None
+    _check_resolution(name, d, coarse)
     speed_keys = {"shear": ("shear_rate", "wall_speed", "capillary_number"),
                   "poiseuille": ("u_max", "pressure_gradient", "capillary_number")}
     for kind, keys in speed_keys.items():
@@ -313,6 +379,7 @@ def _check_consistency(name: str, values: dict) -> None:
     if f["schedule"] == "go-and-stop" and f["kind"] != "shear":
         raise SceneError(f"{name}: flow.schedule = 'go-and-stop' applies to flow.kind = 'shear' "
                          f"(the walls stop); got flow.kind = {f['kind']!r}")
+    _check_speeds(name, values)
     if c is not None:
         if d["kind"] != "rectangle":
             raise SceneError(f"{name}: a [cell] of model 'ring2d' needs domain.kind = 'rectangle' (2D)")
@@ -334,10 +401,109 @@ def _check_consistency(name: str, values: dict) -> None:
         if want != n or len(o["center_um"]) != n:
             raise SceneError(f"{name}: obstacles[{i}] (kind {o['kind']!r}, center_um {o['center_um']!r}) does not "
                              f"fit a {n}D domain; accepted: kind 'disc' with 2 coordinates in 2D, 'ball' with 3 in 3D")
+    _check_obstacles(name, values)
     t = values["time"]
     if isinstance(t["dt"], (int, float)) and t["t_end"] < t["dt"]:
         raise SceneError(f"{name}: time.t_end = {t['t_end']!r} is shorter than time.dt = {t['dt']!r}")
+    _check_time(name, values)
 
+
+_AXES = "xyz"
+
+
+def _check_resolution(name: str, d: dict, coarse: list[int]) -> None:
+    """At least two coarse cells (2h) along every axis: with one, P1 on T_2h has no interior node."""
+    for a, m in enumerate(coarse):
+        if m < 2:
+            raise SceneError(f"{name}: domain.h_um = {d['h_um']!r} is too coarse for domain.size_um = "
+                             f"{d['size_um']!r}: {m} coarse cell (2·h_um) along {_AXES[a]}; accepted: h_um <= "
+                             f"{d['size_um'][a] / 4:g} (at least 2 coarse cells along each axis)")
+
+
+def _check_speeds(name: str, values: dict) -> None:
+    """The imposed flow's largest speed (wall speed γ̇W/2, centre-line speed GW²/(8μ)) within
+    incompressible flow (:data:`MAX_SPEED`), and warned above 1 m/s. (A capillary number's speed
+    depends on the cell's modulus: :func:`rbc_fem.effects.imposed_flow`.)"""
+    f, mu = values["flow"], values["fluid"]["mu"]
+    W = values["domain"]["size_um"][1] * 1e-6
+    derived = []
+    if f["kind"] == "shear" and f["shear_rate"] is not None:
+        derived.append(("flow.shear_rate", f["shear_rate"], "the walls then move at ±γ̇W/2", f["shear_rate"] * W / 2))
+    if f["kind"] == "poiseuille" and f["pressure_gradient"] is not None:
+        derived.append(("flow.pressure_gradient", f["pressure_gradient"], "the centre-line speed GW²/(8μ)",
+                        f["pressure_gradient"] * W**2 / (8.0 * mu)))
+    for key, v, what, U in derived:
+        if U > MAX_SPEED:
+            raise SceneError(f"{name}: {key} = {v!r} in the {W * 1e6:g} µm channel gives {U:.3g} m/s ({what}); "
+                             f"accepted: at most {MAX_SPEED:g} m/s ({_MACH})")
+        if U > 1.0:
+            _warn(f"{name}: {key} = {v!r} gives {U:.3g} m/s ({what}): faster than blood moves anywhere "
+                  "(~1 m/s in the aorta); it runs, but check the value and its unit")
+
+
+def _obstacle_clearance(values: dict, h: float) -> float:
+    """The largest distance (µm) from a point of the domain to the nearest obstacle surface, outside
+    every obstacle (minimum image along the periodic axes x, and z in 3D); <= 0: covered. Sampled on
+    the lattice of spacing h, or at most 256 (2D) / 64 (3D) points per axis, plus what a coarser
+    sampling may have missed (so that a domain is never called covered that is not)."""
+    import numpy as np
+
+    L = np.asarray(values["domain"]["size_um"], dtype=float)
+    n = len(L)
+    most = 256 if n == 2 else 64
+    axes = [np.linspace(0.0, L[a], int(min(L[a] / h, most)) + 1) for a in range(n)]
+    slack = math.sqrt(sum(max(0.0, (ax[1] - ax[0]) - h) ** 2 for ax in axes)) / 2
+    x = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, n)
+    clear = np.full(x.shape[0], np.inf)
+    periodic = [0] if n == 2 else [0, 2]
+    for o in values["obstacles"]:
+        r = x - np.asarray(o["center_um"], dtype=float)
+        for a in periodic:
+            r[:, a] -= L[a] * np.round(r[:, a] / L[a])
+        clear = np.minimum(clear, np.linalg.norm(r, axis=1) - o["radius_um"])
+    return float(clear.max()) + slack
+
+
+def _check_obstacles(name: str, values: dict) -> None:
+    """Each obstacle's centre inside the domain and its radius at least h (the fictitious domain
+    resolves nothing smaller); together they leave fluid wider than 2h somewhere (a domain covered
+    leaves the constraint system singular: the DLM solve fails)."""
+    d = values["domain"]
+    L, h = d["size_um"], d["h_um"]
+    box = " × ".join(f"[0, {a:g}]" for a in L)
+    for i, o in enumerate(values["obstacles"]):
+        c, r = o["center_um"], o["radius_um"]
+        if not all(0.0 <= x <= a for x, a in zip(c, L)):
+            raise SceneError(f"{name}: obstacles[{i}].center_um = {c!r} lies outside the domain {box} µm; "
+                             "accepted: a centre inside it")
+        if r < h:
+            raise SceneError(f"{name}: obstacles[{i}].radius_um = {r!r} is below the mesh size domain.h_um = {h!r}: "
+                             f"the fictitious domain cannot resolve it; accepted: radius_um >= {h:g}")
+    if values["obstacles"] and _obstacle_clearance(values, h) < 2 * h:
+        radii = ", ".join(f"obstacles[{i}].radius_um = {o['radius_um']!r}" for i, o in enumerate(values["obstacles"]))
+        raise SceneError(f"{name}: {radii} cover the "
+                         f"domain {box} µm: no fluid is left wider than 2·h_um = {2 * h:g} µm (the DLM system would "
+                         "be singular); accepted: obstacles that leave fluid around them")
+
+
+def _check_time(name: str, values: dict) -> None:
+    """Δt not below :data:`MIN_DT`, at most :data:`MAX_STEPS` steps (warned above :data:`WARN_STEPS`),
+    and go-and-stop's t_stop within the run (warned)."""
+    t, f = values["time"], values["flow"]
+    dt, t_end = t["dt"], t["t_end"]
+    if isinstance(dt, (int, float)):
+        if dt < MIN_DT:
+            raise SceneError(f"{name}: time.dt = {dt!r} is below {MIN_DT:g} s, where t + dt loses the step's digits; "
+                             f"accepted: a time step >= {MIN_DT:g} s (or 'auto')")
+        steps = t_end / dt
+        if steps > MAX_STEPS:
+            raise SceneError(f"{name}: time.t_end / time.dt = {t_end!r} / {dt!r} = {steps:.3g} steps; accepted: at most "
+                             f"{MAX_STEPS:.0e} steps (at 1 ms per step {steps * 1e-3 / 86400 / 365:.3g} years)")
+        if steps > WARN_STEPS:
+            _warn(f"{name}: time.t_end / time.dt = {steps:.3g} steps: {steps * 1e-2 / 86400:.3g} days at 10 ms per "
+                  "step; it runs (checkpoints let it continue), but check time.dt and time.t_end")
+    if f["t_stop"] is not None and f["t_stop"] >= t_end:
+        _warn(f"{name}: flow.t_stop = {f['t_stop']!r} >= time.t_end = {t_end!r}: the walls never stop within the run")
 
 def bundled_scenes() -> dict[str, Path]:
     """Name -> path of the scenes shipped with the package."""
@@ -355,11 +521,43 @@ def load_scene(name_or_path: str | Path | None = None, profile: str | None = Non
     name_or_path = DEFAULT_SCENE if name_or_path is None else name_or_path
     bundled = bundled_scenes()
     path = bundled.get(str(name_or_path), Path(name_or_path))
+    return validate(_read_toml(path, str(name_or_path), bundled), name=path.stem, profile=profile,
+                    overrides=overrides)
+
+
+_MAX_SCENE_BYTES = 16 * 2**20
+
+
+def _read_toml(path: Path, asked: str, bundled: dict[str, Path]) -> dict:
+    """The parsed TOML of a scene file; SceneError for what is not one (missing, a directory, not
+    UTF-8 text, empty, unreadable, not TOML)."""
+    if path.is_dir():
+        raise SceneError(f"scene {asked!r}: a directory, not a scene file; accepted: a .toml file or a "
+                         f"bundled scene ({', '.join(sorted(bundled))})")
     if not path.is_file():
-        raise SceneError(f"scene {str(name_or_path)!r}: no such file, and not a bundled scene "
-                         f"({', '.join(sorted(bundled))}){_suggest(str(name_or_path), bundled)}")
+        raise SceneError(f"scene {asked!r}: " + ("not a regular file" if path.exists() else "no such file")
+                         + f", and not a bundled scene ({', '.join(sorted(bundled))}){_suggest(asked, bundled)}")
     try:
-        raw = tomllib.loads(path.read_text())
+        size = path.stat().st_size
+        if size > _MAX_SCENE_BYTES:
+            raise SceneError(f"scene {str(path)!r}: {size / 2**20:.1f} MiB, too large for a scene file (a scene is a "
+                             f"few kB of TOML); accepted: at most {_MAX_SCENE_BYTES // 2**20} MiB")
+        data = path.read_bytes()
+    except OSError as e:
+        raise SceneError(f"scene {str(path)!r}: cannot be read ({e.strerror or e})") from None
+    try:
+        text = data.decode("utf-8-sig")  # (a byte-order mark, as some editors write, is dropped)
+    except UnicodeDecodeError as e:
+        raise SceneError(f"scene {str(path)!r}: not UTF-8 text (byte {data[e.start]:#04x} at offset {e.start}); "
+                         "accepted: a TOML text file in UTF-8") from None
+    if not text.strip():
+        raise SceneError(f"scene {str(path)!r}: the file is empty; accepted: a TOML scene with at least [domain] "
+                         "and [time] (see rbc-fem scenes and rbc_fem/scenes/*.toml)")
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"scene {path}: not valid TOML: {e}") from None
-    return validate(raw, name=path.stem, profile=profile, overrides=overrides)
+        raise SceneError(f"scene {str(path)!r}: not valid TOML: {e}") from None
+    if not raw:
+        raise SceneError(f"scene {str(path)!r}: the file holds no settings (comments only); accepted: a TOML scene "
+                         "with at least [domain] and [time] (see rbc-fem scenes and rbc_fem/scenes/*.toml)")
+    return raw
