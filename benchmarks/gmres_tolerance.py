@@ -3,7 +3,7 @@
 The 2D dissertation grid (80 × 20 µm, h = 1/8 µm), shear at γ̇ = 500 1/s, the α = 1 cell of
 ``semi_implicit_tumbling.py`` at 45°, Δt = 1e-5 s, ``--steps`` steps, on the Lie step (default,
 the fluid step on which the Krylov route is the only one) or the monolithic step. Each row: the
-start of GMRES and its stopping test (:meth:`rbc_fem.ib.implicit.SemiImplicitIB._converged`:
+start of GMRES and its stopping test (:meth:`rbc_fem.ib.mobility.KrylovMobility._converged`:
 below ``rtol`` × the start's residual *and* ``rtol_velocity`` × ‖U₀ - Ū₀‖; 1e300 switches the
 second off, the first only nearly: PETSc takes rtol < 1), the largest node distance from a run
 converged to 1e-10 (R0), the mobility products per step (GMRES iterations plus the preconditioner rebuilds' d·n columns, amortised),

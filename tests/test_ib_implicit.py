@@ -173,6 +173,7 @@ def test_gmres_tolerance_resolves_the_change_of_the_node_velocity(tmp_path, monk
     The §3.5 quick scene (α = 0.05, Δt = 2.5e-6 s), coarsened to h = 1/2 µm, 600 steps (1.5 ms),
     on the Krylov route (the quick profile's direct solve has no tolerance)."""
     from rbc_fem._dolfinx import PETSc
+    from rbc_fem.ib.mobility import KrylovMobility
     from rbc_fem.runs import run_case
 
     def final_X(tag, **cell):
@@ -191,7 +192,7 @@ def test_gmres_tolerance_resolves_the_change_of_the_node_velocity(tmp_path, monk
         return (PETSc.KSP.ConvergedReason.CONVERGED_RTOL if rnorm <= self._ttol
                 else PETSc.KSP.ConvergedReason.ITERATING)
 
-    monkeypatch.setattr(SemiImplicitIB, "_converged", petsc_default)
+    monkeypatch.setattr(KrylovMobility, "_converged", petsc_default)
     monkeypatch.setitem(SemiImplicitIB.__init__.__kwdefaults__, "initial_guess", "zero")
     err_old = np.abs(final_X("old") - X_ref).max() / R0
     assert err_default < 1e-3, err_default
@@ -205,7 +206,7 @@ def test_convergence_test_criteria_and_its_round_off_floor():
 
     s = _quiescent(0.5)
     rest = get_rest_shape(Ring2DParameters(alpha=1.0), 0.481)
-    ib = SemiImplicitIB(LieSplitting(s, 1e-6, advection=False), rest.model(), rest.X)
+    ib = SemiImplicitIB(LieSplitting(s, 1e-6, advection=False), rest.model(), rest.X).mobility  # the Krylov route
     ib._pc.inverse = np.eye(ib.n * ib.d)
     it, ok = PETSc.KSP.ConvergedReason.ITERATING, PETSc.KSP.ConvergedReason.CONVERGED_RTOL
     U = np.zeros((ib.n, ib.d))

@@ -321,7 +321,7 @@ def test_correction_from_gmres_products_equals_a_fresh_solve():
         fl.set_velocity(lambda x: np.vstack([500.0 * x[1], 0 * x[0]]))
         ib = SemiImplicitIB(fl, m, X0)
         if not reuse:
-            ib._record = None
+            ib.mobility._record = None
         for _ in range(30):
             ib.step()
         runs[reuse] = (ib.X.copy(), fl.u.getArray().copy(), ib.corrections_reused, ib.mobility_products)
@@ -405,8 +405,8 @@ def test_krylov_route_at_its_default_tolerance_tracks_the_exact_mobility_solve()
         fl.set_velocity(lambda x: np.vstack([500.0 * x[1], 0 * x[0]]))
         ib = SemiImplicitIB(fl, m, X0, solve="direct" if name == "direct" else "krylov")
         if name == "left":
-            ib.ksp.setNormType(PETSc.KSP.NormType.PRECONDITIONED)
-            ib.ksp.setPCSide(PETSc.PC.Side.LEFT)
+            ib.mobility.ksp.setNormType(PETSc.KSP.NormType.PRECONDITIONED)
+            ib.mobility.ksp.setPCSide(PETSc.PC.Side.LEFT)
         for _ in range(100):
             ib.step()
         X[name] = ib.X.copy()
@@ -483,3 +483,55 @@ def test_a_finished_coupling_is_freed(solve):
     del ib, fl
     gc.collect()
     assert all(r() is None for r in gone)
+
+
+@pytest.mark.parametrize("solve", ["direct", "krylov"])
+def test_state_round_trip_continues_bit_for_bit(solve):
+    """MonolithicStokes and SemiImplicitIB on either route: their state() taken mid-run (the held
+    block, or the lagged preconditioner and its schedule) and set on freshly built objects
+    continues the run bit for bit, with the same solver costs from there; ``strict=False`` takes
+    X, U, F only and the solver history is rebuilt (a new block, a new preconditioner)."""
+    s, m, X0 = _shear_cell()
+
+    def build():
+        fl = MonolithicStokes(s, 4e-5)
+        fl.set_velocity(lambda x: np.vstack([500.0 * x[1], 0 * x[0]]))
+        return fl, SemiImplicitIB(fl, m, X0, solve=solve)
+
+    fl, ib = build()
+    for _ in range(6):
+        ib.step()
+    fluid_state, cell_state = fl.state(), ib.state()
+    keys = {"X", "U", "F", "pc_inverse", "pc_counters", "pc_cost"}
+    if solve == "direct":
+        keys |= {"held_dofs", "held_block", "held_shift", "held_centroid"}
+        assert cell_state["held_block"] is ib.mobility.held_block  # shared (the guard snapshots every step)
+        assert cell_state["pc_inverse"].shape == (0, 0) and list(cell_state["pc_counters"]) == [-1, 0, -1]
+    else:
+        assert cell_state["pc_inverse"].shape == (2 * 76, 2 * 76) and cell_state["pc_counters"][0] >= 1
+    assert set(cell_state) == keys and sorted(fluid_state) == ["n", "p", "t", "u"]
+    costs = (ib.mobility_products, ib.inverse_blocks, ib.blocks_held)
+    for _ in range(6):
+        ib.step()
+    fl2, ib2 = build()
+    fl2.set_state(fluid_state)
+    ib2.set_state(cell_state)
+    for _ in range(6):
+        ib2.step()
+    print(solve, "costs of the second half", (ib.mobility_products - costs[0], ib.inverse_blocks - costs[1]),
+          "after the restore", (ib2.mobility_products, ib2.inverse_blocks))
+    assert ib2.solve == solve
+    assert np.array_equal(ib2.X, ib.X) and np.array_equal(ib2.U, ib.U) and np.array_equal(ib2.F, ib.F)
+    assert np.array_equal(fl2.u.getArray(), fl.u.getArray()) and fl2.n == fl.n == 12
+    assert (ib2.mobility_products, ib2.inverse_blocks, ib2.blocks_held) == tuple(
+        a - b for a, b in zip((ib.mobility_products, ib.inverse_blocks, ib.blocks_held), costs))
+    fl3, ib3 = build()
+    fl3.set_state(fluid_state, strict=False)
+    ib3.set_state(cell_state, strict=False)
+    ib3.step()
+    assert ib3.inverse_blocks == 1  # the history rebuilt: a block (direct) or a preconditioner from one
+    with pytest.raises(ValueError, match=r"state\['pc_inverse'\] has shape \(3, 3\)"):
+        ib3.set_state({**cell_state, "pc_inverse": np.eye(3), "pc_counters": np.array([1, 0, 1])})
+    if solve == "direct":
+        with pytest.raises(ValueError, match=r"state\['held_block'\] has shape \(2, 2\), expected \(\d+, \d+\)"):
+            ib3.set_state({**cell_state, "held_block": np.eye(2)})

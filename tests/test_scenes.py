@@ -382,7 +382,7 @@ def test_state_is_a_snapshot_though_the_dense_blocks_are_shared():
     for _ in range(2):
         sim.step()
     s = sim.state()
-    assert "held_block" in s and s["held_block"] is sim.cell._held_block
+    assert "held_block" in s and s["held_block"] is sim.cell.mobility.held_block
     before = copy.deepcopy(s)
     changes = sim.cell.blocks_extended + sim.cell.blocks_held
     for _ in range(300):  # until the cell, turning, leaves the held footprint
@@ -391,6 +391,6 @@ def test_state_is_a_snapshot_though_the_dense_blocks_are_shared():
             break
     assert sim.cell.blocks_extended + sim.cell.blocks_held > changes  # the block was replaced meanwhile
     print("block replaced at step", sim.n)
-    assert sim.cell._held_block is not s["held_block"]
+    assert sim.cell.mobility.held_block is not s["held_block"]
     for k in before:
         assert np.array_equal(before[k], s[k]), k

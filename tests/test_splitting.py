@@ -328,3 +328,23 @@ def test_lattice_diffusion_solves_every_component_at_once(case):
         step(ua, dt, load)
         slow(ub, dt, load)
         assert np.abs(ua.getArray() - ub.getArray()).max() < 1e-12 * np.abs(ub.getArray()).max()
+
+
+def test_fluid_steps_declare_their_capabilities():
+    """Both fluid steps are FluidSteps; only the monolithic one offers blocks of its homogeneous map
+    (the semi-implicit direct solve) and a final response that is the mobility's; a coupling
+    refuses what is not a fluid step, naming it."""
+    from rbc_fem.fluid.base import FluidStep, HasBatchedResponses, HasHomogeneousBlock
+    from rbc_fem.fluid.monolithic import MonolithicStokes
+    from rbc_fem.ib.explicit import ExplicitIB
+    from rbc_fem.ib.implicit import SemiImplicitIB
+
+    s = FluidSystem(rectangle(4, 4, 0.5), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
+    lie, mono = LieSplitting(s, 1e-6), MonolithicStokes(s, 1e-6)
+    assert all(isinstance(f, (FluidStep, HasBatchedResponses)) for f in (lie, mono))
+    assert isinstance(mono, HasHomogeneousBlock) and not isinstance(lie, HasHomogeneousBlock)
+    assert mono.final_response_is_homogeneous and not lie.final_response_is_homogeneous
+    X = np.zeros((8, 2))
+    for cls in (ExplicitIB, SemiImplicitIB):
+        with pytest.raises(TypeError, match="fluid = 'lie': expected a fluid step"):
+            cls("lie", None, X)

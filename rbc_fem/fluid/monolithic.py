@@ -26,27 +26,27 @@ It has no advection step: scenes whose Reynolds number asks for advection use th
 (the constructor refuses ``advection=True``). Obstacles (§2.3.6) enter as the third block row of
 :class:`.stokes.StokesSolver` (Lagrange multipliers at the points of Λ_h).
 
-The interface is the part of :class:`.splitting.LieSplitting` that the immersed-boundary
-couplings use: ``u``, ``p``, ``t``, ``n``, ``dt``, ``sys``, ``step(extra_rhs, between)``,
-``set_velocity``, ``timings``, and the semi-implicit hooks ``begin_step``, ``explicit_step``,
-``homogeneous_response`` and ``homogeneous_responses``.
+It is a :class:`.base.FluidStep` with the optional capabilities :class:`.base.HasBatchedResponses`
+and :class:`.base.HasHomogeneousBlock` (the semi-implicit coupling's direct solve).
 """
 
 from __future__ import annotations
 
 import time
 from collections import defaultdict
+from typing import Mapping
 
 import numpy as np
 
 from .._dolfinx import PETSc
+from .base import FluidStep, HasBatchedResponses, HasHomogeneousBlock, state_array
 from .stokes import StokesSolver
 from .system import FluidSystem
 
 __all__ = ["MonolithicStokes"]
 
 
-class MonolithicStokes:
+class MonolithicStokes(FluidStep, HasBatchedResponses, HasHomogeneousBlock):
     """Time stepper of the fluid by one saddle-point solve per Δt (no splitting)."""
 
     scheme = "monolithic"
@@ -175,3 +175,19 @@ class MonolithicStokes:
 
     def end_step(self, t1: float) -> None:
         self.t, self.n = t1, self.n + 1
+
+    # -- state --------------------------------------------------------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        """``t``, ``n``, ``u``, ``p`` (this rank's part, copies): the saddle solve keeps no history."""
+        return {"t": np.array(self.t), "n": np.array(self.n), "u": self.u.getArray(readonly=True).copy(),
+                "p": self.p.getArray(readonly=True).copy()}
+
+    def set_state(self, state: Mapping[str, np.ndarray], strict: bool = True) -> None:
+        """Restore :meth:`state` (copies; other keys are ignored; ``strict`` changes nothing here)."""
+        who = "MonolithicStokes"
+        u = state_array(state, "u", (self.u.getLocalSize(),), who)
+        p = state_array(state, "p", (self.p.getLocalSize(),), who)
+        t, n = float(state_array(state, "t", (), who)), int(state_array(state, "n", (), who))
+        self.u.array[:] = u
+        self.p.array[:] = p
+        self.t, self.n = t, n

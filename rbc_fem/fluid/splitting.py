@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
+from typing import Mapping
 
 import numpy as np
 
 from .._dolfinx import PETSc
 from .advection import AdvectionStep
+from .base import FluidStep, HasBatchedResponses, state_array
 from .diffusion import DiffusionStep
 from .projection import ProjectionStep
 from .system import FluidSystem
@@ -35,12 +37,14 @@ from .system import FluidSystem
 __all__ = ["LieSplitting"]
 
 
-class LieSplitting:
+class LieSplitting(FluidStep, HasBatchedResponses):
     """Time stepper of the fluid: ``step()`` advances (u, p) by one Δt."""
 
     scheme = "lie"
     #: cost of one column of :meth:`homogeneous_responses` relative to one :meth:`homogeneous_response`
     batched_cost = 1.0
+    #: the final response is A⁻¹ P load, which the next projection completes (not the mobility's)
+    final_response_is_homogeneous = False
 
     def __init__(self, system: FluidSystem, dt: float, *, projection: str = "schur",
                  advection: bool = True, courant: float = 0.5, uzawa_eps: float = 1e-16,
@@ -58,6 +62,7 @@ class LieSplitting:
 
             self.obstacle_forces = ObstacleForceHistory(constraints)
         self.u = system.new_velocity()
+        self._u0 = self._density = None  # work vectors of the semi-implicit hooks (made when first used)
         self.timings: dict[str, float] = defaultdict(float)
 
     @property
@@ -116,11 +121,14 @@ class LieSplitting:
         of its result, u₀ = P u_D: the field the next step's projection starts from, from which the
         membrane's U₀ is interpolated."""
         self.diffusion(self.u, t1, load)
-        if not hasattr(self, "_u0"):
-            self._u0, self._density = self.u.duplicate(), self.u.duplicate()
+        self._work()
         self.u.copy(self._u0)
         self.projection(self._u0, t1)
         return self._u0
+
+    def _work(self) -> None:
+        if self._u0 is None:
+            self._u0, self._density = self.u.duplicate(), self.u.duplicate()
 
     def correct(self, response: PETSc.Vec, scale: float) -> None:
         """u_D += scale · response (a :meth:`homogeneous_response` with ``final=True``)."""
@@ -135,8 +143,7 @@ class LieSplitting:
         the map is symmetric on the free velocity dofs (P is self-adjoint for the lumped mass,
         A⁻¹ is symmetric) — the split step without it is not (measured 8 % asymmetry)."""
         s = self.sys
-        if not hasattr(self, "_density"):
-            self._u0, self._density = self.u.duplicate(), self.u.duplicate()
+        self._work()
         f = self._density
         f.pointwiseDivide(load, s.m)  # force density at the nodes
         self.projection(f, None, homogeneous=True)
@@ -154,3 +161,29 @@ class LieSplitting:
 
     def end_step(self, t1: float) -> None:
         self.t, self.n = t1, self.n + 1
+
+    # -- state --------------------------------------------------------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        """``t``, ``n``, ``u``, ``p`` (this rank's part, copies) and with obstacles ``lam_warm``,
+        the multipliers the diffusion step's DLM solve starts from."""
+        s = {"t": np.array(self.t), "n": np.array(self.n), "u": self.u.getArray(readonly=True).copy(),
+             "p": self.p.getArray(readonly=True).copy()}
+        if self.constraints is not None:
+            s["lam_warm"] = np.array(self.diffusion._lam, copy=True)
+        return s
+
+    def set_state(self, state: Mapping[str, np.ndarray], strict: bool = True) -> None:
+        """Restore :meth:`state` (copies; other keys are ignored). ``strict=False`` takes t, n, u and
+        p only (not the DLM warm start)."""
+        who = "LieSplitting"
+        u = state_array(state, "u", (self.u.getLocalSize(),), who)
+        p = state_array(state, "p", (self.p.getLocalSize(),), who)
+        t, n = float(state_array(state, "t", (), who)), int(state_array(state, "n", (), who))
+        lam = None
+        if strict and self.constraints is not None and "lam_warm" in state:
+            lam = state_array(state, "lam_warm", self.diffusion._lam.shape, who)
+        self.u.array[:] = u
+        self.p.array[:] = p
+        self.t, self.n = t, n
+        if lam is not None:
+            self.diffusion._lam[...] = lam

@@ -19,9 +19,12 @@ The membrane is any object with ``forces(X) -> (n, d)`` (SI: N, or N/m per unit 
 
 from __future__ import annotations
 
+from typing import Mapping
+
 import numpy as np
 
-from ..fluid.splitting import LieSplitting
+from .._dolfinx import PETSc
+from ..fluid.base import FluidStep, state_array
 from .coupling import LatticeCoupling
 
 __all__ = ["ExplicitIB"]
@@ -30,8 +33,23 @@ __all__ = ["ExplicitIB"]
 class ExplicitIB:
     """A fluid (Lie splitting) and an immersed membrane advanced together, explicitly."""
 
-    def __init__(self, fluid: LieSplitting, membrane, X0: np.ndarray, *, midpoint: bool = False,
+    fluid: FluidStep  # the fluid step: ``step(between=...)`` runs the membrane update inside it
+    membrane: object  # forces(X)
+    midpoint: bool  # kinematics and forces at the predicted midpoint X̃
+    coupling: LatticeCoupling  # spreading and interpolation on the lattice
+    X: np.ndarray  # node positions (n, d), m
+    U: np.ndarray  # node velocities of the last step (n, d), m/s
+    F: np.ndarray  # membrane forces spread in the last step (n, d)
+    _load: PETSc.Vec  # the spread forces
+    __slots__ = (*__annotations__, "__weakref__")
+    #: no iterative solve (the semi-implicit coupling's GMRES iterations; None: no diagnostics column)
+    iterations = None
+
+    def __init__(self, fluid: FluidStep, membrane, X0: np.ndarray, *, midpoint: bool = False,
                  coupling: LatticeCoupling | None = None):
+        if not isinstance(fluid, FluidStep):
+            raise TypeError(f"fluid = {fluid!r}: expected a fluid step (rbc_fem.fluid.base.FluidStep: "
+                            "LieSplitting or MonolithicStokes)")
         self.fluid, self.membrane, self.midpoint = fluid, membrane, midpoint
         self.coupling = coupling if coupling is not None else LatticeCoupling(fluid.sys)
         self.X = np.array(X0, dtype=float, copy=True)
@@ -65,3 +83,23 @@ class ExplicitIB:
 
     def step(self) -> None:
         self.fluid.step(between=self._membrane_update)
+
+    #: GMRES iterations of the last step: none, nothing is solved for the membrane
+    iterations = None
+
+    def costs(self) -> dict:
+        """The membrane solve's route and costs for the run summary: none here."""
+        return {}
+
+    def costs(self) -> dict:
+        """The solver costs a run summary reports: none (the explicit coupling solves nothing)."""
+        return {}
+
+    def state(self) -> dict[str, np.ndarray]:
+        """``X``, ``U``, ``F`` (copies): all the next step needs besides the fluid's state."""
+        return {"X": self.X.copy(), "U": self.U.copy(), "F": self.F.copy()}
+
+    def set_state(self, state: Mapping[str, np.ndarray], strict: bool = True) -> None:
+        """Restore :meth:`state` (copies; other keys are ignored; ``strict`` changes nothing here)."""
+        X, U, F = (state_array(state, k, self.X.shape, "ExplicitIB") for k in ("X", "U", "F"))
+        self.X, self.U, self.F = X.copy(), U.copy(), F.copy()
