@@ -50,15 +50,9 @@ class MonolithicStokes(FluidStep, HasBatchedResponses, HasHomogeneousBlock):
     """Time stepper of the fluid by one saddle-point solve per Δt (no splitting)."""
 
     scheme = "monolithic"
-    #: cost model of :meth:`homogeneous_block` in single solves: BLOCK_COST·|S|²/nnz(factors). A
-    #: triangular solve streams the factors (≈ 1.3 ns per entry here); the selected inverse costs
-    #: ≈ 0.3 µs per entry of the |S|² block. Measured (this machine, quiet core; |S| = footprint dofs):
-    #:
-    #:   grid               unknowns  factor entries  |S|   one solve  block   ratio  model
-    #:   24 × 10, h = 1/4     8.9 k      1.4 M        612    1.3 ms    42 ms   32     62
-    #:   80 × 20, h = 1/4    58 k       11.9 M        612   17 ms     115 ms    6.8    7.5
-    #:   40 × 20, h = 1/8   116 k       27.7 M       1216   34 ms     437 ms   12.8   12.8
-    #:   80 × 20, h = 1/8   232 k       56.5 M       1216   74 ms     463 ms    6.2    6.3
+    #: cost model of :meth:`homogeneous_block` in single solves: BLOCK_COST·|S|²/nnz(factors) (a
+    #: triangular solve streams the factors, the selected inverse costs per entry of the |S|² block;
+    #: calibrated in docs/semi_implicit.md, "The cost of a block")
     BLOCK_COST = 240.0
     #: ``homogeneous_response(final=True)`` is the mobility's response itself: the semi-implicit
     #: coupling may build the correction from GMRES's products instead of one more solve
