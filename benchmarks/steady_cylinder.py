@@ -16,6 +16,7 @@ with their errors against the reference values c_D = 5.57953523384, c_L = 0.0106
 
     python benchmarks/steady_cylinder.py                       # three meshes, ~200 k velocity unknowns last
     python benchmarks/steady_cylinder.py --sizes 0.02 0.01     # coarse cylinder sizes (µm) of the rows
+    python benchmarks/steady_cylinder.py --sizes --dlm-h 0.005 0.0025   # the lattice with a DLM cylinder
     mpiexec -n 2 python benchmarks/steady_cylinder.py --sizes 0.02   # (the rows then run on 2 ranks)
 """
 
@@ -144,6 +145,57 @@ def row(size: float) -> dict:
     }
 
 
+def dlm_row(h_um: float) -> dict:
+    """The same flow on the uniform lattice with the cylinder as a DLM obstacle (§2.3.6): the
+    multipliers join the steady Newton solve as a third block; the force of the fluid on the cylinder
+    is -Σλ (:meth:`PointConstraints.hydrodynamic`). h must make 0.41 / (2h) and 2.2 / (2h) whole."""
+    from mpi4py import MPI
+
+    from rbc_fem.domain import rectangle
+    from rbc_fem.fluid import FlowConditions, FluidSystem, Inflow, Outflow, Wall, parabolic_profile
+    from rbc_fem.fluid.dlm import PointConstraints
+    from rbc_fem.fluid.forces import PointValues
+    from rbc_fem.fluid.obstacles import Disc
+    from rbc_fem.fluid.steady import SteadyNavierStokes
+    from rbc_fem.params import FluidParameters
+
+    comm = MPI.COMM_WORLD
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    dom = rectangle(L_CH, H_CH, h_um, comm=comm)
+    flow = FlowConditions(walls=[Wall(("ymin", "ymax"))],
+                          inflows=[Inflow(("xmin",), parabolic_profile(0, 1, 0.0, H_CH * 1e-6, U_M, 2))],
+                          outflows=[Outflow(("xmax",))])
+    s = FluidSystem(dom, FluidParameters(rho=RHO, mu=MU), flow)
+    pc = PointConstraints(s, Disc((XC, YC), R))
+    t_setup, cpu_setup = time.perf_counter() - t0, time.process_time() - cpu0
+    c1, cpu1 = time.perf_counter(), time.process_time()
+    u, p, info = SteadyNavierStokes(s, constraints=pc).solve()
+    t_solve, cpu_solve = time.perf_counter() - c1, time.process_time() - cpu1
+    F = pc.hydrodynamic(None)[0][0]
+    scale = 2.0 / (RHO * U_BAR**2 * D)
+    pa, pb = PointValues(s, np.array([[XC - R, YC], [XC + R, YC]]) * 1e-6).pressure(p)
+    peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX)
+    return {"h_um": h_um, "D_over_h": 2 * R / h_um, "velocity_unknowns": s.Ru.n_reduced_global,
+            "points": pc.n_global, "newton_its": info.iterations, "t_setup_s": t_setup, "t_solve_s": t_solve,
+            "cpu_setup_s": comm.allreduce(cpu_setup, op=MPI.MAX), "cpu_solve_s": comm.allreduce(cpu_solve, op=MPI.MAX),
+            "peak_mib": peak, "c_D": F[0] * scale, "c_L": F[1] * scale, "dp": float(pa - pb),
+            "slip": pc.max_violation(u) / U_BAR}
+
+
+def dlm_table(rows: list[dict]) -> str:
+    head = ("| h (µm) | D/h | velocity unknowns | points | Newton its | set-up s (CPU s) | solve s (CPU s) | peak MiB "
+            "| c_D (−Σλ) | err | c_L | err | Δp (on ∂ω) | err | max slip / Ū |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        lines.append(
+            f"| {r['h_um']:g} | {r['D_over_h']:.0f} | {r['velocity_unknowns']} | {r['points']} | {r['newton_its']} "
+            f"| {r['t_setup_s']:.1f} ({r['cpu_setup_s']:.1f}) | {r['t_solve_s']:.1f} ({r['cpu_solve_s']:.1f}) "
+            f"| {r['peak_mib']:.0f} | {r['c_D']:.5f} | {(r['c_D'] - REF['c_D']) / REF['c_D']:+.2e} "
+            f"| {r['c_L']:.6f} | {(r['c_L'] - REF['c_L']) / REF['c_L']:+.2e} | {r['dp']:.5f} "
+            f"| {(r['dp'] - REF['dp']) / REF['dp']:+.2e} | {r['slip']:.1e} |")
+    return "\n".join(lines)
+
+
 def table(rows: list[dict]) -> str:
     """The rows as a Markdown table, then the observed orders of the errors between rows."""
     def err(v, k):
@@ -173,15 +225,19 @@ def table(rows: list[dict]) -> str:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sizes", type=float, nargs="+", default=DEFAULT_SIZES,
+    ap.add_argument("--sizes", type=float, nargs="*", default=DEFAULT_SIZES,
                     help="coarse element sizes at the cylinder (µm), one row each (default %(default)s)")
+    ap.add_argument("--dlm-h", type=float, nargs="*", default=[],
+                    help="also the lattice with the cylinder as a DLM obstacle at these h (µm; 0.005 = D/20, "
+                         "0.0025 = D/40; 0.41/(2h) must be whole)")
     ap.add_argument("--json", type=str, default=None, help="write the rows to this JSON file")
     ap.add_argument("--row", type=float, default=None, help=argparse.SUPPRESS)  # internal: one row
+    ap.add_argument("--dlm-row", type=float, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if any(not (0 < v < 0.1) for v in args.sizes):
         ap.error(f"--sizes {args.sizes}: each must be in (0, 0.1) µm")
-    if args.row is not None:
-        r = row(args.row)
+    if args.row is not None or args.dlm_row is not None:
+        r = row(args.row) if args.row is not None else dlm_row(args.dlm_row)
         from mpi4py import MPI
 
         if MPI.COMM_WORLD.rank == 0:
@@ -190,23 +246,28 @@ def main(argv=None) -> None:
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
-    rows = []
-    for size in args.sizes:
+    def run(flag: str, value: float, fn) -> dict:
         if comm.size > 1:  # under mpiexec: the rows run here (peak memory then cumulative)
-            rows.append(row(size))
-            continue
-        out = subprocess.run([sys.executable, __file__, "--row", str(size)], capture_output=True, text=True,
+            return fn(value)
+        out = subprocess.run([sys.executable, __file__, flag, str(value)], capture_output=True, text=True,
                              env=dict(os.environ, PYTHONPATH=str(ROOT)))
         line = [ln for ln in out.stdout.splitlines() if ln.startswith("ROW ")]
         if out.returncode != 0 or not line:
-            sys.exit(f"row size = {size} failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
-        rows.append(json.loads(line[-1][4:]))
-        print(f"size {size:g} µm: {rows[-1]['velocity_unknowns']} velocity unknowns, solve {rows[-1]['t_solve_s']:.1f} s, "
-              f"c_D {rows[-1]['c_D']:.5f}", flush=True)
+            sys.exit(f"row {flag} {value} failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
+        r = json.loads(line[-1][4:])
+        print(f"{flag} {value:g}: {r['velocity_unknowns']} velocity unknowns, solve {r['t_solve_s']:.1f} s, "
+              f"c_D {r['c_D']:.5f}", flush=True)
+        return r
+
+    rows = [run("--row", size, row) for size in args.sizes]
+    dlm_rows = [run("--dlm-row", h, dlm_row) for h in args.dlm_h]
     if comm.rank == 0:
-        print(table(rows))
+        if rows:
+            print(table(rows))
+        if dlm_rows:
+            print("\nDLM on the lattice (steady Newton with the multipliers):\n" + dlm_table(dlm_rows))
         if args.json:
-            Path(args.json).write_text(json.dumps(rows, indent=1))
+            Path(args.json).write_text(json.dumps({"bodyfitted": rows, "dlm": dlm_rows}, indent=1))
 
 
 if __name__ == "__main__":

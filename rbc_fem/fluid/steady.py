@@ -231,6 +231,8 @@ class SteadyNavierStokes:
         self._zero_fixed_rows(self.J)
         self._u, self._p, self._r = s.new_velocity(), s.new_pressure(), s.new_velocity()
         self._load: PETSc.Vec | None = None
+        self._f_hist: list[float] = []  # residual norms of the current solve (the convergence test's)
+        self._stagnated = False  # whether the current solve stopped at the round-off floor
         self._rp = s.new_pressure()
         self._snes = self._make_snes()
         self.setup_seconds = time.perf_counter() - c0
@@ -261,6 +263,8 @@ class SteadyNavierStokes:
             snes.setJacobian(self._jacobian, self.J, self.J)
             snes.setConvergenceHistory(length=1000, reset=True)
             snes.setFromOptions()
+            if self.method == "newton" and snes.getType() == "newtonls":
+                snes.setConvergenceTest(self._converged)
             pc = snes.getKSP().getPC()
             if pc.getType() == "fieldsplit":
                 names = ["u", "p", "lambda"]
@@ -268,6 +272,36 @@ class SteadyNavierStokes:
         finally:
             clear_options(inserted)
         return snes
+
+    #: Newton stops when the residual, already below STAGNATION × its start, no longer halves: the
+    #: round-off floor of the saddle point (a DLM cylinder at D/h = 20 reached 1.7e-10 of the initial
+    #: residual in 5 steps, then 12 more steps at the same 1.1e-18 before snes_rtol = 1e-10 held)
+    STAGNATION = 1e-8
+
+    def _converged(self, snes, it: int, norms) -> int:
+        """SNES's default test (``snes_rtol``, ``snes_atol``, ``snes_max_it``), plus the stagnation
+        rule of :attr:`STAGNATION` (reported as ``"STAGNATED_AT_ROUNDOFF"``)."""
+        _, _, fnorm = norms
+        rtol, atol, _, max_it = snes.getTolerances()
+        R = PETSc.SNES.ConvergedReason
+        if it == 0:
+            self._f_hist = [fnorm]
+            self._stagnated = False
+        else:
+            self._f_hist.append(fnorm)
+        f0 = self._f_hist[0]
+        if not np.isfinite(fnorm):
+            return R.DIVERGED_FNORM_NAN
+        if fnorm <= atol:
+            return R.CONVERGED_FNORM_ABS
+        if it > 0 and fnorm <= rtol * f0:
+            return R.CONVERGED_FNORM_RELATIVE
+        if it > 1 and fnorm <= self.STAGNATION * f0 and fnorm > 0.5 * self._f_hist[-2]:
+            self._stagnated = True
+            return R.CONVERGED_ITS
+        if it >= max_it:
+            return R.DIVERGED_MAX_IT
+        return R.ITERATING
 
     def _split(self, x: PETSc.Vec) -> None:
         a = x.getArray(readonly=True)
@@ -351,9 +385,12 @@ class SteadyNavierStokes:
         if self.constraints is not None:
             self.constraints.lam[:] = x.getArray(readonly=True)[self._il].reshape(-1, s.d)
         s.remove_pressure_mean(p)
+        reason_name = _reason_name(reason)
+        if self._stagnated and reason > 0:
+            reason_name = "STAGNATED_AT_ROUNDOFF"
         info = SteadyInfo(
             method=self.method, iterations=snes.getIterationNumber(), residuals=[float(v) for v in res],
-            linear_iterations=[int(v) for v in lits], reason=_reason_name(reason), converged=reason > 0,
+            linear_iterations=[int(v) for v in lits], reason=reason_name, converged=reason > 0,
             seconds=time.perf_counter() - c0, setup_seconds=self.setup_seconds,
             divergence=s.divergence_norm(u), unknowns=self.J.getSize()[0],
         )
