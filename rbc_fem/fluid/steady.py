@@ -186,10 +186,11 @@ class SteadyNavierStokes:
         Z = PETSc.Mat().createAIJ([(np_loc, np_glob), (np_loc, np_glob)], nnz=1, comm=s.comm)
         zp = s.new_pressure()
         zp.zeroEntries()
-        if constraints is not None:
-            from .stokes import StokesSolver
-
-            zp = StokesSolver._obstacle_pressure_regularisation(self, constraints, pressure_regularisation)
+        if constraints is not None:  # -(δ/μ) m_p at the coarse nodes inside ω, as StokesSolver's
+            inside = constraints.signed_distances(s.node_coordinates("pressure")).min(axis=0) < 0.0
+            zp = s.mp.copy()
+            zp.scale(-pressure_regularisation / s.fluid.mu)
+            zp.array[~inside] = 0.0
         Z.setDiagonal(zp)  # structural zeros: every row has a diagonal entry
         Z.assemble()
         self._blocks = [[A, Bt], [mB, Z]]
