@@ -233,3 +233,40 @@ def test_convergence_test_criteria_and_its_round_off_floor():
     ib.ksp.setPCSide(PETSc.PC.Side.LEFT)
     ib._converged(None, 0, 1e3)
     assert ib._ttol == pytest.approx(3e-3 * dev)
+
+
+def test_a_fluid_step_without_batched_responses_gets_its_columns_one_by_one():
+    """HasBatchedResponses is optional: a fluid step without it (here the Lie step behind a wrapper
+    that offers only the FluidStep members) has its preconditioner's mobility columns taken one
+    homogeneous response at a time, costed at one solve each — the same run, bit for bit."""
+    from rbc_fem.fluid.base import FluidStep, HasBatchedResponses
+
+    class Unbatched:  # every FluidStep member, delegated; no homogeneous_responses, no batched_cost
+        final_response_is_homogeneous = False
+
+        def __init__(self, inner):
+            self.inner, self.sys, self.dt, self.timings, self.obstacle_forces = inner, inner.sys, inner.dt, {}, None
+
+        t = property(lambda self: self.inner.t)
+        n = property(lambda self: self.inner.n)
+        u = property(lambda self: self.inner.u)
+        p = property(lambda self: self.inner.p)
+
+    for name in ("set_velocity", "step", "begin_step", "explicit_step", "homogeneous_response", "correct",
+                 "end_step", "state", "set_state"):
+        setattr(Unbatched, name, lambda self, *a, _n=name, **k: getattr(self.inner, _n)(*a, **k))
+
+    s = _quiescent(0.5)
+    X0, m = _ellipse()
+    runs = {}
+    for wrap in (False, True):
+        ls = LieSplitting(s, 100 * DT_EXPLICIT, advection=False)
+        fluid = Unbatched(ls) if wrap else ls
+        assert isinstance(fluid, FluidStep) and isinstance(fluid, HasBatchedResponses) is not wrap
+        ib = SemiImplicitIB(fluid, m, X0, precondition_every=2)
+        for _ in range(3):
+            ib.step()
+        runs[wrap] = (ib.X.copy(), ib.mobility_products, ib.mobility._rebuild_cost)
+    assert np.abs(runs[False][0] - X0).max() > 1e-9  # the ellipse relaxes
+    assert np.array_equal(runs[True][0], runs[False][0]) and runs[True][1] == runs[False][1]
+    assert runs[True][2] == 2 * 76 == runs[False][2]  # d·n columns at one solve each (Lie: batched_cost 1)
