@@ -145,7 +145,7 @@ def row(size: float) -> dict:
     }
 
 
-def dlm_row(h_um: float) -> dict:
+def dlm_row(h_um: float, yc: float = YC) -> dict:
     """The same flow on the uniform lattice with the cylinder as a DLM obstacle (§2.3.6): the
     multipliers join the steady Newton solve as a third block; the force of the fluid on the cylinder
     is -Σλ (:meth:`PointConstraints.hydrodynamic`). h must make 0.41 / (2h) and 2.2 / (2h) whole."""
@@ -166,16 +166,16 @@ def dlm_row(h_um: float) -> dict:
                           inflows=[Inflow(("xmin",), parabolic_profile(0, 1, 0.0, H_CH * 1e-6, U_M, 2))],
                           outflows=[Outflow(("xmax",))])
     s = FluidSystem(dom, FluidParameters(rho=RHO, mu=MU), flow)
-    pc = PointConstraints(s, Disc((XC, YC), R))
+    pc = PointConstraints(s, Disc((XC, yc), R))
     t_setup, cpu_setup = time.perf_counter() - t0, time.process_time() - cpu0
     c1, cpu1 = time.perf_counter(), time.process_time()
     u, p, info = SteadyNavierStokes(s, constraints=pc).solve()
     t_solve, cpu_solve = time.perf_counter() - c1, time.process_time() - cpu1
     F = pc.hydrodynamic(None)[0][0]
     scale = 2.0 / (RHO * U_BAR**2 * D)
-    pa, pb = PointValues(s, np.array([[XC - R, YC], [XC + R, YC]]) * 1e-6).pressure(p)
+    pa, pb = PointValues(s, np.array([[XC - R, yc], [XC + R, yc]]) * 1e-6).pressure(p)
     peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX)
-    return {"h_um": h_um, "D_over_h": 2 * R / h_um, "velocity_unknowns": s.Ru.n_reduced_global,
+    return {"h_um": h_um, "yc_um": yc, "D_over_h": 2 * R / h_um, "velocity_unknowns": s.Ru.n_reduced_global,
             "points": pc.n_global, "newton_its": info.iterations, "t_setup_s": t_setup, "t_solve_s": t_solve,
             "cpu_setup_s": comm.allreduce(cpu_setup, op=MPI.MAX), "cpu_solve_s": comm.allreduce(cpu_solve, op=MPI.MAX),
             "peak_mib": peak, "c_D": F[0] * scale, "c_L": F[1] * scale, "dp": float(pa - pb),
@@ -230,6 +230,8 @@ def main(argv=None) -> None:
     ap.add_argument("--dlm-h", type=float, nargs="*", default=[],
                     help="also the lattice with the cylinder as a DLM obstacle at these h (µm; 0.005 = D/20, "
                          "0.0025 = D/40; 0.41/(2h) must be whole)")
+    ap.add_argument("--dlm-yc", type=float, default=YC,
+                    help="the DLM cylinder's centre height (µm; 0.205 = the mid-line, zero lift by symmetry)")
     ap.add_argument("--json", type=str, default=None, help="write the rows to this JSON file")
     ap.add_argument("--row", type=float, default=None, help=argparse.SUPPRESS)  # internal: one row
     ap.add_argument("--dlm-row", type=float, default=None, help=argparse.SUPPRESS)
@@ -237,7 +239,7 @@ def main(argv=None) -> None:
     if any(not (0 < v < 0.1) for v in args.sizes):
         ap.error(f"--sizes {args.sizes}: each must be in (0, 0.1) µm")
     if args.row is not None or args.dlm_row is not None:
-        r = row(args.row) if args.row is not None else dlm_row(args.dlm_row)
+        r = row(args.row) if args.row is not None else dlm_row(args.dlm_row, args.dlm_yc)
         from mpi4py import MPI
 
         if MPI.COMM_WORLD.rank == 0:
@@ -249,7 +251,8 @@ def main(argv=None) -> None:
     def run(flag: str, value: float, fn) -> dict:
         if comm.size > 1:  # under mpiexec: the rows run here (peak memory then cumulative)
             return fn(value)
-        out = subprocess.run([sys.executable, __file__, flag, str(value)], capture_output=True, text=True,
+        out = subprocess.run([sys.executable, __file__, flag, str(value), "--dlm-yc", str(args.dlm_yc)],
+                             capture_output=True, text=True,
                              env=dict(os.environ, PYTHONPATH=str(ROOT)))
         line = [ln for ln in out.stdout.splitlines() if ln.startswith("ROW ")]
         if out.returncode != 0 or not line:
@@ -260,7 +263,7 @@ def main(argv=None) -> None:
         return r
 
     rows = [run("--row", size, row) for size in args.sizes]
-    dlm_rows = [run("--dlm-row", h, dlm_row) for h in args.dlm_h]
+    dlm_rows = [run("--dlm-row", h, lambda v: dlm_row(v, args.dlm_yc)) for h in args.dlm_h]
     if comm.rank == 0:
         if rows:
             print(table(rows))
