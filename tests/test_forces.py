@@ -138,3 +138,29 @@ def test_forces_and_point_values_serial_equal_two_ranks(tmp_path):
     one, two = serial_and_two_ranks(SERIAL_VS_MPI, tmp_path)
     assert np.abs(one).max() > 0.1
     assert np.abs(one - two).max() < 1e-9 * np.abs(one).max()
+
+
+def test_unsteady_residual_of_a_monolithic_step_vanishes_off_the_walls():
+    """One backward-Euler step of start-up Poiseuille flow (:class:`MonolithicStokes`): with the
+    (ρ/Δt) m (u - uⁿ) term the momentum residual is zero at every free node (the force form matches
+    the step's equations); the walls then hold part of the body force, the rest accelerates the fluid."""
+    from rbc_fem.fluid.monolithic import MonolithicStokes
+    from rbc_fem.fluid.steady import momentum_residual
+
+    G, dt = 1e4, 1e-7
+    s = FluidSystem(rectangle(4, 2, 0.25), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))],
+                                                                 body_forces=[BodyForce((G, 0.0))]))
+    step = MonolithicStokes(s, dt)
+    step.step()
+    r = momentum_residual(s, step.u, step.p)
+    w = step.u.copy()
+    w.pointwiseMult(w, s.m)
+    r.axpy(FLUID.rho / dt, w)  # uⁿ = 0
+    ra = r.getArray(readonly=True)
+    assert np.abs(ra[s.free_mask]).max() < 1e-10 * np.abs(ra).max()
+    walls = BoundaryForce(s, ("ymin", "ymax"))
+    f = walls.residual(step.u, step.p, convection=False, u_old=s.new_velocity(), dt=dt)
+    assert np.allclose(f.force, walls.from_residual(r).force, rtol=1e-14, atol=0)
+    assert 0.1 < f.force[0] / (G * L * W) < 0.9
+    with pytest.raises(ValueError, match="u_old and dt go together"):
+        walls.residual(step.u, step.p, u_old=step.u)

@@ -129,15 +129,34 @@ class BoundaryForce:
         return ForceResult(F, np.asarray(T) if s.d == 3 else float(T), self.centre)
 
     def residual(self, u: PETSc.Vec, p: PETSc.Vec, *, convection: bool = True, t: float = 0.0,
-                 load: PETSc.Vec | None = None) -> ForceResult:
+                 load: PETSc.Vec | None = None, u_old: PETSc.Vec | None = None,
+                 dt: float | None = None) -> ForceResult:
         """The consistent force of a steady solution (reduced u, p; ``convection``: include
-        N(u) — False for Stokes flow; ``load``: the extra load the solve had, if any)."""
+        N(u) — False for Stokes flow; ``load``: the extra load the solve had, if any). With
+        ``u_old`` and ``dt``, of a backward-Euler step (:class:`.monolithic.MonolithicStokes`,
+        ``convection=False``): the residual gains (ρ/Δt) M (u - u_old), M the system's consistent
+        mass if it has one, else the lumped m, as in :class:`.stokes.StokesSolver`."""
+        s = self.sys
         conv = None
         if convection:
             if self._convection is None:
-                self._convection = Convection(self.sys)
+                self._convection = Convection(s)
             conv = self._convection
-        return self.from_residual(momentum_residual(self.sys, u, p, convection=conv, t=t, load=load))
+        r = momentum_residual(s, u, p, convection=conv, t=t, load=load)
+        if (u_old is None) != (dt is None):
+            raise ValueError(f"u_old and dt go together (got u_old {'set' if u_old is not None else 'None'}, dt = {dt!r})")
+        if u_old is not None:
+            if not dt > 0:
+                raise ValueError(f"dt = {dt!r}: the time step must be a positive number of seconds")
+            du = u.copy()
+            du.axpy(-1.0, u_old)
+            w = s.new_velocity()
+            if s.M is not None:
+                s.M.mult(du, w)
+            else:
+                w.pointwiseMult(du, s.m)
+            r.axpy(s.fluid.rho / dt, w)
+        return self.from_residual(r)
 
     # -- the surface integral -------------------------------------------------------------------
     def surface(self, u: PETSc.Vec, p: PETSc.Vec) -> ForceResult:
