@@ -4,8 +4,9 @@
 the uniform natural state (α = 0 in (2.17)-(2.18)) and reduces its volume to V_t = 94 µm³ by the
 penalty (2.21); the equilibrium is the rest shape, which then becomes the memory (l^0, θ^0) of
 (2.17)-(2.18). The dissertation relaxes the damped dynamics (2.10); here the equilibrium is found
-by minimising W with scipy's trust-region Newton–Krylov method (``trust-krylov``), the analytic
-gradient and exact Hessian-vector products (:meth:`SpringNetwork3D.hessian_vector`): the
+by minimising W (:func:`minimise_energy`: Newton's method on the exact sparse Hessian inside a
+Levenberg–Marquardt trust region that keeps the shifted Hessian positive definite, so it cannot
+stop on a saddle; or scipy's ``trust-krylov`` with exact Hessian-vector products): the
 equilibrium is the same, the route is shorter. Choices:
 
 * Seed: the sphere flattened along z by ``seed_flattening`` (0.9), so that the volume loss
@@ -52,7 +53,7 @@ __all__ = ["EquilibriumSolver", "RestShapeSolver3D", "RestShape3D", "get_rest_sh
            "REST_SHAPE_3D_VERSION"]
 
 #: Bumped whenever the algorithm changes the result, so that old cache files are not reused.
-REST_SHAPE_3D_VERSION = 1
+REST_SHAPE_3D_VERSION = 2
 
 
 # --------------------------------------------------------------------------------------------
@@ -94,7 +95,17 @@ def _newton(model, X, f_ext, tol, maxiter):
         return model.energy(Y) - float(np.sum(f_ext * Y))
 
     E = work(X)
-    mu, mu_min = 1e-3, 1e-10
+    mu, mu_min = 1e-6, 1e-10
+    free = not np.any(f_ext)
+    n = len(X)
+    c = X.mean(axis=0)
+    rigid = np.zeros((3 * n, 6))
+    for a in range(3):
+        rigid[a::3, a] = 1.0
+        e = np.zeros(3)
+        e[a] = 1.0
+        rigid[:, 3 + a] = np.cross(e, X - c).ravel()
+    rigid = np.linalg.qr(rigid)[0]
     n_lu = it = 0
     resid = math.inf
     for it in range(maxiter + 1):
@@ -104,21 +115,31 @@ def _newton(model, X, f_ext, tol, maxiter):
             break
         Hs, U, w = model.hessian_parts(X, terms="all")
         dbar = float(np.mean(np.abs(Hs.diagonal())))
+        # the rigid motions the gradient is orthogonal to (translations; rotations too without a
+        # load) are null directions of H: stiffened by d̄ (a low-rank term, it leaves the step
+        # elsewhere unchanged), so that round-off in them cannot spoil the inertia test and μ
+        # can fall to the Newton step
+        R = rigid if free else rigid[:, :3]
+        U, w = np.column_stack([U, R]), np.concatenate([w, np.full(R.shape[1], dbar)])
         I = sp.identity(Hs.shape[0], format="csc")
         for _ in range(60):
             try:
                 lu = spla.splu((Hs + (mu * dbar) * I).tocsc(), permc_spec="MMD_AT_PLUS_A",
                                diag_pivot_thresh=0.0, options={"SymmetricMode": True})
                 n_lu += 1
-                # diagonal pivots: the signs of U's diagonal are the inertia (Sylvester); a
-                # shifted Hessian that is not positive definite is shifted more
-                if np.any(lu.U.diagonal() <= 0.0) or np.any(lu.perm_r != lu.perm_c):
+                # diagonal pivots: the signs of U's diagonal are the inertia of the sparse part
+                # A = H_s + μ d̄ I (Sylvester); with S = W⁻¹ + UᵀA⁻¹U (Woodbury's capacitance)
+                # A + UWUᵀ has neg(A) - neg(S) negative eigenvalues (Haynsworth). A shifted
+                # Hessian that is not positive definite is shifted more.
+                Z = lu.solve(U)
+                S = np.diag(1.0 / w) + U.T @ Z
+                S = 0.5 * (S + S.T)
+                n_neg = int(np.sum(lu.U.diagonal() <= 0.0)) - int(np.sum(np.linalg.eigvalsh(S) < 0))
+                if n_neg > 0 or np.any(lu.perm_r != lu.perm_c):
                     mu = max(mu, mu_min) * 8.0
                     continue
                 d = lu.solve(-g)
-                if len(w):
-                    Z = lu.solve(U)
-                    d = d - Z @ np.linalg.solve(np.diag(1.0 / w) + U.T @ Z, U.T @ d)
+                d = d - Z @ np.linalg.solve(S, U.T @ d)
             except RuntimeError:          # exactly singular: shift more
                 mu *= 10.0
                 continue
