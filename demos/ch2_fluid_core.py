@@ -12,9 +12,13 @@
 # scheme (2.37)–(2.40): an $L^2$ projection onto divergence-free fields, a wave-like advection
 # step, and a backward-Euler diffusion step that carries the body force.
 #
-# Run it with `python demos/ch2_fluid_core.py` (or under `mpiexec -n 2`).
+# Run it with `python demos/ch2_fluid_core.py [output-folder]` (or under `mpiexec -n 2`); it writes its
+# errors to `results.md` and `numbers.json` there (default `output/ch2_fluid_core`).
 
 # +
+import sys
+from pathlib import Path
+
 import numpy as np
 
 from rbc_fem._dolfinx import MPI
@@ -23,8 +27,10 @@ from rbc_fem.fluid import BodyForce, FlowConditions, FluidSystem, GoAndStop, Lie
 from rbc_fem.fluid.exact import couette, poiseuille_startup
 from rbc_fem.fluid.spaces import owned_dof_coordinates
 from rbc_fem.params import FluidParameters
+from rbc_fem.runs import write_results
 
 comm = MPI.COMM_WORLD
+out = Path(sys.argv[1] if len(sys.argv) > 1 else "output/ch2_fluid_core")
 fluid = FluidParameters()  # ρ = 1 g/cm³, μ = 0.012 g/(cm·s), in SI
 W = 10e-6  # the narrow channel of §3.5: 10 µm
 t_visc = W**2 / fluid.nu
@@ -90,9 +96,9 @@ results.append(("go-and-stop Couette", "t = 0.02 W²/ν after stop", max_rel_err
 # Every error is relative to the flow's speed scale; the bounds are what this resolution gives.
 
 # +
-if comm.rank == 0:
-    print(f"{'flow':22s} {'when':28s} max error")
-    for name, when, err in results:
-        print(f"{name:22s} {when:28s} {err:.2e}")
+text = "\n".join([f"{'flow':22s} {'when':28s} max error",
+                  *(f"{name:22s} {when:28s} {err:.2e}" for name, when, err in results)])
+write_results("ch2_fluid_core", text, out, record=False,
+              numbers={f"{name}, {when}": {"max_error": err} for name, when, err in results})
 assert all(err < 5e-3 for _, _, err in results), results
 # -

@@ -247,7 +247,10 @@ text = "\n".join([
     "outcome, no relaxation times or energies in the text.", "",
     "The dissertation's outcome (§3.1.2), and this run:", "", *checks,
 ])
-write_results("ch3_1_go_and_stop", text, out, args.record)
+KEY_NUMBERS = ("phi_stop", "phi_end", "shift_stop", "shift_end", "rim_passages", "E_rest", "E_peak", "E_end",
+               "t_back", "area", "perimeter", "steps")
+numbers = {name: {k: a[k] for k in KEY_NUMBERS} for name, a in results.items()}
+write_results("ch3_1_go_and_stop", text, out, args.record, numbers=numbers)
 # -
 
 # ## The dissertation's outcome, asserted

@@ -239,7 +239,9 @@ text = "\n".join([
     "- the tank-treading velocity nearly linear in s* at χ = 0.8, levelling off near s* = 0.9 at χ = 0.4: "
     + ("needs the four s* of the dissertation profile" if len(S_STARS) < 4 else "see the v_TT column"),
 ])
-write_results("ch3_1_tank_treading", text, out, args.record)
+KEY_NUMBERS = ("theta", "theta_amp", "phi_wraps", "v_tt", "v_normal", "area", "perimeter", "max_u")
+numbers = {f"chi{confinement(W):.1f}_s{s:.1f}": {k: a[k] for k in KEY_NUMBERS} for (W, s), a in results.items()}
+write_results("ch3_1_tank_treading", text, out, args.record, numbers=numbers)
 # -
 
 # ## The dissertation's outcome, asserted

@@ -145,7 +145,7 @@ def _ms_and_strain(periods, gamma):
     return "—" if p is None else f"{1e3 * p:.4g} ms ({gamma * p:.3g}; n = {len(periods)})"
 
 
-motions, costs = [], []
+motions, costs, numbers = [], [], {}
 for name, width, gamma, alpha, span, paper, accepted in CASES:
     r, m, cpu, wall = results[name]
     t = np.array(r.column("t_s"))
@@ -158,6 +158,12 @@ for name, width, gamma, alpha, span, paper, accepted in CASES:
                     f"{gamma:g}", f"{alpha:g}", paper, m.kind, m.events or "—",
                     _ms_and_strain(m.tumbling_periods, gamma), _ms_and_strain(m.tank_treading_periods, gamma),
                     theta_txt, phi_txt, f"{c['max_area_error']:.1e}", f"{c['max_perimeter_error']:.1e}"])
+    numbers[name] = {"kind": m.kind, "events": m.events, "tumbling_period_s": _mean(m.tumbling_periods),
+                     "tank_treading_period_s": _mean(m.tank_treading_periods),
+                     "theta_mean_deg": float(np.degrees(m.theta_mean)),
+                     "theta_amplitude_deg": float(np.degrees(m.theta_amplitude)),
+                     "final_theta_deg": c["final_inclination_deg"], "max_area_error": c["max_area_error"],
+                     "max_perimeter_error": c["max_perimeter_error"], "steps": r.summary["steps"]}
     costs.append([name, f"{r.summary['dt_s']:.3g}", f"{gamma * r.summary['dt_s']:.3g}", r.summary["steps"],
                   f"{1e3 * t[-1]:.4g} ms ({gamma * t[-1]:.3g})", f"{r.summary['ms_per_step']:.1f}",
                   f"{wall:.0f}", f"{cpu:.0f}"])
@@ -196,7 +202,7 @@ text = "\n".join([
     "",
     f"θ and φ against γ̇t, one row per case (cf. Figures 3.6, 3.7): ![angle histories]({SCENE}_angles.png)",
 ])
-write_results(SCENE, text, out, args.record)
+write_results(SCENE, text, out, args.record, numbers=numbers)
 # -
 
 # ## The angle histories (cf. Figures 3.6 and 3.7)

@@ -181,6 +181,9 @@ for name, width, gamma, alpha, strain, paper in CASES:
     found[name] = dict(kind=m.kind, up=up, down=down, d_max=float(d.max()) if d.size else float("nan"),
                        d_range=float(np.ptp(d)) if d.size else float("nan"), floor=floor,
                        cycle=_mean(m.tank_treading_periods) * gamma, amplitude=np.degrees(m.theta_amplitude))
+    found[name].update(final_theta_deg=r.summary["cell"]["final_inclination_deg"],
+                       max_area_error=r.summary["cell"]["max_area_error"],
+                       max_perimeter_error=r.summary["cell"]["max_perimeter_error"], steps=r.summary["steps"])
     theta = ("—" if not np.isfinite(m.theta_mean) else
              f"{np.degrees(m.theta_mean):.1f}° ± {np.degrees(m.theta_amplitude):.2f}°")
     c = r.summary["cell"]
@@ -225,7 +228,7 @@ text = "\n".join([
     "",
     f"θ and D against γ̇t: ![swinging]({NAME}_theta.png)",
 ])
-write_results(NAME, text, out, args.record)
+write_results(NAME, text, out, args.record, numbers=found)
 # -
 
 # ## θ and the shape against the strain (cf. Figures 3.10-3.12)

@@ -182,11 +182,18 @@ def mean_or_none(a, scale):
     return float(np.mean(a)) * scale if len(a) else None
 
 
-rows = []
-for res in results:
+rows, numbers = [], {}
+for i, res in enumerate(results):
     m, s = res["m"], res["summary"]
     cell = s.get("cell", {})
     g = s["flow"]["shear_rate_1_per_s"]
+    numbers[f"case{i}_{res['group'].replace(' ', '_')}_ca{res['ca']:g}"] = {
+        "capillary_number": s["flow"]["capillary_number"], "kind": m.kind if m else None,
+        "events": m.events if m else None,
+        "tumbling_period_s": mean_or_none(m.tumbling_periods, 1.0) if m else None,
+        "tank_treading_period_s": mean_or_none(m.tank_treading_periods, 1.0) if m else None,
+        "final_theta_deg": cell.get("final_inclination_deg"), "max_area_error": cell.get("max_area_error"),
+        "max_perimeter_error": cell.get("max_perimeter_error"), "steps": s["steps"]}
     rows.append([res["group"], res["ca"], round(s["flow"]["capillary_number"], 4), res["alpha"],
                  f"{s['flow']['shear_rate_1_per_s']:.5g}", f"{s['flow']['reynolds']:.2g}",
                  "on" if s["effects"]["advection"]["on"] else "off", expected(res),
@@ -296,7 +303,7 @@ if not args.smoke:
                  f"so Ca_c(0.5)/Ca_c(1) ∈ ({half[0]['ca'] / tb_exit[1]:.3f}, {half[1]['ca'] / tb_exit[0]:.3f}) "
                  "(proportional: 0.5).")
 if comm.rank == 0:
-    write_results(SCENE, text, out, args.record)
+    write_results(SCENE, text, out, args.record, numbers=numbers)
 
 if not args.smoke:
     for res in results:

@@ -386,6 +386,10 @@ text = "\n\n".join([
 verdict = ("not checked (smoke run)" if args.smoke else "all as in the dissertation" if not failures
            else "MISMATCH: " + "; ".join(failures))
 text += f"\n\n## Outcomes versus the dissertation\n\n{verdict}"
-write_results(SCENE, text, out, args.record, comm)
+KEY_NUMBERS = ("dpsi_run_deg", "dpsi_window_deg", "theta_range_window_deg", "rate_psi_deg_per_ms", "T_full_ms",
+               "shape_change_over_R0", "asymmetry", "offset_um", "lateral_amplitude_um", "max_area_error",
+               "max_perimeter_error", "u_max_m_per_s", "capillary_number", "steps")
+numbers = {name: {k: m[k] for k in KEY_NUMBERS} for name, m in results.items()}
+write_results(SCENE, text, out, args.record, comm, numbers=numbers)
 assert not failures, failures
 # -

@@ -10,10 +10,11 @@
 # strain units. Outputs: fluid XDMF (velocity, pressure) and the membrane as its own moving mesh
 # (`membrane.xdmf`), both for ParaView.
 #
-# `python demos/ch3_cell_in_shear_quick.py [output-folder]`
+# `python demos/ch3_cell_in_shear_quick.py [--smoke] [output-folder]` (`--smoke`: the first 200 of
+# its 5000 steps, same code path, verification of the outcome skipped; the test suite runs it).
 
 # +
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -27,9 +28,14 @@ from rbc_fem.io.membrane_xdmf import MembraneWriter
 from rbc_fem.io.xdmf import FluidWriter
 from rbc_fem.membrane import Ring2DParameters, get_rest_shape
 from rbc_fem.params import FluidParameters
+from rbc_fem.runs import write_results
 
+ap = argparse.ArgumentParser(description="a cell in shear flow, explicit immersed boundary (quick)")
+ap.add_argument("out", nargs="?", default="output/ch3_cell_in_shear_quick", help="output folder")
+ap.add_argument("--smoke", action="store_true", help="the first 200 steps only (no outcome asserted)")
+args = ap.parse_args()
 comm = MPI.COMM_WORLD
-out = Path(sys.argv[1] if len(sys.argv) > 1 else "output/ch3_cell_in_shear_quick")
+out = Path(args.out)
 # -
 
 # ## The flow: walls at ±γ̇H/2, periodic in x
@@ -58,15 +64,15 @@ X0 = rest.X @ np.array([[c, s_], [-s_, c]])
 cell = ExplicitIB(fluid, membrane, X0, midpoint=True)
 # -
 
-# ## Time loop with output every 500 steps
+# ## Time loop with output every 500 steps (and at the last)
 
 # +
-n_steps = int(round(5.0 / gamma_dot / dt))
+n_steps = 200 if args.smoke else int(round(5.0 / gamma_dot / dt))
 fw = FluidWriter(system, out)
 mw = MembraneWriter(out / "membrane.xdmf", MembraneWriter.ring_cells(76), comm)
 history = []
 for n in range(n_steps + 1):
-    if n % 500 == 0:
+    if n % 500 == 0 or n == n_steps:
         fw.write(cell.t, fluid.u, fluid.p)
         mw.write(cell.t, cell.X, force=cell.F, velocity=cell.U)
         history.append((cell.t * gamma_dot, np.degrees(inclination_angle(cell.X)), membrane.area(cell.X) / membrane.area(X0) - 1,
@@ -82,14 +88,16 @@ fw.close()
 # 0.5 %), and the shear turns its long axis toward the flow (the inclination falls from 45°).
 
 # +
-if comm.rank == 0:
-    print(f"{'strain':>7s} {'θ (deg)':>8s} {'area err':>10s} {'perim err':>10s}")
-    for g, th, da, dp in history:
-        print(f"{g:7.2f} {th:8.2f} {da:10.2e} {dp:10.2e}")
-    print(f"outputs in {out}/")
 area_err = max(abs(h[2]) for h in history)
 perim_err = max(abs(h[3]) for h in history)
+text = "\n".join([f"{'strain':>7s} {'θ (deg)':>8s} {'area err':>10s} {'perim err':>10s}",
+                  *(f"{g:7.2f} {th:8.2f} {da:10.2e} {dp:10.2e}" for g, th, da, dp in history),
+                  f"outputs in {out}/"])
+write_results("ch3_cell_in_shear_quick", text, out, record=False,
+              numbers={"cell": {"final_theta_deg": float(history[-1][1]), "max_area_error": float(area_err),
+                                "max_perimeter_error": float(perim_err), "steps": n_steps}})
 assert np.all(np.isfinite(cell.X))
 assert area_err < 1e-3 and perim_err < 5e-3, (area_err, perim_err)
-assert history[-1][1] < 40.0, history[-1]
+if not args.smoke:
+    assert history[-1][1] < 40.0, history[-1]
 # -

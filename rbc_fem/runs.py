@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,13 +143,18 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
-def write_results(name: str, text: str, out: Path, record: bool, comm=MPI.COMM_WORLD) -> None:
-    """Write ``text`` to ``out/results.md`` (and ``docs/results/<name>.md`` with ``record``)."""
+def write_results(name: str, text: str, out: Path, record: bool, comm=MPI.COMM_WORLD,
+                  numbers: dict | None = None) -> None:
+    """Write ``text`` to ``out/results.md`` (and ``docs/results/<name>.md`` with ``record``), and
+    ``numbers`` (the demo's key numbers, ``{case: {quantity: value}}``) to ``out/numbers.json``:
+    the test suite compares a smoke run's with golden values."""
     if comm.rank != 0:
         return
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.md").write_text(text + "\n")
+    if numbers is not None:
+        (out / "numbers.json").write_text(json.dumps(numbers, indent=1, sort_keys=True, default=float) + "\n")
     if record:
         RESULTS_DIR.mkdir(parents=True, exist_ok=True)
         (RESULTS_DIR / f"{name}.md").write_text(text + "\n")

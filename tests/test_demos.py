@@ -1,23 +1,171 @@
-"""Every demo runs serially and under mpiexec -n 2: the chapter demos built on scenes with
-``--smoke`` (every case, a few steps, same code path, tables written), the others as they are
-(they pass their own verification block)."""
+"""Every demo of :data:`GOLDEN` runs serially and under mpiexec -n 2 in its cheapest mode
+(``--smoke`` where it has one: every case, a few steps, the same code path, tables written;
+ch2_fluid_core as it is, passing its own verification block), and its key numbers
+(``numbers.json``, written by :func:`rbc_fem.runs.write_results`) match the golden values of
+:data:`GOLDEN`: a smoke run asserts no physics, but any change of what the code computes shows.
+The heavy tier holds the serial runs of the demos that farm their cases (:func:`demo_params`)
+and the whole ch3_cell_in_shear_quick demo (its verification block and :data:`FULL_GOLDEN`).
 
+A new demo adds its row to :data:`GOLDEN` (from the numbers.json of a run of the code it was
+checked with) and, where round-off-tight equality cannot hold, its tolerance to :data:`TOLERANCE`.
+"""
+
+import json
+import math
 from pathlib import Path
 
 import pytest
 
 from conftest import ROOT, run_script
 
-DEMOS = sorted((ROOT / "demos").glob("*.py"))
+#: demo -> {"case/quantity": value} from its numbers.json (smoke run where the demo has one),
+#: recorded 2026-12-20 from commit bce2c0c. Strings and integers (step counts) must match exactly.
+GOLDEN: dict[str, dict[str, float | int | str]] = {
+    "ch2_fluid_core": {
+        "start-up Poiseuille, t = 0.02 W²/ν/max_error": 0.001057022347583092,
+        "start-up Poiseuille, t = 0.10 W²/ν/max_error": 0.00205714471503797,
+        "start-up Poiseuille, t = 0.50 W²/ν/max_error": 0.00020088077808122495,
+        "go-and-stop Couette, t = 0.02 W²/ν after stop/max_error": 0.0007255993262254845,
+    },
+    "ch3_1_go_and_stop": {
+        "A/phi_stop": 3.075529601,
+        "A/phi_end": 8.993230417,
+        "A/area": 6.816531229e-06,
+        "B/phi_end": 0.6212939201,
+        "B/E_peak": 8.833356736e-11,
+        "C/phi_end": 0.7631081379,
+        "C/perimeter": 3.766272891e-07,
+        "C/steps": 8,
+    },
+    "ch3_1_tank_treading": {
+        "chi0.8_s0.9/theta": 0.1753774329,
+        "chi0.8_s0.9/v_tt": 0.4000068805824003,
+        "chi0.4_s0.6/theta": 0.0648773398,
+        "chi0.4_s0.6/v_tt": 0.24419717727514978,
+        "chi0.4_s0.9/area": 7.936625659e-07,
+    },
+    "ch3_2_motions": {
+        "a_Ca0.455/final_theta_deg": 0.09331501591284744,
+        "a_Ca90.93/final_theta_deg": 0.44881357808623107,
+        "a_Ca90.93/max_perimeter_error": 0.00033983498555034686,
+        "b_alpha0/final_theta_deg": 0.10759337045021328,
+        "b_alpha1/max_area_error": 6.095112367154876e-06,
+        "b_alpha1/steps": 4,
+    },
+    "ch3_3_swinging": {
+        "alpha0.5_Ca1.818/d_max": 0.005057657359528885,
+        "alpha0.05_Ca0.182/final_theta_deg": 0.042978252225738554,
+        "W20_alpha0.5_Ca1.818/final_theta_deg": 0.3823128441103921,
+        "alpha0.1_Ca0.364/floor": 0.001442576523120731,
+        "alpha0.1_Ca0.364/max_perimeter_error": 4.722534861834049e-06,
+    },
+    "ch3_4_intermittency": {
+        "case2_wide_ca4.41/capillary_number": 4.416284088328389,
+        "case2_wide_ca4.41/final_theta_deg": 0.40810524546133087,
+        "case5_alpha_0.5_ca2.1/max_area_error": 1.110506547963297e-05,
+        "case8_narrow_ca3.7/final_theta_deg": 0.4340890346694803,
+    },
+    "ch3_5_poiseuille": {
+        "table_alpha0_Ca9.093/dpsi_run_deg": 3.1640388338000114,
+        "slipper_alpha0.05/dpsi_run_deg": 11.765211943499995,
+        "slipper_alpha0.05/offset_um": 1.9985807729999996,
+        "steady_alpha0.5/dpsi_run_deg": 3.1289111235999965,
+        "steady_alpha0.5/max_area_error": 8.503474114851528e-07,
+        "steady_alpha0.5/u_max_m_per_s": 0.024963328473404184,
+    },
+    "ch3_cell_in_shear_quick": {
+        "cell/final_theta_deg": 39.901661575959714,
+        "cell/max_area_error": 0.0006176155920418758,
+        "cell/max_perimeter_error": 0.003548839272274229,
+        "cell/steps": 200,
+    },
+}
+
+#: demo -> relative tolerance of its floats (default DEFAULT_REL). The chapter demos farm whole
+#: cases over the ranks (each on MPI.COMM_SELF), so 1 and 2 ranks give the same numbers (bit for
+#: bit); ch2_fluid_core and ch3_cell_in_shear_quick decompose one domain over the ranks, whose
+#: sums in another order differ at round-off (measured: 1e-10 and 4e-14 relative). The CSV the
+#: chapter demos read their rows from keeps 10 digits.
+DEFAULT_REL = 1e-6
+TOLERANCE: dict[str, float] = {}
+
+#: The demos with golden numbers (a demo without a row in GOLDEN is not run here).
+DEMOS = [ROOT / "demos" / f"{name}.py" for name in sorted(GOLDEN)]
+
+#: demo -> golden numbers of its whole run (no --smoke), for the demos that fit the heavy tier.
+FULL_GOLDEN: dict[str, dict[str, float | int | str]] = {
+    "ch3_cell_in_shear_quick": {
+        "cell/final_theta_deg": 18.93690048700185,
+        "cell/max_area_error": 0.00045097331956545084,
+        "cell/max_perimeter_error": 0.0042710868249913325,
+        "cell/steps": 5000,
+    },
+}
 
 
-@pytest.mark.parametrize("demo", DEMOS, ids=[d.stem for d in DEMOS])
-@pytest.mark.parametrize("ranks", [1, 2])
-def test_demo_runs(demo: Path, ranks: int, tmp_path):
+def golden_mismatches(numbers: dict, golden: dict, rel: float) -> list[str]:
+    """The entries of ``golden`` that ``numbers`` (``{case: {quantity: value}}``) misses or differs in."""
+    bad = []
+    for key, want in golden.items():
+        case, quantity = key.rsplit("/", 1)
+        got = numbers.get(case, {}).get(quantity, "missing")
+        if isinstance(want, float):
+            ok = isinstance(got, (int, float)) and math.isclose(got, want, rel_tol=rel, abs_tol=0.0)
+        else:
+            ok = got == want
+        if not ok:
+            bad.append(f"{key}: {got!r}, golden {want!r}")
+    return bad
+
+
+def test_golden_mismatches_reports_a_changed_number():
+    numbers = {"A": {"theta": 10.0, "kind": "tumbling"}}
+    assert golden_mismatches(numbers, {"A/theta": 10.0 * (1 + 1e-7), "A/kind": "tumbling"}, 1e-6) == []
+    bad = golden_mismatches(numbers, {"A/theta": 10.0 * (1 + 1e-5), "A/kind": "swinging", "B/x": 1.0}, 1e-6)
+    assert len(bad) == 3 and "missing" in bad[2], bad
+
+
+def demo_arguments(demo: Path, smoke: bool) -> tuple[str, ...]:
+    """The command line of ``demo`` writing into ./out (``smoke``: its ``--smoke`` mode where it has one)."""
     text = demo.read_text()
-    smoke = "demo_arguments" in text
-    args = ("--smoke", "--out", "smoke") if smoke else ()
-    run_script(text, tmp_path, ranks=ranks, timeout=600, args=args)  # fails on a non-zero exit
-    if smoke:
-        assert list((tmp_path).glob("smoke*/**/results.md")) or list(tmp_path.glob("smoke*/results.md")), \
-            "a chapter demo writes its results table"
+    if "demo_arguments" in text:  # the chapter demos' common command line (rbc_fem.runs)
+        return (*(("--smoke",) if smoke else ()), "--out", "out")
+    return (*(("--smoke",) if smoke and '"--smoke"' in text else ()), "out")
+
+
+def run_demo(demo: Path, ranks: int, tmp_path: Path, smoke: bool, golden: dict) -> None:
+    """Run ``demo`` (fails on a non-zero exit) and compare its numbers.json with ``golden``."""
+    run_script(demo.read_text(), tmp_path, ranks=ranks, timeout=900, args=demo_arguments(demo, smoke))
+    out = tmp_path / "out"
+    assert (out / "results.md").is_file(), "a demo writes its results table"
+    numbers = json.loads((out / "numbers.json").read_text())
+    bad = golden_mismatches(numbers, golden, TOLERANCE.get(demo.stem, DEFAULT_REL))
+    assert not bad, f"{demo.stem} on {ranks} rank(s): " + "; ".join(bad)
+
+
+def farms_cases(demo: Path) -> bool:
+    """Whether ``demo`` farms whole cases over the ranks (:func:`rbc_fem.runs.run_cases`)."""
+    return "run_cases(" in demo.read_text()
+
+
+def demo_params():
+    """Every demo on 1 and 2 ranks; the serial run of a demo that farms its cases is in the heavy
+    tier: its cases run on MPI.COMM_SELF either way, so the 2-rank run computes the same numbers
+    (bit for bit) and checks the same golden values in half the wall time (run_cases on one rank
+    has its own test in tests/test_runs.py)."""
+    return [pytest.param(demo, ranks, id=f"{ranks}-{demo.stem}",
+                         marks=[pytest.mark.heavy] if ranks == 1 and farms_cases(demo) else [])
+            for ranks in (1, 2) for demo in DEMOS]
+
+
+@pytest.mark.parametrize("demo,ranks", demo_params())
+def test_demo_runs(demo: Path, ranks: int, tmp_path):
+    run_demo(demo, ranks, tmp_path, smoke=True, golden=GOLDEN[demo.stem])
+
+
+@pytest.mark.heavy
+@pytest.mark.parametrize("name", sorted(FULL_GOLDEN))
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_demo_full_run(name: str, ranks: int, tmp_path):
+    """The demos whose whole run fits a test (minutes): their own verification block and golden numbers."""
+    run_demo(ROOT / "demos" / f"{name}.py", ranks, tmp_path, smoke=False, golden=FULL_GOLDEN[name])
