@@ -222,3 +222,25 @@ def test_stretching_monotone_and_conserving(rest1):
     assert dyn.D_A == pytest.approx(pts[2].D_A, rel=1e-5) and dyn.D_T == pytest.approx(pts[2].D_T, rel=1e-5)
     with pytest.raises(ValueError, match="convention"):
         stretch_load(rest1.X, 1e-12, "both")
+
+
+def test_shape_measures_of_a_sphere_and_the_trust_krylov_route(rest1):
+    """thickness_profile of the level-3 sphere against 2√(R² - r²) (to the mesh's chord error), and
+    scipy's trust-krylov reaching the Newton route's equilibrium from a perturbed rest shape."""
+    from rbc_fem.membrane.rest_shape3d import EquilibriumSolver, minimise_energy, thickness_profile
+
+    m = sphere_mesh(3)
+    R = float(np.linalg.norm(m.X[0]))
+    r = np.linspace(0.0, 0.8 * R, 9)
+    h = thickness_profile(m.X, m.triangles, r)
+    assert np.max(np.abs(h - 2 * np.sqrt(R * R - r * r))) < 0.01 * R
+    s = shape_measures(m.X, m.triangles)
+    assert s["diameter"] == pytest.approx(2 * R, rel=1e-12) and s["dimple_thickness"] == pytest.approx(2 * R, rel=0.01)
+    model = rest1.model(0.3)
+    X0 = rest1.X + 0.02e-6 * np.random.default_rng(3).standard_normal(rest1.X.shape)
+    Xk, info = minimise_energy(model, X0, solver=EquilibriumSolver(method="trust-krylov"))
+    Xn, _ = minimise_energy(model, X0)
+    assert info["residual_force"] < info["residual_tol"]
+    assert np.max(np.abs(Xk - Xn)) < 1e-4 * 1e-6
+    with pytest.raises(ValueError, match="method"):
+        EquilibriumSolver(method="bfgs")
