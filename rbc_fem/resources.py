@@ -101,7 +101,8 @@ def _gib(mib: float) -> str:
 def count_unknowns(scene: Scene, ranks: int = 1, ranks_on_node: int = 1) -> UnknownCounts:
     """The unknown counts of ``scene`` on the lattice of ``[domain]`` (periodic along x, and z in
     3D; walls at y = 0, W), without building it: velocity d·n_x·(n_y + 1)·n_z, pressure the same on
-    T_2h (as ``summary.json``'s ``velocity_unknowns`` / ``pressure_unknowns``)."""
+    T_2h (as ``summary.json``'s ``velocity_unknowns`` / ``pressure_unknowns``); in a duct
+    (``domain.geometry = "duct"``: walls normal to x and y, periodic along z) 3·(n_x + 1)(n_y + 1)·n_z."""
     from .domain.lattice import cells_per_axis
     from .effects import plan_effects
 
@@ -111,10 +112,12 @@ def count_unknowns(scene: Scene, ranks: int = 1, ranks_on_node: int = 1) -> Unkn
     dim = len(coarse)
     fine = [2 * m for m in coarse]
 
+    walled = (0, 1) if d.get("geometry") == "duct" else (1,)
+
     def nodes(cells):
         n = 1
         for a, m in enumerate(cells):
-            n *= m + 1 if a == 1 else m  # walls along y: both ends; periodic elsewhere: one
+            n *= m + 1 if a in walled else m  # walls: both ends; periodic: one
         return n
 
     effects = plan_effects(scene)

@@ -107,7 +107,8 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "kind": ((str,), "rectangle", lambda v: v in ("rectangle", "box"), "'rectangle' or 'box'"),
         "size_um": ((list,), None, lambda v: len(v) in (2, 3) and all(isinstance(a, _num) and a > 0 for a in v),
                     "a list of 2 (rectangle) or 3 (box) positive lengths in µm"),
-        "h_um": ((_num,), None, lambda v: v > 0, "a positive mesh size in µm"),
+        "h_um": ((_num,), None, lambda v: v >= 1e-4,
+                 "a positive mesh size in µm, at least 1e-4 µm (0.1 nm: the size of atoms)"),
     },
     "fluid": {
         "rho": ((_num,), 1000.0, lambda v: 1e-2 <= v <= 1e5,
@@ -306,6 +307,9 @@ def validate(raw: dict, name: str = "scene", profile: str | None = None,
         raise SceneError(f"{name}: [profiles] must hold tables [profiles.NAME]; got {profiles!r}")
     chosen = profile if profile is not None else raw.get("profile")
     changed: dict[str, Any] = {}
+    if chosen is not None and not isinstance(chosen, str):
+        raise SceneError(f"{name}: profile = {chosen!r} has the wrong type; accepted: the name of a [profiles.NAME] "
+                         f"table ({', '.join(profiles) or 'the scene has none'})")
     if chosen is not None:
         if chosen not in profiles:
             raise SceneError(f"{name}: profile = {chosen!r} is not defined{_suggest(chosen, profiles)}; "
@@ -352,6 +356,11 @@ def _check_consistency(name: str, values: dict) -> None:
     if (d["kind"] == "rectangle") != (n == 2):
         raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} does not fit domain.kind = {d['kind']!r} "
                          "(a rectangle has 2 lengths, a box 3)")
+    for a, L in enumerate(d["size_um"]):
+        if L / (2 * d["h_um"]) > 1e12:  # (cells_per_axis would overflow)
+            raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} with domain.h_um = {d['h_um']!r}: "
+                             f"{L / (2 * d['h_um']):.3g} coarse cells along {'xyz'[a]}; accepted: at most 1e12 "
+                             "(and a run that fits the machine's memory)")
     try:
         coarse = cells_per_axis(d["size_um"], d["h_um"])
     except ValueError as e:
@@ -424,8 +433,9 @@ def _check_speeds(name: str, values: dict) -> None:
     """The imposed flow's largest speed (wall speed γ̇W/2, centre-line speed GW²/(8μ)) within
     incompressible flow (:data:`MAX_SPEED`), and warned above 1 m/s. (A capillary number's speed
     depends on the cell's modulus: :func:`rbc_fem.effects.imposed_flow`.)"""
-    f, mu = values["flow"], values["fluid"]["mu"]
-    W = values["domain"]["size_um"][1] * 1e-6
+    f, mu, d = values["flow"], values["fluid"]["mu"], values["domain"]
+    # the channel's width; a duct's smaller side (its centre speed is below the channel's of that width)
+    W = (min(d["size_um"][:2]) if d.get("geometry") == "duct" else d["size_um"][1]) * 1e-6
     derived = []
     if f["kind"] == "shear" and f["shear_rate"] is not None:
         derived.append(("flow.shear_rate", f["shear_rate"], "the walls then move at ±γ̇W/2", f["shear_rate"] * W / 2))
@@ -443,7 +453,7 @@ def _check_speeds(name: str, values: dict) -> None:
 
 def _obstacle_clearance(values: dict, h: float) -> float:
     """The largest distance (µm) from a point of the domain to the nearest obstacle surface, outside
-    every obstacle (minimum image along the periodic axes x, and z in 3D); <= 0: covered. Sampled on
+    every obstacle (minimum image along the periodic axes: x, and z in 3D; z in a duct); <= 0: covered. Sampled on
     the lattice of spacing h, or at most 256 (2D) / 64 (3D) points per axis, plus what a coarser
     sampling may have missed (so that a domain is never called covered that is not)."""
     import numpy as np
@@ -455,7 +465,7 @@ def _obstacle_clearance(values: dict, h: float) -> float:
     slack = math.sqrt(sum(max(0.0, (ax[1] - ax[0]) - h) ** 2 for ax in axes)) / 2
     x = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, n)
     clear = np.full(x.shape[0], np.inf)
-    periodic = [0] if n == 2 else [0, 2]
+    periodic = [2] if values["domain"].get("geometry") == "duct" else [0] if n == 2 else [0, 2]
     for o in values["obstacles"]:
         r = x - np.asarray(o["center_um"], dtype=float)
         for a in periodic:
@@ -481,7 +491,7 @@ def _check_obstacles(name: str, values: dict) -> None:
                              f"the fictitious domain cannot resolve it; accepted: radius_um >= {h:g}")
     if values["obstacles"] and _obstacle_clearance(values, h) < 2 * h:
         radii = ", ".join(f"obstacles[{i}].radius_um = {o['radius_um']!r}" for i, o in enumerate(values["obstacles"]))
-        raise SceneError(f"{name}: {radii} cover the "
+        raise SceneError(f"{name}: {radii} cover{'s' if len(values['obstacles']) == 1 else ''} the "
                          f"domain {box} µm: no fluid is left wider than 2·h_um = {2 * h:g} µm (the DLM system would "
                          "be singular); accepted: obstacles that leave fluid around them")
 

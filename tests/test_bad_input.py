@@ -115,6 +115,40 @@ def test_questionable_values_are_warned_and_run(tmp_path, capsys, no_setup):
                   "flow": {"kind": "shear", "shear_rate": 1e5}})
 
 
+def test_no_value_of_any_key_escapes_as_another_error():
+    """Every key of every section but [cell] (and an obstacle's), each of 21 odd values: a
+    SceneError or a scene whose unknowns can be counted, never a TypeError or an OverflowError."""
+    import copy
+    import math
+    import warnings
+
+    from rbc_fem.scene import _OBSTACLE, _SCHEMA
+
+    base = {"domain": {"size_um": [8.0, 4.0], "h_um": 0.25}, "time": {"dt": 1e-7, "t_end": 1e-6},
+            "flow": {"kind": "poiseuille", "u_max": 0.01}, "obstacles": [{"center_um": [4.0, 2.0], "radius_um": 1.0}]}
+    odd = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-308, -1, 0, 1, 0.5, 10**18, "x", "auto", [1.0], [],
+           [1.0, 2.0, 3.0, 4.0], {"a": 1}, True, False, [math.nan, 1.0], [True, 1.0]]
+    escaped, refused = [], 0
+    for section, spec in [*_SCHEMA.items(), ("obstacles", _OBSTACLE)]:
+        if section == "cell":  # (the cell models' keys: rbc_fem.cells, tested there)
+            continue
+        for key in spec:
+            for v in odd:
+                doc = copy.deepcopy(base)
+                table = doc if section == "" else doc["obstacles"][0] if section == "obstacles" else doc.setdefault(section, {})
+                table[key] = v
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore", SceneWarning)
+                        estimate_memory(count_unknowns(validate(doc, "odd")))
+                except SceneError:
+                    refused += 1
+                except Exception as e:  # noqa: BLE001
+                    escaped.append(f"{section}.{key} = {v!r}: {type(e).__name__}: {e}")
+    assert not escaped, "\n".join(escaped)
+    assert refused > 700
+
+
 def test_the_obstacle_coverage_bound_is_where_the_dlm_solve_fails():
     # measured: r = 3.9 runs (corner clearance 0.57 µm > 2h), r = 4.2 fails in the DLM KSP (0.27 µm)
     def doc(r):
@@ -122,7 +156,7 @@ def test_the_obstacle_coverage_bound_is_where_the_dlm_solve_fails():
                 "flow": {"kind": "poiseuille", "u_max": 0.01}, "obstacles": [{"center_um": [4.0, 2.0], "radius_um": r}]}
     validate(doc(3.9))
     validate(doc(2.5))  # blocks the channel's cross-section, leaves fluid: allowed
-    with pytest.raises(SceneError, match=r"obstacles\[0\].radius_um = 4.2 cover the domain"):
+    with pytest.raises(SceneError, match=r"obstacles\[0\].radius_um = 4.2 covers the domain"):
         validate(doc(4.2))
 
 
@@ -353,6 +387,17 @@ def test_unknown_counts_and_the_memory_estimate_against_measured_runs(size, h, s
     assert (c.velocity, c.pressure, c.fluid_step) == (velocity, pressure, step)
     est = estimate_memory(c).total_mib
     assert peak <= est <= 1.6 * peak, (est, peak)  # never under, at most 60 % over
+
+
+def test_unknown_counts_of_a_duct():
+    from rbc_fem.scene import _SCHEMA
+
+    if "geometry" not in _SCHEMA["domain"]:
+        pytest.skip("domain.geometry (the duct) not in this version")
+    c = count_unknowns(validate({"domain": {"kind": "box", "geometry": "duct", "size_um": [4.0, 4.0, 8.0], "h_um": 0.5},
+                                 "time": {"dt": 1e-7, "t_end": 1e-6}, "flow": {"kind": "poiseuille", "u_max": 0.01}},
+                                "d"))
+    assert (c.velocity, c.pressure) == (3888, 200)  # FluidSystem's Ru, Rp of this duct: walls on x and y
 
 
 def test_the_memory_refusal_and_its_override(tmp_path, capsys, no_setup, monkeypatch):
