@@ -7,12 +7,8 @@ then nothing is done. Every module of rbc_fem imports DOLFINx through here.
 It also runs numpy's and scipy's BLAS on one thread per process (each ships its own OpenBLAS,
 which starts one thread per core; scipy's, under SuperLU, LAPACK and ARPACK, is loaded here so that
 the cap reaches it), unless ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` is set. rbc_fem's
-own dense algebra is small (the membrane's d·n unknowns; the heavy solves are PETSc's and MUMPS's,
-whose BLAS runs one thread already), so threads gain nothing — cell_tumbling_2d on an idle 2-core
-machine: 22.6 ms per step on one thread, 22.9 on two — while spinning BLAS threads fight any other
-busy process for the cores: 46.5 against 24.5 ms per step with a second job running, and under
-``mpiexec -n 2`` the ranks' threads slowed the semi-implicit coupling's dense solves about 7× (§3.4
-quick case, 100 against 15 ms per step; :mod:`rbc_fem.ib.implicit`).
+own dense algebra is small (the heavy solves are PETSc's and MUMPS's), so threads gain nothing and
+fight other processes for the cores (measurements: ``docs/measurements.md``).
 """
 
 import os
