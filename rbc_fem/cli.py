@@ -105,7 +105,7 @@ def _check_before_setup(args, scene, comm, say) -> Path:
 
 def _runner():
     """The run (imported only when a run is asked for: DOLFINx takes seconds to load)."""
-    from .simulation import run_scene
+    from .run import run_scene
 
     return run_scene
 
@@ -134,8 +134,11 @@ def _cmd_run(args) -> int:
         say("rbc-fem: stopped by Ctrl-C (SIGINT)", file=sys.stderr)
         return 130
     except RunInterrupted as e:
-        say(f"rbc-fem: {e}; checkpoint written: continue with --restart {e.summary['output']}/checkpoint.npz",
-            file=sys.stderr)
+        if e.summary["output"] is None:  # during set-up: nothing was run or written
+            say(f"rbc-fem: {e}: stopped before the first step, nothing written", file=sys.stderr)
+        else:
+            say(f"rbc-fem: {e}; checkpoint written: continue with --restart {e.summary['output']}/checkpoint.npz",
+                file=sys.stderr)
         return e.exit_code
     say(f"  domain            {s['domain']}, {s['ranks']} rank(s)")
     say(f"  unknowns          velocity {s['velocity_unknowns']}, pressure {s['pressure_unknowns']}")
@@ -148,14 +151,16 @@ def _cmd_run(args) -> int:
     say(f"  divergence        {s['divergence']:.3e} (‖B u‖∞ / ‖B‖∞‖u‖∞)")
     if "cell" in s:
         c = s["cell"]
-        say(f"  cell ({c['coupling']})  θ = {c['final_inclination_deg']:.2f}°, max area error "
-            f"{c['max_area_error']:.2e}, max perimeter error {c['max_perimeter_error']:.2e}")
+        drifts = ", ".join(f"{k[4:].replace('_', ' ')} {v:.2e}" for k, v in c.items() if k.startswith("max_"))
+        say(f"  cell ({c['coupling']})  θ = {c['final_inclination_deg']:.2f}°; {drifts}")
         m = c.get("motion")
         if m:
             tb, tt = m["tumbling_periods"], m["tank_treading_periods"]
             say(f"  motion            {m['kind']}" + (f"; TB periods {', '.join(f'{1e3 * p:.3f}' for p in tb)} ms" if tb else "")
                 + (f"; TT periods {', '.join(f'{1e3 * p:.3f}' for p in tt[:6])} ms" if tt else ""))
     say(f"  output            {s['output']}/ (XDMF, diagnostics.csv, summary.json, checkpoint, plots)")
+    if (Path(s["output"]) / "shapes.png").exists():
+        say(f"  picture           {s['output']}/shapes.png (the cell's shapes)")
     if s["status"] != "completed":
         say(f"rbc-fem: {s['status']}: {s['guard']['message']}", file=sys.stderr)
         return 3

@@ -23,9 +23,13 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from .scene import Scene, capillary_time
+import numpy as np
 
-__all__ = ["ImposedFlow", "Effect", "imposed_flow", "plan_effects", "format_effects"]
+from .cells import cell_model
+from .scene import Scene, domain_bounds
+from .units import UM
+
+__all__ = ["ImposedFlow", "Effect", "imposed_flow", "scene_geometry", "plan_effects", "format_effects"]
 
 
 @dataclass(frozen=True)
@@ -46,30 +50,42 @@ class ImposedFlow:
         return max(self.wall_speed, self.u_max)
 
 
+def scene_geometry(scene: Scene):
+    """The flow geometry of ``[domain]`` (:mod:`rbc_fem.fluid.flows`) on its box:
+    the plane channel (walls normal to y) or, ``domain.geometry = "duct"``, the duct along z."""
+    from .fluid.flows import PlaneChannel, RectangularDuct
+
+    d = scene["domain"]
+    lo, hi = (np.asarray(b, dtype=float) * UM for b in domain_bounds(d))
+    if d["geometry"] == "duct":
+        return RectangularDuct(lo, hi)
+    return PlaneChannel(len(lo), lo, hi)
+
+
 def imposed_flow(scene: Scene) -> ImposedFlow:
     """The physical parameters of the scene's imposed flow (see :mod:`rbc_fem.scene` for the
-    capillary-number mapping)."""
+    capillary-number mapping); W is the channel's width (the duct's smaller side)."""
     f, fl, c = scene["flow"], scene["fluid"], scene["cell"]
-    W = scene["domain"]["size_um"][1] * 1e-6
+    geo = scene_geometry(scene)
+    W = min(geo.widths)
     mu, rho = fl["mu"], fl["rho"]
-    tc = capillary_time(mu, c["radius_um"] * 1e-6, c["k_b"], c["n_particles"]) if c is not None else None
+    tc = cell_model(c["model"]).capillary_time(c, mu) if c is not None else None
     if f["kind"] == "shear":
         if f["shear_rate"] is not None:
             g = float(f["shear_rate"])
         elif f["wall_speed"] is not None:
-            g = 2.0 * f["wall_speed"] / W
+            g = geo.shear_rate_of(f["wall_speed"])
         else:
             g = f["capillary_number"] / tc
-        U = g * W / 2.0
-        out = dict(shear_rate=g, wall_speed=U)
+        out = dict(shear_rate=g, wall_speed=geo.wall_speed_of(g))
     elif f["kind"] == "poiseuille":
         if f["u_max"] is not None:
             um = float(f["u_max"])
         elif f["pressure_gradient"] is not None:
-            um = f["pressure_gradient"] * W**2 / (8.0 * mu)
-        else:
+            um = geo.u_max_of(f["pressure_gradient"], mu)
+        else:  # the wall shear rate 4 u_max / W of the plane channel (§3.5)
             um = f["capillary_number"] / tc * W / 4.0
-        out = dict(u_max=um, shear_rate=4.0 * um / W, pressure_gradient=8.0 * mu * um / W**2)
+        out = dict(u_max=um, shear_rate=4.0 * um / W, pressure_gradient=geo.pressure_gradient_of(um, mu))
     else:
         out = {}
     flow = ImposedFlow(f["kind"], W, **out)
@@ -118,15 +134,12 @@ def plan_effects(scene: Scene) -> dict[str, Effect]:
     if c is None:
         plan.append(Effect("membrane", False, "no [cell]: fluid only"))
     else:
-        plan.append(Effect("membrane", True, f"{c['model']}: N = {c['n_particles']}, s* = {c['swelling_ratio']}"))
+        membrane, *terms = cell_model(c["model"]).effects(c)  # the membrane, then its optional terms
+        plan.append(membrane)
         plan.append(Effect("coupling", True, f"{c['coupling']} immersed boundary"
                            + (" (the dissertation's scheme (2.66)-(2.73))" if c["coupling"] == "explicit"
-                              else " (linearised stretching, bending and area forces solved with the fluid)")))
-        plan.append(Effect("shape_memory", c["alpha"] > 0,
-                           f"α = {c['alpha']}: non-uniform natural angles in (2.7)" if c["alpha"] > 0
-                           else "α = 0: the memory sum of (2.7) has zero weight and is not built"))
-        plan.append(Effect("area_penalty", c["k_s"] > 0,
-                           f"k_s = {c['k_s']} N (2.8)" if c["k_s"] > 0 else "cell.k_s = 0"))
+                              else " (linearised membrane forces solved with the fluid)")))
+        plan.extend(terms)
     g = scene["guard"]
     plan.append(Effect("guard", g["enabled"], "run-time checks every "
                        f"{g['every']} step(s)" if g["enabled"] else "guard.enabled = false"))
@@ -139,10 +152,8 @@ def _fluid_step(num: dict, cell: dict | None, advection: bool) -> Effect:
 
     ``numerics.fluid_step = "auto"`` chooses it for a cell under the semi-implicit coupling when
     advection is off: at the semi-implicit Δt (νΔt/h² ~ 10²-10³) the splitting error of the Lie
-    scheme is of order one and does not converge in Δt (a cell in shear, h = 1/4 µm, 1 ms: node
-    positions 3.5 % of R0 from the explicit Δt = 2e-8 s reference at Δt = 2.5e-6 s, against 0.09 %
-    with the monolithic step, which converges at first order). The explicit coupling keeps the
-    dissertation's Lie scheme: its Δt ~ 1e-8 s is of the order of ρh²/μ."""
+    scheme is of order one and does not converge in Δt (measured: ``docs/measurements.md``). The
+    explicit coupling keeps the dissertation's Lie scheme: its Δt ~ 1e-8 s is of the order of ρh²/μ."""
     choice = num["fluid_step"]
     semi = cell is not None and cell["coupling"] == "semi-implicit"
     if choice == "auto":

@@ -1,23 +1,22 @@
 """The run-time guard: stop a run that is going wrong, say why, keep what was written.
 
-Checked every ``guard.every`` steps (:class:`Guard.check`), in this order:
+Checked every ``guard.every`` steps (:meth:`Guard.check`), in this order:
 
 1. non-finite values in the fluid velocity or the membrane positions;
-2. a membrane particle outside the channel (crossing a wall) — the IB kernel would lose force;
-3. membrane CFL: a particle moving more than one mesh cell h in a step (the kernel weights of
-   the step no longer describe where it is);
-4. membrane energy above ``guard.energy_growth`` × max(E(0), E_ref), E_ref the energy of a 1 %
-   uniform stretch (a floor for cells that start at rest);
+2. a membrane node beyond a wall (every axis that is not periodic) — the IB kernel would lose force;
+3. membrane CFL: a node moving more than one mesh cell h in a step (the kernel weights of the
+   step no longer describe where it is);
+4. membrane energy above ``guard.energy_growth`` × max(E(0), the model's ``energy_scale()``, the
+   energy of a 1 % uniform stretch: a floor for cells that start at rest);
 5. fluid speed above sqrt(``energy_growth``) × the reference speed (the imposed speed, or the
    initial largest speed) — kinetic-energy growth by that factor;
-6. area and perimeter drift beyond ``guard.area_tolerance`` / ``guard.perimeter_tolerance``;
+6. the drift of each invariant the cell model names (``guard_invariants``: area and perimeter of
+   the ring, volume and area of a 3D cell) beyond its ``[guard]`` tolerance;
 
 and a solver failing inside the step (the semi-implicit GMRES diverging) is turned into a stop
-('solver') the same way.
-
-On a failure :meth:`Guard.check` returns a :class:`GuardStop` naming the check, the likely cause
-(for the explicit coupling above its a-priori limit: the IB stiffness limit) and a suggested
-Δt; the state of the last passed check is kept in memory so the run can write it as a checkpoint.
+('solver') the same way. The references (invariants, energy, speed) are part of the checkpoint, so
+a restarted run is measured against the run's start. A run with the guard off gets checks 1, 4, 5
+once at its end (:meth:`Guard.final_check`), so a blow-up is never reported as a success.
 """
 
 from __future__ import annotations
@@ -44,26 +43,48 @@ class GuardStop:
 
 
 class Guard:
-    def __init__(self, sim, options: dict):
-        self.sim, self.opt = sim, options
+    """The checks of the module docstring on a :class:`~rbc_fem.simulation.Simulation`.
+
+    ``every_step``: check (and keep the last good state) every ``guard.every`` steps; False: only
+    :meth:`final_check` (``guard.enabled = false``).
+    """
+
+    def __init__(self, sim, options: dict, every_step: bool = True):
+        self.sim, self.opt, self.every_step = sim, options, every_step
         self.comm = sim.comm
-        self._good = sim.state()
+        self._good = sim.state() if every_step else None
         self._good_step = sim.n
+        self.walled = [a for a in range(sim.domain.gdim) if a not in sim.conditions.periodic]
         m = sim.membrane
+        self.estimate = None
+        self.invariants0: dict[str, float] = {}
+        self.energy_ref = 0.0
         if m is not None:
             X0 = sim.cell.X
-            self.area0, self.perimeter0 = m.area(X0), m.perimeter(X0)
-            floor = 0.5 * m.params.k_l * m.N * 1e-4  # (2.6) with (l - l0)/l0 = 1 % everywhere
-            self.energy_ref = max(m.energy(X0), floor)
-            self.estimate = None
+            self.invariants0 = m.invariants(X0)
+            self.energy_ref = max(m.energy(X0), m.energy_scale())
             if sim.scene["cell"]["coupling"] == "explicit":
                 from .ib.stability import explicit_dt_estimate, membrane_stiffness
 
                 fp = sim.fluid_params
                 self.estimate = explicit_dt_estimate(membrane_stiffness(m, X0), sim.domain.h, fp.rho, fp.mu,
                                                      sim.domain.gdim)
-        self.speed_ref = max(sim.flow.speed, sim._max_speed())
-        self.y_range = (sim.domain.lower[1], sim.domain.upper[1])
+        self.speed_ref = max(sim.flow.speed, sim.max_speed())
+
+    # -- state: the references survive a restart -------------------------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        s = {"guard_energy_ref": np.array(self.energy_ref), "guard_speed_ref": np.array(self.speed_ref)}
+        s.update({f"guard_ref_{k}": np.array(v) for k, v in self.invariants0.items()})
+        return s
+
+    def set_state(self, s: dict[str, np.ndarray]) -> None:
+        """Take the references of the run that wrote a checkpoint (keys absent in older ones are kept)."""
+        if "guard_energy_ref" in s:
+            self.energy_ref = float(s["guard_energy_ref"])
+            self.speed_ref = float(s["guard_speed_ref"])
+        for k in self.invariants0:
+            if f"guard_ref_{k}" in s:
+                self.invariants0[k] = float(s[f"guard_ref_{k}"])
 
     # -------------------------------------------------------------------------------------------
     def _fail(self, check: str, what: str) -> GuardStop:
@@ -84,53 +105,79 @@ class Guard:
             hint = f"; suggested dt = {suggested:.3g} s (or a finer mesh)"
         return GuardStop(sim.n, sim.t, check, f"{what}; {cause}{hint}", suggested)
 
-    def check(self) -> GuardStop | None:
+    def _finite(self) -> GuardStop | None:
         sim = self.sim
-        if sim.n % self.opt["every"]:
-            return None
-        u = sim.fluid.u.getArray(readonly=True)
-        finite = self.comm.allreduce(bool(np.all(np.isfinite(u))), op=MPI.LAND)
-        cell = sim.cell
-        if cell is not None:
-            finite = finite and bool(np.all(np.isfinite(cell.X)))
+        finite = self.comm.allreduce(bool(np.all(np.isfinite(sim.fluid.u.getArray(readonly=True)))), op=MPI.LAND)
+        if sim.cell is not None:
+            finite = finite and bool(np.all(np.isfinite(sim.cell.X)))
         if not finite:
             return self._fail("non-finite", "non-finite values (NaN or Inf) in the velocity or the membrane")
-        if cell is not None:
-            X, m, h = cell.X, sim.membrane, sim.domain.h
-            y0, y1 = self.y_range
-            if X[:, 1].min() <= y0 or X[:, 1].max() >= y1:
-                return self._fail("wall", f"a membrane particle crossed a wall (y range of the membrane "
-                                          f"[{X[:, 1].min() * 1e6:.4g}, {X[:, 1].max() * 1e6:.4g}] µm, channel "
-                                          f"[{y0 * 1e6:.4g}, {y1 * 1e6:.4g}] µm)")
-            step = float(np.abs(cell.U).max()) * sim.dt
-            if step > h:
-                return self._fail("cfl", f"membrane CFL violated: a particle moved {step / h:.3g} mesh cells "
-                                         f"in one step (max |U| dt / h > 1)")
-            E = m.energy(X)
+        return None
+
+    def _energy(self) -> GuardStop | None:
+        sim = self.sim
+        if sim.cell is not None:
+            E = sim.membrane.energy(sim.cell.X)
             if E > self.opt["energy_growth"] * self.energy_ref:
                 return self._fail("energy", f"membrane energy grew to {E / self.energy_ref:.3g} × its reference "
                                             f"(bound {self.opt['energy_growth']:g})")
-        speed = sim._max_speed()
+        speed = sim.max_speed()
         if self.speed_ref > 0 and speed > np.sqrt(self.opt["energy_growth"]) * self.speed_ref:
             return self._fail("energy", f"fluid speed {speed:.3g} m/s is {speed / self.speed_ref:.3g} × the reference "
                                         f"(kinetic energy × {(speed / self.speed_ref) ** 2:.3g}, bound "
                                         f"{self.opt['energy_growth']:g})")
-        if cell is not None:
-            da = m.area(X) / self.area0 - 1
-            dp = m.perimeter(X) / self.perimeter0 - 1
-            if abs(da) > self.opt["area_tolerance"]:
-                return self._fail("area", f"area drift {da:+.3%} beyond ±{self.opt['area_tolerance']:.3%}")
-            if abs(dp) > self.opt["perimeter_tolerance"]:
-                return self._fail("perimeter", f"perimeter drift {dp:+.3%} beyond ±{self.opt['perimeter_tolerance']:.3%}")
-        self._good = sim.state()
-        self._good_step = sim.n
         return None
+
+    def _walls(self, X) -> GuardStop | None:
+        lo, hi = self.sim.domain.lower, self.sim.domain.upper
+        for a in self.walled:
+            if X[:, a].min() <= lo[a] or X[:, a].max() >= hi[a]:
+                ax = "xyz"[a]
+                return self._fail("wall", f"a membrane particle crossed a wall ({ax} range of the membrane "
+                                          f"[{X[:, a].min() * 1e6:.4g}, {X[:, a].max() * 1e6:.4g}] µm, channel "
+                                          f"[{lo[a] * 1e6:.4g}, {hi[a] * 1e6:.4g}] µm)")
+        return None
+
+    def _drift(self, X) -> GuardStop | None:
+        inv = self.sim.membrane.invariants(X)
+        for name, key in self.sim.cell_model.guard_invariants.items():
+            d = inv[name] / self.invariants0[name] - 1
+            if abs(d) > self.opt[key]:
+                return self._fail(name, f"{name} drift {d:+.3%} beyond ±{self.opt[key]:.3%}")
+        return None
+
+    def check(self) -> GuardStop | None:
+        sim = self.sim
+        if sim.n % self.opt["every"]:
+            return None
+        stop = self._finite()
+        cell = sim.cell
+        if stop is None and cell is not None:
+            stop = self._walls(cell.X)
+            if stop is None:
+                step = float(np.abs(cell.U).max()) * sim.dt
+                if step > sim.domain.h:
+                    stop = self._fail("cfl", f"membrane CFL violated: a particle moved {step / sim.domain.h:.3g} "
+                                             "mesh cells in one step (max |U| dt / h > 1)")
+        stop = stop or self._energy()
+        if stop is None and cell is not None:
+            stop = self._drift(cell.X)
+        if stop is None:
+            self._good = sim.state()
+            self._good_step = sim.n
+        return stop
+
+    def final_check(self) -> GuardStop | None:
+        """Non-finite values and blow-up (energy, speed) at the end of a run without the guard."""
+        return self._finite() or self._energy()
 
     def solver_failure(self, error: Exception) -> GuardStop:
         """A stop for a solver that failed inside the step (its message kept)."""
         return self._fail("solver", f"a solver failed in step {self.sim.n + 1}: {error}")
 
-    def restore_last_good(self) -> int:
-        """Put the last state that passed the checks back into the simulation; its step."""
+    def restore_last_good(self) -> bool:
+        """Put the last state that passed the checks back into the simulation (False: none kept)."""
+        if self._good is None:
+            return False
         self.sim.set_state(self._good)
-        return self._good_step
+        return True

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ._dolfinx import MPI
 from .scene import Scene, load_scene
-from .simulation import run_scene
+from .run import run_scene
 
 __all__ = ["RunResult", "run_case", "run_cases", "demo_arguments", "markdown_table", "write_results", "read_rows",
            "RESULTS_DIR"]
@@ -116,7 +116,7 @@ def _idle_wait(comm, poll_s: float = 0.05) -> None:
 
 def demo_arguments(description: str, default_out: str) -> argparse.Namespace:
     """The common command line of the demos."""
-    from .simulation import fresh_folder
+    from .run import fresh_folder
 
     ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--profile", default="quick", choices=("quick", "dissertation"),

@@ -32,10 +32,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 __all__ = ["SceneError", "SceneWarning", "Scene", "load_scene", "validate", "bundled_scenes", "DEFAULT_SCENE",
            "capillary_time"]
 
-DEFAULT_SCENE = "poiseuille_startup_2d"
+DEFAULT_SCENE = "cell_tumbling_2d_short"
 
 _num = (int, float)
 
@@ -109,6 +111,12 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
                     "a list of 2 (rectangle) or 3 (box) positive lengths in µm"),
         "h_um": ((_num,), None, lambda v: v >= 1e-4,
                  "a positive mesh size in µm, at least 1e-4 µm (0.1 nm: the size of atoms)"),
+        "origin_um": ((list,), None, lambda v: len(v) in (2, 3) and all(isinstance(a, _num) and not isinstance(a, bool)
+                                                                       for a in v),
+                      "a list of 2 or 3 coordinates in µm: the domain's lower corner (default: 0)"),
+        "geometry": ((str,), "channel", lambda v: v in ("channel", "duct"),
+                     "'channel' (walls at y = 0 and the width, periodic along the other axes) or 'duct' "
+                     "(a box periodic along z with walls on the four other sides, §4.4)"),
     },
     "fluid": {
         "rho": ((_num,), 1000.0, lambda v: 1e-2 <= v <= 1e5,
@@ -129,37 +137,6 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "t_stop": ((_num,), None, lambda v: v > 0, "a positive time in s (the walls stop then)"),
         "initial": ((str,), "steady", lambda v: v in ("steady", "rest"),
                     "'steady' (start from the imposed steady flow) or 'rest' (fluid at rest, a start-up flow)"),
-    },
-    "cell": {  # optional: without a [cell] section the scene is fluid only
-        "model": ((str,), "ring2d", lambda v: v == "ring2d", "'ring2d' (the 2D spring membrane of §2.1)"),
-        "swelling_ratio": ((_num,), 0.481, lambda v: 0 < v <= 1, "a number in (0, 1] (s*, §2.1)"),
-        "alpha": ((_num,), 1.0, lambda v: 0 <= v <= 1, "a number in [0, 1] (shape memory, (2.7))"),
-        "n_particles": ((int,), 76, lambda v: v >= 8 and v % 2 == 0, "an even integer >= 8"),
-        "k_l": ((_num,), 5e-8, lambda v: v > 0, "a positive stretching constant in N (2.6)"),
-        "k_b": ((_num,), 5e-10, lambda v: v > 0, "a positive bending constant in N (2.7)"),
-        "k_s": ((_num,), 1e-5, lambda v: v >= 0, "an area-penalty constant >= 0 in N (2.8)"),
-        "radius_um": ((_num,), 2.8, lambda v: v > 0, "a positive radius R0 of the initial circle in µm"),
-        "initial_shape": ((str,), "rest", lambda v: v in ("rest", "circle"),
-                          "'rest' (the biconcave rest shape of s*) or 'circle' (radius R0; the area penalty "
-                          "then reduces it to s*)"),
-        "center_um": ((list,), None, _vec(2), "a list of 2 coordinates in µm"),
-        "angle_deg": ((_num,), 0.0, None, "an angle in degrees (long axis vs the flow)"),
-        "marked": ((int, str), "dimple", lambda v: v == "dimple" if isinstance(v, str) else v >= 0,
-                   "'dimple' (the particle at the centre of the upper dimple, §3.1.2) or a particle index"),
-        "coupling": ((str,), "semi-implicit", lambda v: v in ("explicit", "semi-implicit"),
-                     "'explicit' (the dissertation's scheme) or 'semi-implicit'"),
-        "midpoint": ((bool,), True, None, "true or false (kinematics at the predicted midpoint)"),
-        "rtol": ((_num,), 1e-2, lambda v: 0 < v < 1,
-                 "a GMRES tolerance in (0, 1) (semi-implicit coupling: the reduction of the residual of "
-                 "the previous step's node velocity)"),
-        "implicit_solve": ((str,), "direct", lambda v: v in ("krylov", "direct"),
-                           "'direct' (the exact mobility from a held block of the saddle inverse, on one "
-                           "rank with the monolithic fluid step; elsewhere it falls back to 'krylov' and "
-                           "says so) or 'krylov' (GMRES on the mobility products, the lagged dense "
-                           "preconditioner; see rbc_fem.ib.implicit)"),
-        "block_margin": ((_num,), 1.0, lambda v: 0 < v <= 4,
-                         "a margin in (0, 4] lattice spacings around the kernels' footprint "
-                         "(cell.implicit_solve = 'direct')"),
     },
     "time": {
         "dt": ((_num, str), None, _pos_or_auto, "a positive time step in s or 'auto'"),
@@ -187,6 +164,7 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "enabled": ((bool,), True, None, "true or false"),
         "area_tolerance": ((_num,), 0.01, lambda v: v > 0, "a positive relative area drift"),
         "perimeter_tolerance": ((_num,), 0.05, lambda v: v > 0, "a positive relative perimeter drift"),
+        "volume_tolerance": ((_num,), 0.01, lambda v: v > 0, "a positive relative volume drift (3D cells)"),
         "energy_growth": ((_num,), 100.0, lambda v: v > 1, "a factor > 1 on the membrane energy"),
         "every": ((int,), 1, lambda v: v > 0, "a positive number of steps between checks"),
     },
@@ -195,27 +173,50 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "xdmf": ((bool, str), True, lambda v: isinstance(v, bool) or v in ("fluid", "membrane"),
                  "true (fluid and membrane), false, 'fluid' or 'membrane' (that one only)"),
         "plots": ((bool,), True, None, "true or false (PNG plots at the end of the run)"),
-        "checkpoint_every": ((int,), 0, lambda v: v >= 0,
-                             "a number of steps >= 0 (0: only at the end of the run)"),
+        "checkpoint_every": ((int, str), "auto", lambda v: v == "auto" if isinstance(v, str) else v >= 0,
+                             "'auto' (at the first record after every 10 minutes of wall time), or a number "
+                             "of steps >= 0 (0: only at the end of the run)"),
     },
 }
 
-_OBSTACLE: dict[str, tuple] = {
-    "kind": ((str,), "disc", lambda v: v in ("disc", "ball"), "'disc' (2D) or 'ball' (3D)"),
+_OBSTACLE: dict[str, tuple] = {  # the parameters of rbc_fem.fluid.obstacles.obstacle_from_spec, by kind
+    "kind": ((str,), "disc", lambda v: v in ("disc", "ball", "cylinder", "constriction"),
+             "'disc' (2D), 'ball' (3D), 'cylinder' (3D, through the domain along its axis) or 'constriction' "
+             "(the blockage (4.4) of §4.5, 2D along x or 3D along z)"),
     "center_um": ((list,), None, lambda v: len(v) in (2, 3) and all(isinstance(a, _num) for a in v),
-                  "a list of 2 or 3 coordinates in µm"),
-    "radius_um": ((_num,), None, lambda v: v > 0, "a positive radius in µm"),
+                  "a list of 2 or 3 coordinates in µm (disc, ball, cylinder)"),
+    "radius_um": ((_num,), None, lambda v: v > 0, "a positive radius in µm (disc, ball, cylinder)"),
+    "axis": ((int,), None, lambda v: v in (0, 1, 2), "0 (x), 1 (y) or 2 (z): the cylinder's axis (default z)"),
+    "length_um": ((_num,), None, lambda v: v > 0, "the constriction's length L in µm (default 50)"),
+    "half_width_um": ((_num,), None, lambda v: v > 0, "the constriction's half width W in µm (default 5)"),
+    "depth_um": ((_num,), None, lambda v: v > 0, "the 3D constriction's depth D in µm (default 10)"),
+    "breaks_um": ((list,), None, lambda v: all(isinstance(a, _num) for a in v),
+                  "the constriction's kinks along its length in µm (default [10, 40])"),
     "name": ((str,), None, None, "a string"),
 }
 
-_REQUIRED = {("domain", "size_um"), ("domain", "h_um"), ("time", "dt"), ("time", "t_end"),
-             ("obstacles", "center_um"), ("obstacles", "radius_um")}
+#: the domain box a constriction of half width W, depth D and length L fills: (lower, upper) in µm
+_CONSTRICTION_BOX = {2: lambda L, W, D: ([0.0, -W], [L, W]), 3: lambda L, W, D: ([-D / 2, -W, 0.0], [D / 2, W, L])}
+
+
+def domain_bounds(d: dict) -> tuple[list[float], list[float]]:
+    """The box of ``[domain]``: (lower, upper) corners in µm (``origin_um``, default 0)."""
+    lo = list(d["origin_um"]) if d["origin_um"] is not None else [0.0] * len(d["size_um"])
+    return lo, [a + L for a, L in zip(lo, d["size_um"])]
+
+
+_REQUIRED = {("domain", "size_um"), ("domain", "h_um"), ("time", "dt"), ("time", "t_end")}
 
 
 def default_value(dotted: str) -> tuple[bool, Any]:
     """(True, the schema's default) for a key ``section.key`` (top-level keys: ``key``), else (False, None)."""
     section, _, key = dotted.rpartition(".")
-    spec = _SCHEMA.get(section, {}).get(key)
+    if section == "cell":  # (checkpoints before the per-model keys: the ring's)
+        from .cells import cell_schema
+
+        spec = cell_schema("ring2d").get(key)
+    else:
+        spec = _SCHEMA.get(section, {}).get(key)
     return (True, spec[1]) if spec is not None else (False, None)
 
 
@@ -323,7 +324,7 @@ def validate(raw: dict, name: str = "scene", profile: str | None = None,
     if not isinstance(obstacles, list) or not all(isinstance(o, dict) for o in obstacles):
         raise SceneError(f"{name}: obstacles must be an array of tables [[obstacles]] (one per obstacle); "
                          f"got {obstacles!r}")
-    sections = [s for s in _SCHEMA if s]
+    sections = [s for s in _SCHEMA if s] + ["cell"]
     for key, v in raw.items():
         tables = isinstance(v, list) and v and all(isinstance(o, dict) for o in v)
         if key in sections and not isinstance(v, dict):  # domain = 3 instead of [domain]
@@ -331,7 +332,7 @@ def validate(raw: dict, name: str = "scene", profile: str | None = None,
                              f"[{key}] with its keys on the lines below it")
         if isinstance(v, dict) and key in _SCHEMA[""]:  # [description] instead of description = "..."
             raise SceneError(f"{name}: {key} is a table ({v!r}), not a value; accepted: {_SCHEMA[''][key][3]}")
-        if isinstance(v, dict) and key not in _SCHEMA or tables:
+        if isinstance(v, dict) and key not in sections or tables:
             kind = f"[[{key}]]" if tables else f"[{key}]"
             raise SceneError(f"{name}: unknown section {kind}{_suggest(key, sections + ['obstacles'])}; "
                              f"accepted: {', '.join(sections)}, [[obstacles]], profiles")
@@ -343,9 +344,29 @@ def validate(raw: dict, name: str = "scene", profile: str | None = None,
         values[section] = _check_table(name, section, given, spec, "" if section == "" else f"{section}.")
     values["obstacles"] = [_check_table(name, "obstacles", o, _OBSTACLE, f"obstacles[{i}].")
                            for i, o in enumerate(obstacles)]
-    values["cell"] = values["cell"] if "cell" in raw else None
+    values["cell"] = _cell_values(name, raw["cell"]) if "cell" in raw else None
     _check_consistency(name, values)
     return Scene(name, values, chosen, changed, tuple(profiles))
+
+
+def _cell_values(name: str, given) -> dict:
+    """``[cell]`` checked against the keys of its model (:mod:`rbc_fem.cells`)."""
+    from .cells import cell_schema
+
+    if not isinstance(given, dict):
+        raise SceneError(f"{name}: [cell] must be a table; got {given!r}")
+    spec = cell_schema("ring2d")
+    model = given.get("model", spec["model"][1])
+    if not isinstance(model, str) or not spec["model"][2](model):
+        raise SceneError(f"{name}: cell.model = {model!r} is not accepted{_suggest(str(model), _cell_models())}; "
+                         f"accepted: {spec['model'][3]}")
+    return _check_table(name, "cell", given, cell_schema(model), "cell.")
+
+
+def _cell_models() -> list[str]:
+    from .cells import CELL_MODELS
+
+    return list(CELL_MODELS)
 
 
 def _check_consistency(name: str, values: dict) -> None:
@@ -356,6 +377,11 @@ def _check_consistency(name: str, values: dict) -> None:
     if (d["kind"] == "rectangle") != (n == 2):
         raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} does not fit domain.kind = {d['kind']!r} "
                          "(a rectangle has 2 lengths, a box 3)")
+    if d["geometry"] == "duct" and (d["kind"] != "box" or f["kind"] == "shear" or f["capillary_number"] is not None):
+        raise SceneError(f"{name}: domain.geometry = 'duct' with domain.kind = {d['kind']!r}, flow.kind = {f['kind']!r}"
+                         f"{', flow.capillary_number' if f['capillary_number'] is not None else ''}; accepted: a "
+                         "'box' with flow.kind 'rest' or 'poiseuille' by u_max or pressure_gradient (the duct has no "
+                         "moving walls, and its capillary-number mapping is not defined)")
     for a, L in enumerate(d["size_um"]):
         if L / (2 * d["h_um"]) > 1e12:  # (cells_per_axis would overflow)
             raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} with domain.h_um = {d['h_um']!r}: "
@@ -389,27 +415,21 @@ def _check_consistency(name: str, values: dict) -> None:
         raise SceneError(f"{name}: flow.schedule = 'go-and-stop' applies to flow.kind = 'shear' "
                          f"(the walls stop); got flow.kind = {f['kind']!r}")
     _check_speeds(name, values)
-    if c is not None:
-        if d["kind"] != "rectangle":
-            raise SceneError(f"{name}: a [cell] of model 'ring2d' needs domain.kind = 'rectangle' (2D)")
-        if c["center_um"] is None:
-            c["center_um"] = [0.5 * a for a in d["size_um"]]
-        if not all(0 < x < L for x, L in zip(c["center_um"], d["size_um"])):
-            raise SceneError(f"{name}: cell.center_um = {c['center_um']!r} lies outside the domain "
-                             f"[0, {d['size_um'][0]}] × [0, {d['size_um'][1]}] µm")
-        if isinstance(c["marked"], int) and c["marked"] >= c["n_particles"]:
-            raise SceneError(f"{name}: cell.marked = {c['marked']!r}; accepted: 'dimple' or an index in "
-                             f"[0, {c['n_particles'] - 1}]")
+    if c is not None:  # the model's own checks: placement, fit, resolution (rbc_fem.cells)
+        from .cells import cell_model
+
+        for message in cell_model(c["model"]).check(name, c, values):
+            warnings.warn(f"{name}: {message}", SceneWarning, stacklevel=3)
     num = values["numerics"]
     if num["fluid_step"] == "monolithic" and num["advection"] is True:
         raise SceneError(f"{name}: numerics.fluid_step = 'monolithic' has no advection step, but numerics.advection "
                          "= true; accepted: advection false or 'auto' (off at Stokes Reynolds numbers), or "
                          "fluid_step 'lie'")
+    if d["origin_um"] is not None and len(d["origin_um"]) != n:
+        raise SceneError(f"{name}: domain.origin_um = {d['origin_um']!r} has {len(d['origin_um'])} coordinates; "
+                         f"accepted: {n} (as domain.size_um)")
     for i, o in enumerate(values["obstacles"]):
-        want = {"disc": 2, "ball": 3}[o["kind"]]
-        if want != n or len(o["center_um"]) != n:
-            raise SceneError(f"{name}: obstacles[{i}] (kind {o['kind']!r}, center_um {o['center_um']!r}) does not "
-                             f"fit a {n}D domain; accepted: kind 'disc' with 2 coordinates in 2D, 'ball' with 3 in 3D")
+        _check_obstacle_spec(name, i, o, n, d)
     _check_obstacles(name, values)
     t = values["time"]
     if isinstance(t["dt"], (int, float)) and t["t_end"] < t["dt"]:
@@ -456,22 +476,50 @@ def _obstacle_clearance(values: dict, h: float) -> float:
     every obstacle (minimum image along the periodic axes: x, and z in 3D; z in a duct); <= 0: covered. Sampled on
     the lattice of spacing h, or at most 256 (2D) / 64 (3D) points per axis, plus what a coarser
     sampling may have missed (so that a domain is never called covered that is not)."""
-    import numpy as np
-
     L = np.asarray(values["domain"]["size_um"], dtype=float)
+    lo = np.asarray(domain_bounds(values["domain"])[0], dtype=float)
     n = len(L)
     most = 256 if n == 2 else 64
-    axes = [np.linspace(0.0, L[a], int(min(L[a] / h, most)) + 1) for a in range(n)]
+    axes = [np.linspace(lo[a], lo[a] + L[a], int(min(L[a] / h, most)) + 1) for a in range(n)]
     slack = math.sqrt(sum(max(0.0, (ax[1] - ax[0]) - h) ** 2 for ax in axes)) / 2
     x = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, n)
     clear = np.full(x.shape[0], np.inf)
     periodic = [2] if values["domain"].get("geometry") == "duct" else [0] if n == 2 else [0, 2]
-    for o in values["obstacles"]:
+    for o in _round(values["obstacles"]):
         r = x - np.asarray(o["center_um"], dtype=float)
         for a in periodic:
             r[:, a] -= L[a] * np.round(r[:, a] / L[a])
+        if o["kind"] == "cylinder":  # the distance from its axis
+            r[:, 2 if o["axis"] is None else o["axis"]] = 0.0
         clear = np.minimum(clear, np.linalg.norm(r, axis=1) - o["radius_um"])
     return float(clear.max()) + slack
+
+
+def _round(obstacles: list[dict]) -> list[dict]:
+    """The obstacles given by a centre and a radius (disc, ball, cylinder; not the constriction)."""
+    return [o for o in obstacles if o["kind"] != "constriction"]
+
+
+def _check_obstacle_spec(name: str, i: int, o: dict, n: int, d: dict) -> None:
+    """The obstacle builds (:func:`rbc_fem.fluid.obstacles.obstacle_from_spec` checks its parameters
+    for its kind in n dimensions), and a constriction fills the domain's box."""
+    from .fluid.obstacles import obstacle_from_spec
+
+    params = {k: v for k, v in o.items() if k != "kind" and v is not None}
+    if o["kind"] != "constriction" and o["center_um"] is not None and len(o["center_um"]) != n:
+        raise SceneError(f"{name}: obstacles[{i}].center_um = {o['center_um']!r} has {len(o['center_um'])} "
+                         f"coordinates; accepted: {n} in this {n}D domain")
+    try:
+        ob = obstacle_from_spec(o["kind"], n, **params)
+    except ValueError as e:
+        raise SceneError(f"{name}: obstacles[{i}] (kind {o['kind']!r}): {e}") from None
+    if o["kind"] == "constriction":
+        lo, hi = _CONSTRICTION_BOX[n](ob.length, ob.half_width, ob.depth)  # (µm)
+        dlo, dhi = domain_bounds(d)
+        if not (np.allclose(lo, dlo) and np.allclose(hi, dhi)):
+            raise SceneError(f"{name}: obstacles[{i}] (kind 'constriction') fills the box {lo} – {hi} µm; the domain "
+                             f"is {dlo} – {dhi} µm; accepted: domain.origin_um = {lo} and domain.size_um = "
+                             f"{[b - a for a, b in zip(lo, hi)]} (or the constriction's lengths of this domain)")
 
 
 def _check_obstacles(name: str, values: dict) -> None:
@@ -479,19 +527,23 @@ def _check_obstacles(name: str, values: dict) -> None:
     resolves nothing smaller); together they leave fluid wider than 2h somewhere (a domain covered
     leaves the constraint system singular: the DLM solve fails)."""
     d = values["domain"]
-    L, h = d["size_um"], d["h_um"]
-    box = " × ".join(f"[0, {a:g}]" for a in L)
+    h = d["h_um"]
+    lo, hi = domain_bounds(d)
+    box = " × ".join(f"[{a:g}, {b:g}]" for a, b in zip(lo, hi))
     for i, o in enumerate(values["obstacles"]):
+        if o["kind"] == "constriction":
+            continue
         c, r = o["center_um"], o["radius_um"]
-        if not all(0.0 <= x <= a for x, a in zip(c, L)):
+        if not all(a <= x <= b for x, a, b in zip(c, lo, hi)):
             raise SceneError(f"{name}: obstacles[{i}].center_um = {c!r} lies outside the domain {box} µm; "
                              "accepted: a centre inside it")
         if r < h:
             raise SceneError(f"{name}: obstacles[{i}].radius_um = {r!r} is below the mesh size domain.h_um = {h!r}: "
                              f"the fictitious domain cannot resolve it; accepted: radius_um >= {h:g}")
-    if values["obstacles"] and _obstacle_clearance(values, h) < 2 * h:
-        radii = ", ".join(f"obstacles[{i}].radius_um = {o['radius_um']!r}" for i, o in enumerate(values["obstacles"]))
-        raise SceneError(f"{name}: {radii} cover{'s' if len(values['obstacles']) == 1 else ''} the "
+    if _round(values["obstacles"]) and _obstacle_clearance(values, h) < 2 * h:
+        radii = ", ".join(f"obstacles[{i}].radius_um = {o['radius_um']!r}" for i, o in enumerate(values["obstacles"])
+                          if o["kind"] != "constriction")
+        raise SceneError(f"{name}: {radii} cover{'s' if len(_round(values['obstacles'])) == 1 else ''} the "
                          f"domain {box} µm: no fluid is left wider than 2·h_um = {2 * h:g} µm (the DLM system would "
                          "be singular); accepted: obstacles that leave fluid around them")
 
@@ -514,6 +566,7 @@ def _check_time(name: str, values: dict) -> None:
                   "step; it runs (checkpoints let it continue), but check time.dt and time.t_end")
     if f["t_stop"] is not None and f["t_stop"] >= t_end:
         _warn(f"{name}: flow.t_stop = {f['t_stop']!r} >= time.t_end = {t_end!r}: the walls never stop within the run")
+
 
 def bundled_scenes() -> dict[str, Path]:
     """Name -> path of the scenes shipped with the package."""

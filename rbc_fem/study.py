@@ -126,7 +126,7 @@ def _label(setting: dict) -> str:
 def run_study(study: Study, out: Path, comm=MPI.COMM_WORLD, log=print) -> list[dict]:
     """Run the study (see the module docstring) into a fresh folder (``out``, else ``out-2``, ...:
     earlier studies are never overwritten); returns its rows (``rows[0]["folder"]`` the folder)."""
-    from .simulation import fresh_folder
+    from .run import fresh_folder
 
     reference = {k: v for s in study.knobs.values() for k, v in s[0].items()}
     runs: list[tuple[str, dict]] = [("reference", reference)]

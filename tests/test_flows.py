@@ -2,7 +2,6 @@
 flow conditions, steady velocity and references bit for bit; the rectangular duct's conditions,
 series and start-up double series; the u_max <-> G mapping; bad kinds refused."""
 
-import importlib
 from types import SimpleNamespace
 
 import numpy as np
@@ -22,18 +21,6 @@ from conftest import rates
 
 FLUID = FluidParameters()
 MU, RHO = FLUID.mu, FLUID.rho
-
-
-def _today(name):
-    """The simulation's own function while it exists (the lead replaces it by rbc_fem.fluid.flows)."""
-    for module in ("rbc_fem.simulation", "rbc_fem.build"):
-        try:
-            f = getattr(importlib.import_module(module), name, None)
-        except ImportError:
-            f = None
-        if f is not None:
-            return f
-    return None
 
 
 def _effects(moving=False, stop=False, body=False):
@@ -66,7 +53,6 @@ def test_channel_conditions_equal_the_simulations(dim):
     W = dom.lengths[1]
     assert geo.width == 4 * 1e-6 == W and geo.widths == (W,)   # today's width: size_um[1] * 1e-6
     assert geo.periodic == ((0,) if dim == 2 else (0, 2))
-    today = _today("flow_conditions")
     zero = [0.0] * (dim - 1)
     for flow, effects, t_stop, call in _flows(W):
         got = geo.conditions(**call)
@@ -79,13 +65,6 @@ def test_channel_conditions_equal_the_simulations(dim):
         assert got == expected, call
         speeds = [v for w in got.walls if w.velocity for v in w.velocity]
         assert all(type(v) is float for v in speeds) and len(speeds) == (2 * dim if U else 0)
-        if today is not None:
-            ref = today(dim, flow, effects, t_stop)
-            assert got == ref, call
-            for a, b in zip(got.walls, ref.walls):   # field by field, bit for bit
-                assert a.boundaries == b.boundaries and a.schedule == b.schedule
-                assert (a.velocity is None and b.velocity is None) or np.array_equal(a.velocity, b.velocity)
-            assert [f.density for f in got.body_forces] == [f.density for f in ref.body_forces]
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -94,7 +73,6 @@ def test_channel_steady_velocity_bit_for_bit(dim):
     geo = flow_geometry(dom, "channel")
     x = dom.fine.geometry.x.T.copy()
     W = geo.width
-    today = _today("steady_velocity")
     for flow, _, _, call in _flows(W):
         kw = {"shear": dict(shear_rate=flow.shear_rate), "poiseuille": dict(u_max=flow.u_max), "rest": {}}[flow.kind]
         v = geo.steady_velocity(flow.kind, **kw)(x)
@@ -103,8 +81,6 @@ def test_channel_steady_velocity_bit_for_bit(dim):
         inline = {"rest": 0 * y, "shear": flow.shear_rate * (y - W / 2),
                   "poiseuille": 4.0 * flow.u_max * y * (W - y) / W**2}[flow.kind]
         assert np.array_equal(v[0], inline), flow.kind
-        if today is not None:
-            assert np.array_equal(v, today(flow, dim)(x)), flow.kind
     # the same parabola from G and μ, to round-off
     um = 2.5e-2
     a = geo.steady_velocity("poiseuille", pressure_gradient=geo.pressure_gradient_of(um, MU), mu=MU)(x)[0]

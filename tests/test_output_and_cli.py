@@ -92,7 +92,10 @@ def test_cli_runs_default_scene_and_never_overwrites(tmp_path):
     assert first["steps"] == second["steps"] == 20
     assert 50 < first["peak_rss_mib"] < 8192  # DOLFINx and PETSc alone take ~150 MiB
     assert first["divergence"] < 1e-8  # of u^{n+1}: the diffusion step leaves an O(dt) divergence
-    assert (tmp_path / "res" / "velocity.h5").exists()
+    # the main job is a cell: its membrane frames and the shapes picture (no fluid fields)
+    assert first["scene"] == "cell_tumbling_2d_short" and first["cell"]["coupling"] == "SemiImplicitIB"
+    assert (tmp_path / "res" / "membrane.h5").exists() and (tmp_path / "res" / "shapes.png").exists()
+    assert not (tmp_path / "res" / "velocity.h5").exists()
 
 
 def test_cli_bad_scene_writes_nothing(tmp_path):
@@ -145,7 +148,7 @@ def test_cell_scene_runs_with_either_coupling(tmp_path):
 
     from rbc_fem.io.membrane_xdmf import read_membrane
     from rbc_fem.scene import bundled_scenes
-    from rbc_fem.simulation import run_scene
+    from rbc_fem.run import run_scene
 
     raw = tomllib.loads(bundled_scenes()["cell_tumbling_2d"].read_text())
     raw["domain"].update(size_um=[16.0, 12.0], h_um=0.5)
@@ -237,7 +240,7 @@ def test_a_swinging_motion_goes_into_the_summary_as_json():
     import json
 
     from rbc_fem.analysis import classify_motion
-    from rbc_fem.simulation import _jsonable
+    from rbc_fem.summary import jsonable as _jsonable
 
     T = 0.04
     t = np.linspace(0.0, 5.25 * T, 2626)

@@ -193,7 +193,7 @@ CELL_RUN = """
 import json, sys
 from pathlib import Path
 from rbc_fem.scene import validate
-from rbc_fem.simulation import run_scene
+from rbc_fem.run import run_scene
 doc = {"domain": {"size_um": [12.0, 8.0], "h_um": 0.5}, "flow": {"kind": "shear", "shear_rate": 500.0},
        "cell": {"center_um": [6.0, 4.0], "angle_deg": 30.0, "coupling": sys.argv[1],
                 "implicit_solve": sys.argv[7] if len(sys.argv) > 7 else "krylov"},
@@ -270,7 +270,8 @@ def test_guard_stops_an_unstable_explicit_run_and_keeps_the_outputs(tmp_path):
 
 
 def test_a_solver_failure_becomes_a_guard_stop(tmp_path, monkeypatch):
-    from rbc_fem.simulation import Simulation, run_scene
+    from rbc_fem.run import run_scene
+    from rbc_fem.simulation import Simulation
 
     real = Simulation.step
 
@@ -294,7 +295,7 @@ def test_fluid_only_shear_reports_its_error_against_the_matching_exact_flow(tmp_
     """The summary's exact-solution error: start-up Couette for walls set going at t = 0 (the steady
     profile, which it reported before, is 0.46 U off at t = 0.01 W²/ν), plain Couette when it starts steady."""
     from rbc_fem.fluid.exact import couette, couette_startup
-    from rbc_fem.simulation import run_scene
+    from rbc_fem.run import run_scene
 
     sc = scene(domain={"size_um": [2.0, 8.0], "h_um": 0.25}, flow={"kind": "shear", "shear_rate": 500.0, "initial": initial},
                time={"dt": 1e-8, "t_end": 5e-7}, output={"plots": False, "xdmf": False})
@@ -310,7 +311,7 @@ def test_fluid_only_shear_reports_its_error_against_the_matching_exact_flow(tmp_
 def test_restart_refuses_a_checkpoint_of_another_scene(tmp_path):
     """--restart continues the run that wrote the checkpoint: another cell (α), a fluid-only scene
     or a scene with a cell where the checkpoint has none are refused by name; t_end may change."""
-    from rbc_fem.simulation import run_scene
+    from rbc_fem.run import run_scene
 
     quiet = {"progress": False, "log": lambda *a: None}
     cell = {"center_um": [4.0, 2.0]}
@@ -349,7 +350,7 @@ def test_an_interrupted_restarted_leg_records_its_last_step_once(tmp_path, monke
     at step 5: rows 3 (its start), 4 (the grid), 5 (the stopped step) — each once."""
     import rbc_fem.interrupt as interrupt
     from rbc_fem.interrupt import RunInterrupted
-    from rbc_fem.simulation import run_scene
+    from rbc_fem.run import run_scene
 
     quiet = {"progress": False, "log": lambda *a: None}
     sc = scene(flow={"kind": "shear", "shear_rate": 500.0}, cell={"center_um": [4.0, 2.0]},
@@ -366,7 +367,7 @@ def test_an_interrupted_restarted_leg_records_its_last_step_once(tmp_path, monke
     with pytest.raises(RunInterrupted):
         run_scene(sc, tmp_path / "b", steps=6, restart=tmp_path / "a" / "checkpoint.npz", **quiet)
     steps = [r.split(",")[0] for r in (tmp_path / "b" / "diagnostics.csv").read_text().splitlines()[1:]]
-    assert steps == ["3", "4", "5"] and calls == [1, 2]
+    assert steps == ["3", "4", "5"] and calls == [0, 1, 2]  # 0: the check after set-up
 
 
 def test_state_is_a_snapshot_though_the_dense_blocks_are_shared():

@@ -72,7 +72,8 @@ import pytest
 from conftest import run_script
 from rbc_fem.membrane import signed_area
 from rbc_fem.scene import validate
-from rbc_fem.simulation import Simulation, run_scene
+from rbc_fem.run import run_scene
+from rbc_fem.simulation import Simulation
 
 pytestmark = pytest.mark.stability
 

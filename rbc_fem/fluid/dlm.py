@@ -26,7 +26,6 @@ from .._dolfinx import MPI, PETSc
 from ..units import UM
 from .linalg import matrix_from_triplets
 from .obstacles import Obstacle, _positive
-from .obstacles import Ball, Disc  # noqa: F401  # transitional: simulation.py is being split
 from .points import _ghosted_node_values, _locate, _reduced_node_index
 
 __all__ = ["PointConstraints", "ObstacleForceHistory"]

@@ -9,23 +9,10 @@ U = Σ_j w_j u_j. With S = Σ_j w_j² = (3/8)^d the mode is multiplied by 1 - Δ
 
     λ S Δt² <= 2 ρ h^d + 2 μ κ h^{d-2} Δt.
 
-The model ignores incompressibility and the spread of the response over neighbouring nodes; it is
-checked against measured blow-up thresholds by ``benchmarks/stable_dt.py`` (explicit coupling with
-midpoint kinematics, 300 steps in shear flow, stable = no guard stop with area ±0.1 %, perimeter
-±0.5 %). Estimate / measured: with the dissertation's k_l = 5e-8 N, 0.50 (h = 0.5 µm), 0.65–0.71
-(h = 0.25 µm), 0.92 (h = 0.125 µm); with a 10× stiffer k_l = 5e-7 N, 0.92, 1.09, 1.30 — not
-conservative for stiff membranes on fine meshes, which is why ``dt = "auto"`` applies
-``numerics.dt_safety`` = 0.5 (stable in all 12 configurations, margin >= 1.55).
-
-In 3D the model is not conservative by itself: with a triangulated membrane (edge springs on a
-subdivided icosahedron, the test double of ``tests/spring_sphere.py``; explicit coupling,
-midpoint kinematics, shear at γ̇ = 2000 1/s, 1000-2000 steps) the runs were stable at 0.4 of the
-model's Δt and not at 0.5 with k = 0.3 N/m (h = 1/2 µm, level 2: volume -16 % in 2000 steps at
-0.5, blow-up at step 439 at 0.6; h = 1/4 µm, level 3: blow-up at step 300 at 0.5), stable at 0.5
-and not at 0.6 with k = 0.03 N/m (h = 1/2 µm); at 0.8 all three blew up within 50 steps. So in
-3D the estimate is the model's Δt times ``CALIBRATION[3]`` = 0.4 (estimate / measured 0.67-1.0), and ``dt_safety``
-keeps its margin of >= 2 there (the 2D model is used as it is: ``CALIBRATION[2]`` = 1). The 3D
-membrane of Chapter 4 (its area and bending terms) is to be checked against it.
+The model ignores incompressibility and the spread of the response over neighbouring nodes, so
+it is calibrated per dimension against measured blow-up thresholds (:data:`CALIBRATION`;
+``benchmarks/stable_dt.py``; the measurements are in ``docs/explicit_dt.md``), and
+``dt = "auto"`` applies ``numerics.dt_safety`` on top.
 """
 
 from __future__ import annotations
@@ -41,7 +28,7 @@ SEMI_IMPLICIT_FACTOR = 400.0  # cap of the semi-implicit auto Δt, in explicit e
 
 def membrane_stiffness(model, X: np.ndarray) -> float:
     """Largest eigenvalue of the membrane's energy Hessian at X (all terms, exact)."""
-    H = model.hessian(X, terms=("stretch", "bend", "area"), psd=False)
+    H = model.hessian(X, terms=model.terms, psd=False)
     return float(sla.eigsh(H, k=1, which="LA", return_eigenvectors=False)[0])
 
 
@@ -60,7 +47,8 @@ def explicit_dt_estimate(stiffness: float, h: float, rho: float, mu: float, d: i
     return CALIBRATION[d] * (b + np.sqrt(b * b + 4.0 * a * c)) / (2.0 * a)
 
 
-def auto_time_step(sim) -> tuple[float, str]:
+def auto_time_step(membrane, X0, flow, h: float, d: int, fluid, numerics: dict, coupling: str | None,
+                   advection: bool, t_end: float) -> tuple[float, str]:
     """The time step of a scene with ``time.dt = "auto"`` and the reason, from a-priori limits:
 
     - explicit coupling: ``dt_safety`` × :func:`explicit_dt_estimate` of the initial membrane;
@@ -78,31 +66,32 @@ def auto_time_step(sim) -> tuple[float, str]:
     - with advection, the sub-cycled advection step (Courant 0.5 per sub-step) caps Δt at
       ``ADVECTION_SUBSTEPS`` × 0.5 h / U for the largest imposed speed U (beyond that the
       explicit advection would cost more than the rest of the step).
+
+    Args: the cell's ``membrane`` and initial positions ``X0`` (None: fluid only), the imposed
+    ``flow`` (:class:`rbc_fem.effects.ImposedFlow`), the mesh size ``h`` (m) and dimension ``d``,
+    the ``fluid`` parameters (ρ, μ), the scene's ``[numerics]``, ``coupling`` ("explicit" or
+    "semi-implicit"), whether ``advection`` is on, and ``t_end`` (s).
+    Returns: (Δt, the reason).
     """
-    scene = sim.scene
-    num = scene["numerics"]
-    fp = sim.fluid_params
-    h, d = sim.domain.h, sim.domain.gdim
     limits = []
-    if sim.membrane is not None:
-        est = explicit_dt_estimate(membrane_stiffness(sim.membrane, sim.X0), h, fp.rho, fp.mu, d)
-        if scene["cell"]["coupling"] == "explicit":
-            limits.append((num["dt_safety"] * est, f"{num['dt_safety']:g} × explicit IB estimate {est:.3g} s"))
+    if membrane is not None:
+        est = explicit_dt_estimate(membrane_stiffness(membrane, X0), h, fluid.rho, fluid.mu, d)
+        if coupling == "explicit":
+            limits.append((numerics["dt_safety"] * est, f"{numerics['dt_safety']:g} × explicit IB estimate {est:.3g} s"))
         else:
-            if sim.flow.shear_rate > 0:
-                g = sim.flow.shear_rate
-                limits.append((num["shear_strain_per_step"] / g,
-                               f"semi-implicit, γ̇Δt = {num['shear_strain_per_step']:g} at γ̇ = {g:.4g} 1/s"))
+            if flow.shear_rate > 0:
+                g = flow.shear_rate
+                limits.append((numerics["shear_strain_per_step"] / g,
+                               f"semi-implicit, γ̇Δt = {numerics['shear_strain_per_step']:g} at γ̇ = {g:.4g} 1/s"))
             # an accuracy cap where the shear is slow (see the docstring)
             limits.append((SEMI_IMPLICIT_FACTOR * est,
                            f"semi-implicit, {SEMI_IMPLICIT_FACTOR:g} × explicit IB estimate {est:.3g} s"))
     else:
-        limits.append((fp.rho * h * h / fp.mu, f"fluid only: ρh²/μ at h = {h:.3g} m"))
-    if sim.effects["advection"].on and sim.flow.speed > 0:
+        limits.append((fluid.rho * h * h / fluid.mu, f"fluid only: ρh²/μ at h = {h:.3g} m"))
+    if advection and flow.speed > 0:
         n_sub = ADVECTION_SUBSTEPS
-        limits.append((n_sub * 0.5 * h / sim.flow.speed, f"advection: {n_sub} sub-steps at Courant 0.5"))
+        limits.append((n_sub * 0.5 * h / flow.speed, f"advection: {n_sub} sub-steps at Courant 0.5"))
     dt, why = min(limits)
-    t_end = scene["time"]["t_end"]
     if dt > t_end:
         dt, why = t_end, f"t_end (the limits allow {dt:.3g} s: {why})"
     return float(dt), why

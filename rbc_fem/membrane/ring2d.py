@@ -261,11 +261,34 @@ class SpringRing2D:
                                       True, True, "m²")
         self.area_target = area_target
 
-    # ---- convenience ---------------------------------------------------------------------
-    def with_alpha(self, alpha: float) -> "SpringRing2D":
-        """The same ring with another shape-memory coefficient α."""
-        return SpringRing2D(self.params.replace(alpha=alpha), self.l0, self.theta0,
-                            self.area_target)
+    # ---- the Membrane interface (rbc_fem.membrane.base) --------------------------------------
+    dim = 2
+    terms = TERMS
+    #: treated implicitly by the semi-implicit coupling (the area penalty too: see rbc_fem.ib.implicit)
+    stiff_terms = TERMS
+
+    @property
+    def n_nodes(self) -> int:
+        return self.N
+
+    @property
+    def bending_modulus(self) -> float:
+        """B = k_b l0 / 4 (N m), the small-angle limit of (2.7) with l0 = 2 R0 sin(π/N): Ca = μ γ̇ R0³ / B."""
+        return self.params.k_b * self.params.l0_circle / 4.0
+
+    @property
+    def cells(self) -> np.ndarray:
+        """The springs (i, i+1) as (N, 2) segments."""
+        i = np.arange(self.N)
+        return np.column_stack([i, (i + 1) % self.N])
+
+    def invariants(self, X) -> dict:
+        """The enclosed (signed) area s (m²) and the perimeter Σ l_i (m)."""
+        return {"area": self.area(X), "perimeter": self.perimeter(X)}
+
+    def energy_scale(self) -> float:
+        """(2.6) with (l - l0)/l0 = 1 % on every spring (N): the guard's energy floor."""
+        return 0.5 * self.params.k_l * self.N * 1e-4
 
     @property
     def alpha(self) -> float:
