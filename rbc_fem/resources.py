@@ -124,8 +124,16 @@ def count_unknowns(scene: Scene, ranks: int = 1, ranks_on_node: int = 1) -> Unkn
     step = "monolithic" if effects["monolithic"].on else "lie"
     points = 0.0
     for o in scene["obstacles"]:  # nodes inside ω and points on ∂ω spaced h (rbc_fem.fluid.dlm)
-        r = o["radius_um"] / h
-        points += (math.pi * r**2 + 2 * math.pi * r) if dim == 2 else (4 / 3 * math.pi * r**3 + 4 * math.pi * r**2)
+        kind, r = o.get("kind", "disc"), (o.get("radius_um") or 0.0) / h
+        if kind == "disc":
+            points += math.pi * r**2 + 2 * math.pi * r
+        elif kind == "ball":
+            points += 4 / 3 * math.pi * r**3 + 4 * math.pi * r**2
+        elif kind == "cylinder":  # through the domain along its axis
+            axis = o.get("axis")
+            points += (math.pi * r**2 + 2 * math.pi * r) * fine[2 if axis is None else axis]
+        else:  # a blockage such as the constriction (4.4): taken as half the domain's nodes
+            points += 0.5 * math.prod(m + 1 for m in fine)
     membrane = footprint = 0
     direct = False
     c = scene["cell"]
