@@ -16,7 +16,8 @@ import numpy as np
 
 from ..membrane.base import Membrane
 
-__all__ = ["CellModel", "BuiltCell", "CELL_MODELS", "COUPLING_KEYS", "register", "cell_model", "cell_schema"]
+__all__ = ["CellModel", "BuiltCell", "CELL_MODELS", "COUPLING_KEYS", "register", "cell_model", "cell_schema",
+           "check_placement"]
 
 _num = (int, float)
 
@@ -110,3 +111,22 @@ def cell_schema(name: str) -> dict[str, tuple]:
     model = ((str,), "ring2d", lambda v: v in CELL_MODELS,
              " or ".join(f"'{k}'" for k in CELL_MODELS) + " (the cell model)")
     return {"model": model, **cell_model(name).schema, **COUPLING_KEYS}
+
+
+def check_placement(name: str, model: str, domain_kind: str, c: dict, d: dict, n_nodes: int) -> tuple[list, list]:
+    """The checks every model shares: the domain's kind, the centre (default: the domain's middle)
+    inside the domain, the marked node an index of the membrane. Returns the domain's (lower, upper) µm."""
+    from ..scene import SceneError, domain_bounds
+
+    if d["kind"] != domain_kind:
+        raise SceneError(f"{name}: a [cell] of model {model!r} needs domain.kind = {domain_kind!r}; "
+                         f"got domain.kind = {d['kind']!r}")
+    lo, hi = domain_bounds(d)
+    if c["center_um"] is None:
+        c["center_um"] = [0.5 * (a + b) for a, b in zip(lo, hi)]
+    if not all(a < x < b for x, a, b in zip(c["center_um"], lo, hi)):
+        raise SceneError(f"{name}: cell.center_um = {c['center_um']!r} lies outside the domain "
+                         f"{' × '.join(f'[{a:g}, {b:g}]' for a, b in zip(lo, hi))} µm")
+    if isinstance(c["marked"], int) and c["marked"] >= n_nodes:
+        raise SceneError(f"{name}: cell.marked = {c['marked']!r}; accepted: 'dimple' or an index in [0, {n_nodes - 1}]")
+    return lo, hi

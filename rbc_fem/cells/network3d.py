@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from ..units import UM
-from .base import BuiltCell, register
+from .base import BuiltCell, check_placement, register
 
 __all__ = ["Network3DCell"]
 
@@ -74,21 +74,11 @@ class Network3DCell:
     # -- scene ------------------------------------------------------------------------------------
     def check(self, name: str, c: dict, values: dict) -> list[str]:
         from ..membrane.sphere import mesh_counts
-        from ..scene import SceneError, domain_bounds
+        from ..scene import SceneError
 
         d = values["domain"]
-        if d["kind"] != "box":
-            raise SceneError(f"{name}: a [cell] of model 'network3d' needs domain.kind = 'box' (3D); "
-                             f"got domain.kind = {d['kind']!r}")
-        lo, hi = domain_bounds(d)
-        if c["center_um"] is None:
-            c["center_um"] = [0.5 * (a + b) for a, b in zip(lo, hi)]
-        if not all(a < x < b for x, a, b in zip(c["center_um"], lo, hi)):
-            raise SceneError(f"{name}: cell.center_um = {c['center_um']!r} lies outside the domain "
-                             f"{' × '.join(f'[{a:g}, {b:g}]' for a, b in zip(lo, hi))} µm")
         n = mesh_counts(c["level"])[0]
-        if isinstance(c["marked"], int) and c["marked"] >= n:
-            raise SceneError(f"{name}: cell.marked = {c['marked']!r}; accepted: 'dimple' or an index in [0, {n - 1}]")
+        lo, hi = check_placement(name, self.name, "box", c, d, n)
         h = d["h_um"]
         R = math.sqrt(c["sphere_area_um2"] / (4 * math.pi))
         spacing = math.sqrt(4 * c["sphere_area_um2"] / (math.sqrt(3) * 2 * (n - 2)))  # equilateral triangles

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..units import UM
-from .base import BuiltCell, register
+from .base import BuiltCell, check_placement, register
 
 __all__ = ["Ring2DCell"]
 
@@ -56,21 +56,10 @@ class Ring2DCell:
 
     # -- scene ------------------------------------------------------------------------------------
     def check(self, name: str, c: dict, values: dict) -> list[str]:
-        from ..scene import SceneError, domain_bounds
+        from ..scene import SceneError
 
         d = values["domain"]
-        if d["kind"] != "rectangle":
-            raise SceneError(f"{name}: a [cell] of model 'ring2d' needs domain.kind = 'rectangle' (2D); "
-                             f"got domain.kind = {d['kind']!r}")
-        lo, hi = domain_bounds(d)
-        if c["center_um"] is None:
-            c["center_um"] = [0.5 * (a + b) for a, b in zip(lo, hi)]
-        if not all(a < x < b for x, a, b in zip(c["center_um"], lo, hi)):
-            raise SceneError(f"{name}: cell.center_um = {c['center_um']!r} lies outside the domain "
-                             f"[{lo[0]:g}, {hi[0]:g}] × [{lo[1]:g}, {hi[1]:g}] µm")
-        if isinstance(c["marked"], int) and c["marked"] >= c["n_particles"]:
-            raise SceneError(f"{name}: cell.marked = {c['marked']!r}; accepted: 'dimple' or an index in "
-                             f"[0, {c['n_particles'] - 1}]")
+        lo, hi = check_placement(name, self.name, "rectangle", c, d, c["n_particles"])
         R0, h = c["radius_um"], d["h_um"]
         if c["initial_shape"] == "circle" and not lo[1] + R0 < c["center_um"][1] < hi[1] - R0:
             raise SceneError(f"{name}: cell.radius_um = {R0!r} at cell.center_um = {c['center_um']!r}: the initial "
