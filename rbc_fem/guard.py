@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ._dolfinx import MPI
+from .units import UM
 
 __all__ = ["Guard", "GuardStop"]
 
@@ -134,8 +135,8 @@ class Guard:
             if X[:, a].min() <= lo[a] or X[:, a].max() >= hi[a]:
                 ax = "xyz"[a]
                 return self._fail("wall", f"a membrane particle crossed a wall ({ax} range of the membrane "
-                                          f"[{X[:, a].min() * 1e6:.4g}, {X[:, a].max() * 1e6:.4g}] µm, channel "
-                                          f"[{lo[a] * 1e6:.4g}, {hi[a] * 1e6:.4g}] µm)")
+                                          f"[{X[:, a].min() / UM:.4g}, {X[:, a].max() / UM:.4g}] µm, channel "
+                                          f"[{lo[a] / UM:.4g}, {hi[a] / UM:.4g}] µm)")
         return None
 
     def _drift(self, X) -> GuardStop | None:

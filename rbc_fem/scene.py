@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from .units import UM
+
 __all__ = ["SceneError", "SceneWarning", "Scene", "load_scene", "validate", "bundled_scenes", "DEFAULT_SCENE",
            "capillary_time"]
 
@@ -455,7 +457,7 @@ def _check_speeds(name: str, values: dict) -> None:
     depends on the cell's modulus: :func:`rbc_fem.effects.imposed_flow`.)"""
     f, mu, d = values["flow"], values["fluid"]["mu"], values["domain"]
     # the channel's width; a duct's smaller side (its centre speed is below the channel's of that width)
-    W = (min(d["size_um"][:2]) if d.get("geometry") == "duct" else d["size_um"][1]) * 1e-6
+    W = (min(d["size_um"][:2]) if d.get("geometry") == "duct" else d["size_um"][1]) * UM
     derived = []
     if f["kind"] == "shear" and f["shear_rate"] is not None:
         derived.append(("flow.shear_rate", f["shear_rate"], "the walls then move at ±γ̇W/2", f["shear_rate"] * W / 2))
@@ -464,7 +466,7 @@ def _check_speeds(name: str, values: dict) -> None:
                         f["pressure_gradient"] * W**2 / (8.0 * mu)))
     for key, v, what, U in derived:
         if U > MAX_SPEED:
-            raise SceneError(f"{name}: {key} = {v!r} in the {W * 1e6:g} µm channel gives {U:.3g} m/s ({what}); "
+            raise SceneError(f"{name}: {key} = {v!r} in the {W / UM:g} µm channel gives {U:.3g} m/s ({what}); "
                              f"accepted: at most {MAX_SPEED:g} m/s ({_MACH})")
         if U > 1.0:
             _warn(f"{name}: {key} = {v!r} gives {U:.3g} m/s ({what}): faster than blood moves anywhere "

@@ -21,6 +21,7 @@ from .fluid import FlowConditions, FluidSystem, GoAndStop, LieSplitting
 from .fluid.flows import flow_geometry
 from .params import FluidParameters
 from .scene import Scene, SceneError, domain_bounds
+from .units import UM
 
 __all__ = ["Simulation", "build_domain", "flow_conditions", "steady_velocity", "check_cell_fits"]
 
@@ -60,8 +61,8 @@ def check_cell_fits(name: str, X0: np.ndarray, lower: np.ndarray, upper: np.ndar
         if lo <= lower[a] or hi >= upper[a]:
             ax = "xyz"[a]
             raise SceneError(f"{name}: the cell (cell.center_um, cell.angle_deg, its size) spans {ax} ∈ "
-                             f"[{lo * 1e6:.4g}, {hi * 1e6:.4g}] µm, beyond the walls at {ax} = {lower[a] * 1e6:.4g} "
-                             f"and {upper[a] * 1e6:.4g} µm; accepted: a cell between the walls")
+                             f"[{lo / UM:.4g}, {hi / UM:.4g}] µm, beyond the walls at {ax} = {lower[a] / UM:.4g} "
+                             f"and {upper[a] / UM:.4g} µm; accepted: a cell between the walls")
     for ob in obstacles:
         inside = ob.signed_distance(X0) < 0
         if inside.any():

@@ -9,7 +9,7 @@ solved together ((2.33)-(2.34) with the time derivative of (2.40)):
 factored once (MUMPS, :class:`.stokes.StokesSolver`), one pair of triangular solves per step —
 or, on one rank on a periodic lattice without obstacles, one application of an exact Fourier
 solver, :class:`.fastsolve.LatticeStokesSchur` (the pressure Schur complement, one dense block per
-wavenumber; 17 ms against MUMPS's 71-90 ms per solve on the 2D dissertation grid), else
+wavenumber; several times faster than MUMPS's solves: ``docs/measurements.md``), else
 :class:`.fastsolve.LatticeSaddle`.
 
 Why: the Lie scheme (2.37)-(2.40) projects, then diffuses. Its splitting error is small only for
@@ -130,12 +130,9 @@ class MonolithicStokes(FluidStep, HasBatchedResponses, HasHomogeneousBlock):
     @property
     def batched_cost(self) -> float:
         """Cost of one column of :meth:`homogeneous_responses` relative to one
-        :meth:`homogeneous_response` (2D dissertation grid): MUMPS with many right-hand sides,
-        12 ms per column, against a MUMPS solve (71 ms; rounded up to 0.25), a
-        :class:`.fastsolve.LatticeStokesSchur` solve (17 ms: 0.7) or a
-        :class:`.fastsolve.LatticeSaddle` solve (27 ms: 0.45); without a factorisation the lattice
-        solver's chunks (Schur route 15.7 against 16.9 ms: 0.9; slab route 13 against 27 ms: 0.5)
-        or, with a solver chosen by options, column by column (1)."""
+        :meth:`homogeneous_response`, by solver (MUMPS with many right-hand sides against one
+        solve, the lattice solvers' chunks, or column by column: 1); the figures it is calibrated
+        on are in ``docs/measurements.md``."""
         from .fastsolve import LatticeStokesSchur
 
         st = self.stokes

@@ -242,8 +242,7 @@ class StokesSolver:
     def homogeneous_many(self, loads: np.ndarray, max_bytes: float = 128e6) -> np.ndarray:
         """:meth:`homogeneous` for the columns of ``loads`` (local reduced velocity x m), by one
         MUMPS solve with many right-hand sides per chunk of columns (``max_bytes`` for the dense
-        right-hand side): 12 ms per column with 152 columns against 71 ms for one (2D
-        dissertation grid, 232 k unknowns). Without a factorisation (:meth:`_factored`), and in 3D
+        right-hand side; several times cheaper per column than one solve: ``docs/measurements.md``). Without a factorisation (:meth:`_factored`), and in 3D
         with the Schur-route lattice solver (:meth:`lattice_columns_preferred`), by
         :meth:`_homogeneous_unfactored`."""
         iu, fixed = self._iu, self._fixed_local
@@ -272,11 +271,11 @@ class StokesSolver:
     @property
     def lattice_columns_preferred(self) -> bool:
         """Whether many-right-hand-side solves go through the lattice solver even where MUMPS
-        could factor: in 3D with :class:`.fastsolve.LatticeStokesSchur` (18 × 14 × 14 µm box,
-        h = 1/2 µm: 7.8 ms per column in chunks against 26.7 ms with MUMPS's many right-hand sides,
-        after a 19 s factorisation that is then not needed at all). In 2D MUMPS's are cheaper
-        (12 against 15.7 ms per column on the dissertation grid) and its factorisation is kept
-        for the selected inverse entries anyway."""
+        could factor: in 3D with :class:`.fastsolve.LatticeStokesSchur`, whose chunked columns are
+        cheaper than MUMPS's many right-hand sides and need no factorisation; in 2D MUMPS's are
+        cheaper and its factorisation is kept for the selected inverse entries anyway
+        (``docs/measurements.md``).
+        """
         from .fastsolve import LatticeStokesSchur
 
         return self.sys.d == 3 and isinstance(self.fast, LatticeStokesSchur)
