@@ -117,7 +117,9 @@ text = "\n".join([
     markdown_table(header, rows), "",
     "The dissertation gives no numbers for Fig. 4.3, only these statements; this run:", "", *verdicts, "",
     "Pictures: `rest_shapes.png` (the four rest shapes as Fig. 4.3: oblique view above, side view (along y) below)."])
-write_results("ch4_1_initial_shape", text, out, args.record)
+numbers = {f"level {L}": {k: r.diagnostics[k] for k in ("volume", "area", "diameter", "height_z", "max_thickness",
+                                                        "dimple_thickness")} for L, r in shapes.items()}
+write_results("ch4_1_initial_shape", text, out, args.record, numbers=numbers)
 # -
 
 # ## Pictures (Fig. 4.3)

@@ -148,7 +148,10 @@ text = "\n".join([
     "- conservation: see the table above (the dissertation's bounds beside this run's)", "",
     "Pictures: `D_vs_F.png` (D_A, D_T against F, Fig. 4.6), `stretched.png` (the level-"
     f"{levels_d[-1]} shapes, Fig. 4.5); `stretched_L*.xdmf` the stretched shapes (one frame per force, t = F in pN)."])
-write_results("ch4_2_1_stretching", text, out, args.record)
+numbers = {f"level {L} {conv}": {f"{q} at {p.force * 1e12:g} pN": getattr(p, q) for p in pts for q in ("D_A", "D_T")}
+           for (L, conv), pts in curves.items()}
+numbers["dynamic"] = {"D_A": dyn.D_A, "D_T": dyn.D_T, "steps": dyn_hist["steps"]}
+write_results("ch4_2_1_stretching", text, out, args.record, numbers=numbers)
 # -
 
 # ## Plot (Fig. 4.6), pictures (Fig. 4.5) and the membrane XDMF
