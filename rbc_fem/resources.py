@@ -36,14 +36,15 @@ CALIBRATION: dict[tuple[int, str], tuple[float, float]] = {
     (3, "lie"): (203.7, 1.092),
     (3, "monolithic"): (358.1, 1.022),
 }
-#: the Lie step's DLM saddle systems (one per velocity component): MiB per 1e5 (scalar velocity
-#: unknowns + DLM points), measured +19 and +65 MiB at 26 k and 103 k velocity unknowns
-DLM_LIE_MIB_PER_1E5 = 140.0
+#: the Lie step's DLM saddle systems (one per velocity component, factored): dim -> (a MiB, p) on
+#: m = (scalar velocity unknowns + DLM points) / 1e5; measured in 2D +19 and +65 MiB at 26 k and
+#: 103 k velocity unknowns, in 3D +324 MiB at 101 k (exponent 4/3: nested dissection's fill in 3D)
+DLM_LIE: dict[int, tuple[float, float]] = {2: (140.0, 1.0), 3: (1232.0, 4.0 / 3.0)}
 #: the monolithic step's sparse (MUMPS) factorisation of the saddle point, taken instead of or beside
 #: the Fourier solver with obstacles, the direct semi-implicit solve, or several ranks:
-#: (a MiB, p) on n_u / 1e5, measured +58 to +81 MiB at 26 k, +206 to +238 MiB at 103 k (2D); in 3D
-#: not measured: the 2D coefficient with nested dissection's fill exponent 4/3
-SADDLE_FACTOR: dict[int, tuple[float, float]] = {2: (230.0, 1.0), 3: (230.0, 4.0 / 3.0)}
+#: dim -> (a MiB, p) on n_u / 1e5; measured in 2D +58 to +81 MiB at 26 k, +206 to +238 MiB at 103 k,
+#: in 3D +3390 MiB at 101 k (a ball in the 8 µm box; exponent 4/3 assumed)
+SADDLE_FACTOR: dict[int, tuple[float, float]] = {2: (230.0, 1.0), 3: (3330.0, 4.0 / 3.0)}
 #: the estimate is the fit times this margin (the fits' largest under-estimate was 17 %)
 MARGIN = 1.25
 #: the membrane's kernel footprint: Peskin's 4-point kernel spans 4h, the direct block adds
@@ -167,7 +168,8 @@ def estimate_memory(counts: UnknownCounts) -> MemoryEstimate:
         fa, fp = SADDLE_FACTOR[counts.dim]
         factor = fa * n**fp
     elif counts.dlm_points:
-        factor = DLM_LIE_MIB_PER_1E5 * (counts.velocity / counts.dim + counts.dlm_points) / 1e5
+        da, dp = DLM_LIE[counts.dim]
+        factor = da * ((counts.velocity / counts.dim + counts.dlm_points) / 1e5) ** dp
     else:
         factor = 0.0
     block = 2 * 8.0 * counts.footprint_dofs**2 / 2**20

@@ -381,9 +381,18 @@ def _scene(size, h, **sections):
     ([8, 8, 8], 0.25, "lie", 101376, 4352, 374.4),
     ([16, 8, 8], 0.25, "lie", 202752, 8704, 597.5),
     ([8, 8, 8], 0.25, "monolithic", 101376, 4352, 530.0),
+    ([80, 40], 0.25, "lie+disc", 103040, 12960, 331.0),
+    ([80, 40], 0.25, "monolithic+disc", 103040, 12960, 609.2),
+    ([8, 8, 8], 0.25, "lie+ball", 101376, 4352, 697.7),
+    ([8, 8, 8], 0.25, "monolithic+ball", 101376, 4352, 3919.8),
 ])
 def test_unknown_counts_and_the_memory_estimate_against_measured_runs(size, h, step, velocity, pressure, peak):
-    c = count_unknowns(_scene(size, h, numerics={"fluid_step": step, "advection": False}))
+    step, _, obstacle = step.partition("+")
+    obstacles = {"disc": [{"center_um": [40.0, 20.0], "radius_um": 4.0}],
+                 "ball": [{"kind": "ball", "center_um": [4.0, 4.0, 4.0], "radius_um": 2.0}]}.get(obstacle, [])
+    flow = {"kind": "poiseuille", "u_max": 0.001} if obstacles else {"kind": "rest"}
+    c = count_unknowns(_scene(size, h, numerics={"fluid_step": step, "advection": False}, flow=flow,
+                              obstacles=obstacles))
     assert (c.velocity, c.pressure, c.fluid_step) == (velocity, pressure, step)
     est = estimate_memory(c).total_mib
     assert peak <= est <= 1.6 * peak, (est, peak)  # never under, at most 60 % over
