@@ -95,8 +95,13 @@ def _check_before_setup(args, scene, comm, say) -> Path:
     problem = comm.bcast(_output_problem(out) if comm.rank == 0 else None, root=0)
     if problem:
         raise SceneError(problem)
-    if args.restart:
-        read_checkpoint(Path(args.restart), comm)  # CheckpointError: missing, empty, truncated, corrupt, foreign
+    if args.restart:  # CheckpointError: missing, empty, truncated, corrupt, foreign; SceneError: another scene
+        from .restart import LAST_GOOD_MAY_CHANGE, RESTART_MAY_CHANGE, check_same_scene
+
+        meta, state = read_checkpoint(Path(args.restart), comm)
+        if meta["scene"] is not None:
+            check_same_scene(Path(args.restart), meta["scene"], scene,
+                             RESTART_MAY_CHANGE + (LAST_GOOD_MAY_CHANGE if "last_good" in state else ()))
     est = check_memory(scene, comm, args.max_memory)
     if est is not None:
         say(f"  memory estimate  {est.describe()}")
