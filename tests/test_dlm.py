@@ -347,6 +347,7 @@ def test_constricted_channel_3d_coarse():
     assert viol < 1e-10 and dq < 0.1 and du < 0.2 and dp < 0.15
 
 
+@pytest.mark.heavy  # the h = 1.25 µm comparison (test_constricted_channel_3d_coarse) stays in the default run
 def test_constricted_channel_3d_agreement_shrinks_with_h():
     """h = 0.625 µm: ~15 s and ~1.7 GB (the monolithic DLM Stokes factorisation in 3D)."""
     hs = [1.25, 0.625]

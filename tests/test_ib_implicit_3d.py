@@ -121,19 +121,22 @@ def test_semi_implicit_3d_relaxes_stably_at_250x_the_explicit_limit():
     assert np.abs(X["direct"] - X["krylov"]).max() < 1e-3 * R
 
 
-def test_semi_implicit_3d_sphere_in_shear_at_250x_the_explicit_limit():
+@pytest.mark.parametrize("runs", [
+    pytest.param(((250, "direct"), (250, "krylov")), id="250x"),
+    pytest.param(((250, "direct"), (250, "krylov"), (50, "direct")), id="250x-and-50x", marks=pytest.mark.heavy)])
+def test_semi_implicit_3d_sphere_in_shear_at_250x_the_explicit_limit(runs):
     """The stiff sphere in shear (γ̇ = 2000 1/s, 0.5 strain) spins like a rigid sphere: at 250x the
-    explicit estimate (γ̇Δt = 0.02) and at 50x, with both solves, its rotation rate agrees to 0.1 %
-    (measured: 0.9463, 0.9460 and 0.9457 of γ̇/2) and is that of a confined sphere, below γ̇/2
-    (walls 2.7 R from the centre, periodic images 5.3 R apart); volume within 0.1 %, edges within
-    0.2 % (measured 8e-4: Ca = μγ̇R/k = 1.2e-5), the centroid stays put."""
+    explicit estimate (γ̇Δt = 0.02) with both solves, and (heavy tier: 5x the steps) at 50x, its
+    rotation rate agrees to 0.1 % (measured: 0.9463, 0.9460 and 0.9457 of γ̇/2) and is that of a
+    confined sphere, below γ̇/2 (walls 2.7 R from the centre, periodic images 5.3 R apart); volume
+    within 0.1 %, edges within 0.2 % (measured 8e-4: Ca = μγ̇R/k = 1.2e-5), the centroid stays put."""
     g = 2000.0
     s = shear_box(shear_rate=g)
     S, T = icosphere(2, R)
     m = EdgeSprings.on_sphere(S, T, 0.3)
     est = _explicit_estimate(m, S, s)
     omega = {}
-    for factor, solve in [(250, "direct"), (250, "krylov"), (50, "direct")]:
+    for factor, solve in runs:
         dt = factor * est
         fl = MonolithicStokes(s, dt)
         fl.set_velocity(lambda x: np.vstack([g * x[1], 0 * x[0], 0 * x[0]]))
@@ -151,8 +154,9 @@ def test_semi_implicit_3d_sphere_in_shear_at_250x_the_explicit_limit():
         assert np.all(np.isfinite(ib.X)) and abs(vol) < 1e-3 and strain < 2e-3
         assert np.abs(ib.X.mean(axis=0)).max() < 1e-6 * R
     assert abs(omega[250, "direct"] - omega[250, "krylov"]) < 1e-3
-    assert abs(omega[250, "direct"] / omega[50, "direct"] - 1) < 1e-3
-    assert 0.9 < omega[50, "direct"] < 1.0
+    if (50, "direct") in omega:
+        assert abs(omega[250, "direct"] / omega[50, "direct"] - 1) < 1e-3
+    assert 0.9 < omega[runs[-1]] < 1.0
 
 
 SCRIPT = r'''
