@@ -170,3 +170,48 @@ def test_demo_runs(demo: Path, ranks: int, tmp_path):
 def test_demo_full_run(name: str, ranks: int, tmp_path):
     """The demos whose whole run fits a test (minutes): their own verification block and golden numbers."""
     run_demo(ROOT / "demos" / f"{name}.py", ranks, tmp_path, smoke=False, golden=FULL_GOLDEN[name], timeout=2700)
+
+
+#: the Chapter 4 membrane demos' smoke numbers (their numbers.json, run of 2026-12-20 on the
+#: rest shapes of rbc_fem.membrane.rest_shape3d cache version 2)
+CH4_GOLDEN: dict[str, dict[str, float]] = {
+    "ch4_1_initial_shape": {
+        "level 1/volume": 9.400000481919978e-17, "level 1/area": 1.34990275178205e-10,
+        "level 1/diameter": 8.133130925073202e-06, "level 1/height_z": 2.9008920318937617e-06,
+        "level 2/volume": 9.399992032021589e-17, "level 2/area": 1.3499184430526904e-10,
+        "level 2/diameter": 8.013643559988752e-06, "level 2/max_thickness": 2.439455326632775e-06,
+        "level 2/dimple_thickness": 9.797915229446949e-07,
+    },
+    "ch4_2_1_stretching": {
+        "level 2 dissertation/D_A at 96 pN": 1.1660124190839179e-05,
+        "level 2 dissertation/D_T at 96 pN": 5.917057167711936e-06,
+        "level 2 dissertation/D_A at 192 pN": 1.5226039059961814e-05,
+        "level 2 dissertation/D_T at 192 pN": 4.176158722091252e-06,
+        "level 2 per_end/D_A at 96 pN": 1.5226039061885484e-05,
+        "level 2 per_end/D_A at 192 pN": 1.92843497723685e-05,
+        "dynamic/D_A": 1.1660124274372436e-05,
+    },
+}
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+@pytest.mark.parametrize("demo, files", [
+    ("ch4_1_initial_shape", ("rest_shapes.png",)),
+    ("ch4_2_1_stretching", ("D_vs_F.png", "stretched.png", "stretched_L2.xdmf", "stretched_L2.h5"))])
+def test_chapter4_membrane_demos_smoke(demo, files, ranks, tmp_path):
+    """The §4.1/§4.2.1 demos in smoke mode, serially and on 2 ranks: their table with every
+    statement reproduced, their golden numbers, pictures and (§4.2.1) the stretched shapes'
+    membrane XDMF, which reads back."""
+    run_script((ROOT / "demos" / f"{demo}.py").read_text(), tmp_path, ranks=ranks, timeout=600,
+               args=("--smoke", "--out", "smoke"))
+    out = tmp_path / "smoke"
+    text = (out / "results.md").read_text()
+    assert "reproduced" in text and "NOT reproduced" not in text
+    bad = golden_mismatches(json.loads((out / "numbers.json").read_text()), CH4_GOLDEN[demo], DEFAULT_REL)
+    assert not bad, f"{demo} on {ranks} rank(s): " + "; ".join(bad)
+    for name in files:
+        assert (out / name).stat().st_size > 0, name
+    if demo == "ch4_2_1_stretching":
+        from rbc_fem.io.membrane_xdmf import read_membrane
+        m = read_membrane(out / "stretched_L2.xdmf", names=("loaded",))
+        assert m.X.shape == (3, 194, 3) and list(m.t) == [0.0, 96.0, 192.0]
