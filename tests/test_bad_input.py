@@ -331,8 +331,14 @@ def test_a_third_signal_abandons_the_write_and_keeps_the_previous_checkpoint(tmp
     path = tmp_path / "checkpoint.npz"
     write_checkpoint(path, [_state(1)], "{}", COMM)
     _slow_save(monkeypatch, [signal.SIGINT] * 3)
-    with pytest.raises(KeyboardInterrupt):
-        write_checkpoint(path, [_state(2)], "{}", COMM)
+    # Ctrl-C as in a terminal: a background job of a non-interactive shell (CI) starts with SIGINT
+    # ignored, and an ignored signal stays ignored (rbc_fem.interrupt)
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            write_checkpoint(path, [_state(2)], "{}", COMM)
+    finally:
+        signal.signal(signal.SIGINT, old)
     assert _same(read_checkpoint(path, COMM)[1], _state(1)) and sorted(os.listdir(tmp_path)) == ["checkpoint.npz"]
 
 
