@@ -3,7 +3,7 @@
 ch2_fluid_core as it is, passing its own verification block), and its key numbers
 (``numbers.json``, written by :func:`rbc_fem.runs.write_results`) match the golden values of
 :data:`GOLDEN`: a smoke run asserts no physics, but any change of what the code computes shows.
-The heavy tier holds the serial runs of the demos that farm their cases (:func:`demo_params`)
+The heavy tier holds the 2-rank runs of the demos that farm their cases (:func:`demo_params`)
 and the whole ch3_cell_in_shear_quick demo (its verification block and :data:`FULL_GOLDEN`).
 
 A new demo adds its row to :data:`GOLDEN` (from the numbers.json of a run of the code it was
@@ -149,12 +149,13 @@ def farms_cases(demo: Path) -> bool:
 
 
 def demo_params():
-    """Every demo on 1 and 2 ranks; the serial run of a demo that farms its cases is in the heavy
-    tier: its cases run on MPI.COMM_SELF either way, so the 2-rank run computes the same numbers
-    (bit for bit) and checks the same golden values in half the wall time (run_cases on one rank
-    has its own test in tests/test_runs.py)."""
+    """Every demo on 1 and 2 ranks; the 2-rank run of a demo that farms its cases is in the heavy
+    tier: its cases run on MPI.COMM_SELF either way, so both runs compute the same numbers (bit
+    for bit) and check the same golden values, and the smoke runs, set-up bound, took twice as long
+    on 2 ranks (62 s against 129 s for the six, 2026-12-20); the farm over 2 ranks has its own tests
+    in tests/test_runs.py."""
     return [pytest.param(demo, ranks, id=f"{ranks}-{demo.stem}",
-                         marks=[pytest.mark.heavy] if ranks == 1 and farms_cases(demo) else [])
+                         marks=[pytest.mark.heavy] if ranks == 2 and farms_cases(demo) else [])
             for ranks in (1, 2) for demo in DEMOS]
 
 
