@@ -175,6 +175,13 @@ def test_demo_full_run(name: str, ranks: int, tmp_path):
 
 #: the Chapter 4 membrane demos' smoke numbers (their numbers.json, run of 2026-12-20 on the
 #: rest shapes of rbc_fem.membrane.rest_shape3d cache version 2)
+#: The 3D rest shapes converge to a force residual of ~1e-20 N, but their shape measures keep the
+#: last bits of the equalised sphere they start from: a sphere cached by an earlier run against one
+#: computed afresh (round-off apart, 1e-19 m at a pole) moves the level-1 diameter by 5e-6 and its
+#: height by 3.3e-5 relative (measured, 2026-12-20). 1e-4 bounds that on a fresh machine and in a warm
+#: cache alike; a change of the model moves these numbers by far more.
+CH4_REL = 1e-4
+
 CH4_GOLDEN: dict[str, dict[str, float]] = {
     "ch4_1_initial_shape": {
         "level 1/volume": 9.400000481919978e-17, "level 1/area": 1.34990275178205e-10,
@@ -208,7 +215,7 @@ def test_chapter4_membrane_demos_smoke(demo, files, ranks, tmp_path):
     out = tmp_path / "smoke"
     text = (out / "results.md").read_text()
     assert "reproduced" in text and "NOT reproduced" not in text
-    bad = golden_mismatches(json.loads((out / "numbers.json").read_text()), CH4_GOLDEN[demo], DEFAULT_REL)
+    bad = golden_mismatches(json.loads((out / "numbers.json").read_text()), CH4_GOLDEN[demo], CH4_REL)
     assert not bad, f"{demo} on {ranks} rank(s): " + "; ".join(bad)
     for name in files:
         assert (out / name).stat().st_size > 0, name
