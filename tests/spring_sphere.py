@@ -45,6 +45,8 @@ def icosphere(level: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
 class EdgeSprings:
     """Test double of a 3D membrane: E = ½ k Σ_e (|x_j - x_i| - L_e)² over the edges (i, j)."""
 
+    terms = stiff_terms = ("stretch",)  # (rbc_fem.membrane.base.Membrane: its one energy term)
+
     def __init__(self, edges: np.ndarray, rest_lengths: np.ndarray, k: float):
         self.edges, self.L, self.k = edges, rest_lengths, k
         self.n = int(edges.max()) + 1

@@ -202,7 +202,8 @@ CH4_GOLDEN: dict[str, dict[str, float]] = {
 }
 
 
-@pytest.mark.parametrize("ranks", [1, 2])
+# 2 ranks: the model is replicated, the numbers are those of 1 rank (heavy tier: 28 s)
+@pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.heavy)])
 @pytest.mark.parametrize("demo, files", [
     ("ch4_1_initial_shape", ("rest_shapes.png",)),
     ("ch4_2_1_stretching", ("D_vs_F.png", "stretched.png", "stretched_L2.xdmf", "stretched_L2.h5"))])

@@ -165,6 +165,7 @@ def test_semi_implicit_with_a_dlm_obstacle():
     assert np.min(np.hypot(ib.X[:, 0] - 6.5e-6, ib.X[:, 1])) > 1.5e-6
 
 
+@pytest.mark.heavy  # 38 s; the Krylov route's results are also checked by the restart and 2-rank tests
 def test_gmres_tolerance_resolves_the_change_of_the_node_velocity(tmp_path, monkeypatch):
     """In Poiseuille flow the node velocity is mostly the cell's translation. The default test
     (start Uⁿ; residual below 1e-2 of the start's and 1e-3 of ‖U₀ - Ū₀‖) follows a tightly

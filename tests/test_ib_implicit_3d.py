@@ -88,6 +88,7 @@ def test_the_linearised_forces_leave_rigid_motions_alone():
         assert worst < 1e-12
 
 
+@pytest.mark.heavy  # 22 s; the 2D convergence onto the explicit scheme stays in the default run
 def test_semi_implicit_3d_reproduces_the_explicit_scheme_as_dt_goes_to_zero():
     """Node positions after T = 2 µs of a stretched sphere relaxing (k = 0.05 N/m), against the
     explicit scheme at Δt = 1.25e-9 s: first order in Δt (the 2D test's counterpart, Lie step,
@@ -181,6 +182,7 @@ if MPI.COMM_WORLD.rank == 0:
 
 
 @pytest.mark.mpi
+@pytest.mark.heavy  # 25 s; serial = 2 ranks of the coupling stays in the default run in 2D
 def test_semi_implicit_3d_serial_equals_two_ranks(tmp_path):
     """The 3D coupling (monolithic step; GMRES, the route on several ranks) on 2 ranks: an
     off-centre deformed sphere in shear, node positions after 4 steps equal to the serial run's

@@ -169,7 +169,9 @@ def test_cell_scene_runs_with_either_coupling(tmp_path):
         validate(raw, "cell")
 
 
-@pytest.mark.parametrize("sig,ranks", [("SIGTERM", 1), ("SIGINT", 1), pytest.param("SIGTERM", 2, marks=pytest.mark.mpi)])
+# SIGINT takes the same path as SIGTERM (one flag; test_bad_input checks both signals' deferral): heavy tier
+@pytest.mark.parametrize("sig,ranks", [("SIGTERM", 1), pytest.param("SIGINT", 1, marks=pytest.mark.heavy),
+                                       pytest.param("SIGTERM", 2, marks=pytest.mark.mpi)])
 def test_a_signal_stops_the_run_with_a_checkpoint_that_restarts_bit_for_bit(tmp_path, sig, ranks):
     """SIGTERM (a batch system's time limit) or SIGINT (Ctrl-C) during the time loop: the run
     finishes its step, writes checkpoint, diagnostics and summary ("interrupted by …") and exits
