@@ -101,6 +101,7 @@ def test_semi_implicit_3d_reproduces_the_explicit_scheme_as_dt_goes_to_zero():
     assert rates(dts, errs)[-1] >= 0.9 and errs[-1] < 0.005
 
 
+@pytest.mark.heavy  # 17 s; 250x in 3D also by the sphere in shear, which stays in the default run
 def test_semi_implicit_3d_relaxes_stably_at_250x_the_explicit_limit():
     """The semi-implicit coupling (monolithic step, both solves) at 250x the explicit estimate (which
     is stable, and twice it is not: tests/test_ib_stability.py) relaxes the stretched sphere: energy

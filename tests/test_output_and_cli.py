@@ -186,7 +186,7 @@ def test_a_signal_stops_the_run_with_a_checkpoint_that_restarts_bit_for_bit(tmp_
 
     scene = tmp_path / "long.toml"
     scene.write_text((ROOT / "rbc_fem" / "scenes" / "poiseuille_startup_2d.toml").read_text()
-                     .replace("h_um = 0.25", "h_um = 0.5").replace("t_end = 1e-4", "t_end = 1e-3")
+                     .replace("h_um = 0.25", "h_um = 0.5").replace("t_end = 1e-4", "t_end = 4e-4")
                      .replace("xdmf = true", "xdmf = false"))
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     cli = [sys.executable, "-m", "rbc_fem.cli", "run", str(scene), "--quiet"]
@@ -207,7 +207,7 @@ def test_a_signal_stops_the_run_with_a_checkpoint_that_restarts_bit_for_bit(tmp_
     assert proc.returncode == 128 + getattr(signal, sig), err
     assert f"interrupted by {sig}" in err and "--restart" in err
     summary = json.loads((tmp_path / "cut" / "summary.json").read_text())
-    assert summary["status"] == f"interrupted by {sig}" and 0 < summary["steps"] < 10000
+    assert summary["status"] == f"interrupted by {sig}" and 0 < summary["steps"] < 4000
     with np.load(tmp_path / "cut" / "checkpoint.npz") as z:
         assert int(z["r0/n"]) == summary["steps"] and int(z["ranks"]) == ranks
     assert ranks == 1 or summary["steps"] % 50 == 0
@@ -216,7 +216,7 @@ def test_a_signal_stops_the_run_with_a_checkpoint_that_restarts_bit_for_bit(tmp_
     subprocess.run(cli + ["--out", "rest", "--restart", "cut/checkpoint.npz"], cwd=tmp_path, env=env, check=True)
     subprocess.run(cli + ["--out", "straight"], cwd=tmp_path, env=env, check=True)
     with np.load(tmp_path / "rest" / "checkpoint.npz") as a, np.load(tmp_path / "straight" / "checkpoint.npz") as b:
-        assert int(a["r0/n"]) == int(b["r0/n"]) == 10000
+        assert int(a["r0/n"]) == int(b["r0/n"]) == 4000
         for k in (f"r{r}/{v}" for r in range(ranks) for v in ("u", "p")):
             if ranks == 1:
                 assert np.array_equal(a[k], b[k]), k

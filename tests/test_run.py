@@ -115,7 +115,8 @@ print("OUTPUT", s["output"])
                                                            ("semi-implicit", 2e-5, 1, "auto", "direct"),
                                                            ("explicit", 2e-8, 1, "auto", "krylov"),
                                                            ("semi-implicit", 2e-5, 2, "lie", "krylov"),
-                                                           ("semi-implicit", 2e-5, 2, "monolithic", "krylov")])
+                                                           pytest.param("semi-implicit", 2e-5, 2, "monolithic", "krylov",
+                                                                        marks=pytest.mark.heavy)])  # 11 s
 def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks, fluid, solve):
     """A run restarted from a checkpoint equals the straight run bit for bit — except the
     monolithic step on several ranks, whose parallel MUMPS factorisation is not reproducible from
