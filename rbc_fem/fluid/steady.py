@@ -29,6 +29,7 @@ import ufl
 
 from .._dolfinx import PETSc, dolfinx
 from .linalg import clear_options, set_default_options
+from .stokes import coupling_blocks
 from .system import FluidSystem
 
 __all__ = ["SteadyNavierStokes", "SteadyInfo", "Convection", "momentum_residual"]
@@ -177,22 +178,7 @@ class SteadyNavierStokes:
         self.convection = Convection(s)
         kind = method
         A = self.convection.matrix(None, kind)  # u = 0: the pattern (values replaced each step)
-        Bt = s.B.copy()
-        Bt.transpose()
-        Bt.scale(-1.0)
-        mB = s.B.copy()
-        mB.scale(-1.0)
-        np_loc, np_glob = s.B.getSizes()[0]
-        Z = PETSc.Mat().createAIJ([(np_loc, np_glob), (np_loc, np_glob)], nnz=1, comm=s.comm)
-        zp = s.new_pressure()
-        zp.zeroEntries()
-        if constraints is not None:  # -(δ/μ) m_p at the coarse nodes inside ω, as StokesSolver's
-            inside = constraints.signed_distances(s.node_coordinates("pressure")).min(axis=0) < 0.0
-            zp = s.mp.copy()
-            zp.scale(-pressure_regularisation / s.fluid.mu)
-            zp.array[~inside] = 0.0
-        Z.setDiagonal(zp)  # structural zeros: every row has a diagonal entry
-        Z.assemble()
+        Bt, mB, Z, _ = coupling_blocks(s, constraints, pressure_regularisation)  # as StokesSolver's
         self._blocks = [[A, Bt], [mB, Z]]
         if constraints is not None:
             Cb = constraints.blocked_matrix()

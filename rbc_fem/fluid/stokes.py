@@ -38,7 +38,33 @@ from .mumps_inverse import selected_inverse
 from .projection import DIRECT
 from .system import FluidSystem
 
-__all__ = ["StokesSolver"]
+__all__ = ["StokesSolver", "coupling_blocks"]
+
+
+def coupling_blocks(s: FluidSystem, constraints=None, delta: float = 1e-10):
+    """The off-diagonal blocks -Bᵀ, -B of the velocity-pressure saddle point and its pressure
+    block Z: structural zeros on the diagonal (zeroRowsColumns needs one in every row) or, with
+    obstacles, -(δ/μ) m_p at the coarse nodes inside ω (φ < 0). Returns (-Bᵀ, -B, Z, the number of
+    regularised pressure nodes)."""
+    Bt = s.B.copy()
+    Bt.transpose()
+    Bt.scale(-1.0)
+    mB = s.B.copy()
+    mB.scale(-1.0)
+    np_loc, np_glob = s.B.getSizes()[0]
+    Z = PETSc.Mat().createAIJ([(np_loc, np_glob), (np_loc, np_glob)], nnz=1, comm=s.comm)
+    diag = s.new_pressure()
+    diag.zeroEntries()
+    n_reg = 0
+    if constraints is not None:
+        inside = constraints.signed_distances(s.node_coordinates("pressure")).min(axis=0) < 0.0
+        diag = s.mp.copy()
+        diag.scale(-delta / s.fluid.mu)
+        diag.array[~inside] = 0.0
+        n_reg = s.comm.allreduce(int(inside.sum()))
+    Z.setDiagonal(diag)
+    Z.assemble()
+    return Bt, mB, Z, n_reg
 
 
 class StokesSolver:
@@ -57,20 +83,10 @@ class StokesSolver:
                 diag = s.m.copy()
                 diag.scale(self.alpha)
                 A.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
-        Bt = s.B.copy()
-        Bt.transpose()
-        Bt.scale(-1.0)
-        mB = s.B.copy()
-        mB.scale(-1.0)
-        np_loc, np_glob = s.B.getSizes()[0]
-        Z = PETSc.Mat().createAIJ([(np_loc, np_glob), (np_loc, np_glob)], nnz=1, comm=s.comm)
-        zero = s.new_pressure()
-        zero.zeroEntries()
+        Bt, mB, Z, n_reg = coupling_blocks(s, constraints, pressure_regularisation)
         self.constraints = constraints
         if constraints is not None:
-            zero = self._obstacle_pressure_regularisation(constraints, pressure_regularisation)
-        Z.setDiagonal(zero)  # structural zeros: zeroRowsColumns needs a diagonal entry in every row
-        Z.assemble()
+            self.n_regularised_pressure = n_reg
         if constraints is None:
             nest = PETSc.Mat().createNest([[A, Bt], [mB, Z]], comm=s.comm)
             self.isu, self.isp = nest.getNestISs()[0]
@@ -151,17 +167,6 @@ class StokesSolver:
         self.ksp.solve(self.b, self.x)
         if self.ksp.getConvergedReason() < 0:
             raise RuntimeError(f"Stokes KSP failed (reason {self.ksp.getConvergedReason()})")
-
-    def _obstacle_pressure_regularisation(self, constraints, delta: float) -> PETSc.Vec:
-        """-(δ/μ) m_p on the diagonal of the pressure block at coarse nodes inside ω (φ < 0)."""
-        s = self.sys
-        xp = s.node_coordinates("pressure")
-        inside = constraints.signed_distances(xp).min(axis=0) < 0.0
-        reg = s.mp.copy()
-        reg.scale(-delta / s.fluid.mu)
-        reg.array[~inside] = 0.0
-        self.n_regularised_pressure = s.comm.allreduce(int(inside.sum()))
-        return reg
 
     def solve(self, F: PETSc.Vec | None, t: float = 0.0, u_old: PETSc.Vec | None = None,
               out: tuple[PETSc.Vec, PETSc.Vec] | None = None):
