@@ -11,7 +11,13 @@ Checked every ``guard.every`` steps (:meth:`Guard.check`), in this order:
 5. fluid speed above sqrt(``energy_growth``) × the reference speed (the imposed speed, or the
    initial largest speed) — kinetic-energy growth by that factor;
 6. the drift of each invariant the cell model names (``guard_invariants``: area and perimeter of
-   the ring, volume and area of a 3D cell) beyond its ``[guard]`` tolerance;
+   the ring, volume and global area of a 3D cell, by default §4.2.2's ±0.4 % and ±0.7 %) beyond its
+   ``[guard]`` tolerance;
+7. a triangulated (3D) membrane: the largest element-area change beyond ``local_area_tolerance``
+   ("auto": §4.2.2's figure for the mesh, :func:`local_area_bound`), and inverted triangles — a
+   triangle whose normal points against the mean normal of its three edge neighbours (a fold of
+   more than 90° against the surface around it; the rest shape's sharpest, at the rim, is far
+   below), which a rigid turn of the cell leaves alone;
 
 and a solver failing inside the step (the semi-implicit GMRES diverging) is turned into a stop
 ('solver') the same way. The references (invariants, energy, speed) are part of the checkpoint, so
@@ -28,7 +34,48 @@ import numpy as np
 from ._dolfinx import MPI
 from .units import UM
 
-__all__ = ["Guard", "GuardStop"]
+__all__ = ["Guard", "GuardStop", "local_area_bound", "triangle_neighbours", "inverted_triangles"]
+
+#: §4.2.2: the largest element-area change seen in shear up to Ca = 2.8, by sphere-mesh nodes
+#: (levels 2, 3, 4: 1 %, 2 %, 5 %; level 1, not in the text, is given level 2's)
+_LOCAL_AREA_BOUNDS = ((194, 0.01), (770, 0.02), (3074, 0.05))
+
+
+def local_area_bound(n_nodes: int) -> float:
+    """``guard.local_area_tolerance = "auto"``: §4.2.2's largest local-area change for a membrane
+    of ``n_nodes`` nodes: the figure of the finest sphere level whose node count it reaches (1 %
+    below 770 nodes)."""
+    bound = _LOCAL_AREA_BOUNDS[0][1]
+    for n, b in _LOCAL_AREA_BOUNDS:
+        if n_nodes >= n:
+            bound = b
+    return bound
+
+
+def triangle_neighbours(triangles: np.ndarray) -> np.ndarray:
+    """(m, 3) the triangle across each edge (opposite to vertex 0, 1, 2) of a closed triangulation
+    (every edge shared by two triangles; ValueError otherwise)."""
+    T = np.asarray(triangles)
+    m = T.shape[0]
+    e = np.stack([T[:, [1, 2]], T[:, [2, 0]], T[:, [0, 1]]], axis=1).reshape(-1, 2)
+    key = np.sort(e, axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    if np.any(counts != 2):
+        raise ValueError("triangle_neighbours: the triangulation is not closed (an edge is not shared by "
+                         "exactly two triangles)")
+    order = np.argsort(inv.ravel(), kind="stable")
+    a, b = order[0::2], order[1::2]
+    nb = np.empty(3 * m, dtype=np.int64)
+    nb[a], nb[b] = b // 3, a // 3
+    return nb.reshape(m, 3)
+
+
+def inverted_triangles(X: np.ndarray, triangles: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
+    """Indices of the triangles whose normal n_i has n_i · Σ_j n_j < 0 over its edge neighbours j
+    (area-weighted normals): flipped against the surface around them."""
+    P = X[triangles]
+    n = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+    return np.flatnonzero(np.einsum("ij,ij->i", n, n[neighbours].sum(axis=1)) < 0)
 
 
 @dataclass
@@ -60,9 +107,15 @@ class Guard:
         self.estimate = None
         self.invariants0: dict[str, float] = {}
         self.energy_ref = 0.0
+        self.areas0 = self.neighbours = None
         if m is not None:
             X0 = sim.cell.X
             self.invariants0 = m.invariants(X0)
+            if m.cells.shape[1] == 3:  # a triangulated membrane: local areas and inverted triangles
+                self.areas0 = self._areas(X0)
+                self.neighbours = triangle_neighbours(m.cells)
+                tol = options.get("local_area_tolerance", "auto")
+                self.local_area_tolerance = local_area_bound(m.n_nodes) if tol == "auto" else float(tol)
             self.energy_ref = max(m.energy(X0), m.energy_scale())
             if sim.scene["cell"]["coupling"] == "explicit":
                 from .ib.stability import explicit_dt_estimate, membrane_stiffness
@@ -76,6 +129,8 @@ class Guard:
     def state(self) -> dict[str, np.ndarray]:
         s = {"guard_energy_ref": np.array(self.energy_ref), "guard_speed_ref": np.array(self.speed_ref)}
         s.update({f"guard_ref_{k}": np.array(v) for k, v in self.invariants0.items()})
+        if self.areas0 is not None:
+            s["guard_local_areas"] = self.areas0.copy()
         return s
 
     def set_state(self, s: dict[str, np.ndarray]) -> None:
@@ -86,6 +141,8 @@ class Guard:
         for k in self.invariants0:
             if f"guard_ref_{k}" in s:
                 self.invariants0[k] = float(s[f"guard_ref_{k}"])
+        if self.areas0 is not None and "guard_local_areas" in s:
+            self.areas0 = np.array(s["guard_local_areas"], dtype=float)
 
     # -------------------------------------------------------------------------------------------
     def _fail(self, check: str, what: str) -> GuardStop:
@@ -147,6 +204,25 @@ class Guard:
                 return self._fail(name, f"{name} drift {d:+.3%} beyond ±{self.opt[key]:.3%}")
         return None
 
+    def _areas(self, X) -> np.ndarray:
+        P = X[self.sim.membrane.cells]
+        return 0.5 * np.linalg.norm(np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]), axis=1)
+
+    def _surface(self, X) -> GuardStop | None:
+        """Check 7: the local areas and inverted triangles of a triangulated membrane."""
+        if self.areas0 is None:
+            return None
+        flipped = inverted_triangles(X, self.sim.membrane.cells, self.neighbours)
+        if flipped.size:
+            return self._fail("inverted", f"{flipped.size} inverted triangle(s) (normal against its neighbours'; "
+                                          f"first: triangle {int(flipped[0])})")
+        change = np.abs(self._areas(X) / self.areas0 - 1.0)
+        i = int(np.argmax(change))
+        if change[i] > self.local_area_tolerance:
+            return self._fail("local_area", f"local area change {change[i]:.3%} (triangle {i}) beyond "
+                                            f"±{self.local_area_tolerance:.3%}")
+        return None
+
     def check(self) -> GuardStop | None:
         sim = self.sim
         if sim.n % self.opt["every"]:
@@ -162,7 +238,7 @@ class Guard:
                                              "mesh cells in one step (max |U| dt / h > 1)")
         stop = stop or self._energy()
         if stop is None and cell is not None:
-            stop = self._drift(cell.X)
+            stop = self._drift(cell.X) or self._surface(cell.X)
         if stop is None:
             self._good = sim.state()
             self._good_step = sim.n

@@ -37,7 +37,7 @@ import numpy as np
 from .units import UM
 
 __all__ = ["SceneError", "SceneWarning", "Scene", "load_scene", "validate", "bundled_scenes", "DEFAULT_SCENE",
-           "capillary_time"]
+           "capillary_time", "mesh_flow_geometry"]
 
 DEFAULT_SCENE = "cell_tumbling_2d_short"
 
@@ -67,6 +67,7 @@ _PLAUSIBLE: dict[tuple[str, str], tuple[float, float, str]] = {
     ("flow", "shear_rate"): (0.0, 1e5, "shear rates in blood stay below ~1e4 1/s"),
     ("flow", "wall_speed"): (0.0, 1.0, "blood moves at up to ~1 m/s (the aorta)"),
     ("flow", "u_max"): (0.0, 1.0, "blood moves at up to ~1 m/s (the aorta)"),
+    ("flow", "u_mean"): (0.0, 1.0, "blood moves at up to ~1 m/s (the aorta)"),
     ("flow", "capillary_number"): (0.0, 100.0, "the dissertation's cells go up to Ca = 36"),
     ("time", "t_end"): (0.0, 1.0, "the dissertation's runs last at most 0.2 s"),
     ("domain", "h_um"): (0.01, 1e3, "below 10 nm the continuum model does not hold"),
@@ -99,6 +100,14 @@ def _vec(n):
     return lambda v: len(v) == n and all(isinstance(a, _num) and not isinstance(a, bool) for a in v)
 
 
+def _names(v):
+    return isinstance(v, str) and v != "" or isinstance(v, list) and v and all(isinstance(a, str) and a for a in v)
+
+
+def _pairs(v):
+    return all(isinstance(p, list) and len(p) == 2 and all(isinstance(a, str) and a for a in p) for p in v)
+
+
 def _pos_or_auto(v):
     return v == "auto" if isinstance(v, str) else v > 0
 
@@ -108,7 +117,8 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     "": {"description": ((str,), "", None, "a string"),
          "profile": ((str,), None, None, "the name of a [profiles.NAME] table")},
     "domain": {
-        "kind": ((str,), "rectangle", lambda v: v in ("rectangle", "box"), "'rectangle' or 'box'"),
+        "kind": ((str,), "rectangle", lambda v: v in ("rectangle", "box", "mesh"),
+                 "'rectangle' or 'box' (lattices of domain.size_um) or 'mesh' (the gmsh file domain.mesh)"),
         "size_um": ((list,), None, lambda v: len(v) in (2, 3) and all(isinstance(a, _num) and a > 0 for a in v),
                     "a list of 2 (rectangle) or 3 (box) positive lengths in µm"),
         "h_um": ((_num,), None, lambda v: v >= 1e-4,
@@ -119,6 +129,18 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "geometry": ((str,), "channel", lambda v: v in ("channel", "duct"),
                      "'channel' (walls at y = 0 and the width, periodic along the other axes) or 'duct' "
                      "(a box periodic along z with walls on the four other sides, §4.4)"),
+        # a user's gmsh file (kind = "mesh"): its named boundary groups, each given one condition
+        "mesh": ((str,), None, lambda v: v.endswith((".geo", ".msh")),
+                 "the path of a gmsh .geo or .msh file, relative to the scene file (domain.kind = 'mesh')"),
+        "unit": ((str,), "um", lambda v: v in ("um", "m"), "'um' or 'm': the length unit of the mesh file"),
+        "walls": ((str, list), None, _names, "a name or a list of names of the mesh file's boundary groups: "
+                                             "no-slip walls"),
+        "inflow": ((str, list), None, _names, "a name or a list of names of the mesh file's boundary groups on one "
+                                              "flat face: the inflow (flow.kind = 'inflow')"),
+        "outflow": ((str, list), None, _names, "a name or a list of names of the mesh file's boundary groups: "
+                                               "traction-free outflow"),
+        "periodic": ((list,), None, _pairs, "a list of pairs of the mesh file's boundary groups on opposite faces "
+                                            "of its bounding box, e.g. [[\"left\", \"right\"]]"),
     },
     "fluid": {
         "rho": ((_num,), 1000.0, lambda v: 1e-2 <= v <= 1e5,
@@ -127,7 +149,8 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
                "a viscosity in [1e-7, 1e6] Pa·s (from below any gas to pitch; plasma 1.2e-3)"),
     },
     "flow": {
-        "kind": ((str,), "rest", lambda v: v in ("rest", "shear", "poiseuille"), "'rest', 'shear' or 'poiseuille'"),
+        "kind": ((str,), "rest", lambda v: v in ("rest", "shear", "poiseuille", "inflow"),
+                 "'rest', 'shear', 'poiseuille' or 'inflow' (the inflow groups of a domain.kind = 'mesh')"),
         "shear_rate": ((_num,), None, lambda v: 0 <= v <= 1e9, "a shear rate in [0, 1e9] 1/s"),
         "wall_speed": ((_num,), None, lambda v: 0 <= v <= MAX_SPEED,
                        f"a wall speed in [0, {MAX_SPEED:g}] m/s (walls move at ±wall_speed; {_MACH})"),
@@ -135,10 +158,17 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "u_max": ((_num,), None, lambda v: 0 <= v <= MAX_SPEED,
                   f"a steady centre-line speed in [0, {MAX_SPEED:g}] m/s ({_MACH})"),
         "pressure_gradient": ((_num,), None, lambda v: v >= 0, "a driving pressure gradient -dp/dx >= 0 in Pa/m"),
+        "u_mean": ((_num,), None, lambda v: 0 <= v <= MAX_SPEED,
+                   f"a mean inflow speed in [0, {MAX_SPEED:g}] m/s (flow.kind = 'inflow'; {_MACH})"),
+        "inflow_profile": ((str,), "parabolic", lambda v: v in ("parabolic", "uniform"),
+                           "'parabolic' (zero at the inflow's edges; peak flow.u_max or mean flow.u_mean) or "
+                           "'uniform' (flow.kind = 'inflow')"),
         "schedule": ((str,), "steady", lambda v: v in ("steady", "go-and-stop"), "'steady' or 'go-and-stop'"),
         "t_stop": ((_num,), None, lambda v: v > 0, "a positive time in s (the walls stop then)"),
-        "initial": ((str,), "steady", lambda v: v in ("steady", "rest"),
-                    "'steady' (start from the imposed steady flow) or 'rest' (fluid at rest, a start-up flow)"),
+        "initial": ((str,), "steady", lambda v: v in ("steady", "rest", "stokes", "navier-stokes"),
+                    "'steady' (the imposed steady flow: its closed form where the geometry has one, "
+                    "else the steady solve), 'stokes' or 'navier-stokes' (the discrete steady solve of that "
+                    "kind, obstacles included: rbc_fem.fluid.steady) or 'rest' (fluid at rest, a start-up flow)"),
     },
     "time": {
         "dt": ((_num, str), None, _pos_or_auto, "a positive time step in s or 'auto'"),
@@ -150,6 +180,12 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
                        "unsteady Stokes in one saddle-point solve, no splitting error; Stokes flow only) or "
                        "'auto' (monolithic under the semi-implicit coupling without advection, else lie)"),
         "projection": ((str,), "schur", lambda v: v in ("schur", "uzawa"), "'schur' or 'uzawa'"),
+        "pressure_scheme": ((str,), "dissertation", lambda v: v in ("dissertation", "incremental", "rotational"),
+                            "'dissertation' ((2.38) as written), 'incremental' or 'rotational' (pressure "
+                            "correction: the steady state is the steady solution's; Lie step only)"),
+        "convection": ((str,), "wave", lambda v: v in ("wave", "semi-implicit"),
+                       "'wave' (the wave-like sub-step (2.39)) or 'semi-implicit' (in the diffusion step, about "
+                       "u^{n+1/3}; needs advection on and no obstacles)"),
         "advection": ((bool, str), "auto", lambda v: v == "auto" if isinstance(v, str) else True,
                       "true, false or 'auto' (on when the Reynolds number >= numerics.reynolds_threshold)"),
         "reynolds_threshold": ((_num,), 1.0, lambda v: v > 0, "a positive Reynolds number"),
@@ -166,7 +202,13 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "enabled": ((bool,), True, None, "true or false"),
         "area_tolerance": ((_num,), 0.01, lambda v: v > 0, "a positive relative area drift"),
         "perimeter_tolerance": ((_num,), 0.05, lambda v: v > 0, "a positive relative perimeter drift"),
-        "volume_tolerance": ((_num,), 0.01, lambda v: v > 0, "a positive relative volume drift (3D cells)"),
+        "volume_tolerance": ((_num,), 0.004, lambda v: v > 0,
+                             "a positive relative volume drift (3D cells; default ±0.4 %, §4.2.2)"),
+        "surface_area_tolerance": ((_num,), 0.007, lambda v: v > 0,
+                                   "a positive relative global-area drift (3D cells; default ±0.7 %, §4.2.2)"),
+        "local_area_tolerance": ((_num, str), "auto", lambda v: v == "auto" if isinstance(v, str) else v > 0,
+                                 "'auto' (§4.2.2's largest element-area change of the mesh level: 1 % at "
+                                 "levels 1-2, 2 % at 3, 5 % at 4) or a positive relative change (3D cells)"),
         "energy_growth": ((_num,), 100.0, lambda v: v > 1, "a factor > 1 on the membrane energy"),
         "every": ((int,), 1, lambda v: v > 0, "a positive number of steps between checks"),
     },
@@ -265,7 +307,7 @@ def _check_table(name, section, given, spec, where_prefix):
     for key, (types, default, check, accepted) in spec.items():
         where = f"{where_prefix}{key}"
         if key not in given:
-            if (section, key) in _REQUIRED:
+            if (section, key) in _REQUIRED and not (section == "domain" and given.get("kind") == "mesh"):
                 raise SceneError(f"{name}: {where} is required ({accepted})")
             out[key] = default
             continue
@@ -301,9 +343,10 @@ def merge_tables(base: dict, over: dict, prefix: str = "", changed: dict | None 
 
 
 def validate(raw: dict, name: str = "scene", profile: str | None = None,
-             overrides: dict | None = None) -> Scene:
+             overrides: dict | None = None, base: Path | str | None = None) -> Scene:
     """Check a parsed TOML document against the schema; apply a profile, then ``overrides``
-    (a nested dict); fill defaults."""
+    (a nested dict); fill defaults. ``base``: the folder a relative ``domain.mesh`` is found in
+    (the scene file's; default the working directory)."""
     raw = dict(raw)
     profiles = raw.pop("profiles", {})
     if not isinstance(profiles, dict) or not all(isinstance(p, dict) for p in profiles.values()):
@@ -347,7 +390,7 @@ def validate(raw: dict, name: str = "scene", profile: str | None = None,
     values["obstacles"] = [_check_table(name, "obstacles", o, _OBSTACLE, f"obstacles[{i}].")
                            for i, o in enumerate(obstacles)]
     values["cell"] = _cell_values(name, raw["cell"]) if "cell" in raw else None
-    _check_consistency(name, values)
+    _check_consistency(name, values, base)
     return Scene(name, values, chosen, changed, tuple(profiles))
 
 
@@ -371,42 +414,31 @@ def _cell_models() -> list[str]:
     return list(CELL_MODELS)
 
 
-def _check_consistency(name: str, values: dict) -> None:
+def _check_consistency(name: str, values: dict, base=None) -> None:
     from .domain.lattice import cells_per_axis  # the mesh's own rule, checked before anything is built
 
     d, f, c = values["domain"], values["flow"], values["cell"]
+    if d["kind"] == "mesh":
+        _check_mesh_domain(name, values, base)
+    else:
+        _check_lattice(name, d, f, cells_per_axis)
     n = len(d["size_um"])
-    if (d["kind"] == "rectangle") != (n == 2):
-        raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} does not fit domain.kind = {d['kind']!r} "
-                         "(a rectangle has 2 lengths, a box 3)")
-    if d["geometry"] == "duct" and (d["kind"] != "box" or f["kind"] == "shear" or f["capillary_number"] is not None):
-        raise SceneError(f"{name}: domain.geometry = 'duct' with domain.kind = {d['kind']!r}, flow.kind = {f['kind']!r}"
-                         f"{', flow.capillary_number' if f['capillary_number'] is not None else ''}; accepted: a "
-                         "'box' with flow.kind 'rest' or 'poiseuille' by u_max or pressure_gradient (the duct has no "
-                         "moving walls, and its capillary-number mapping is not defined)")
-    for a, L in enumerate(d["size_um"]):
-        if L / (2 * d["h_um"]) > 1e12:  # (cells_per_axis would overflow)
-            raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} with domain.h_um = {d['h_um']!r}: "
-                             f"{L / (2 * d['h_um']):.3g} coarse cells along {'xyz'[a]}; accepted: at most 1e12 "
-                             "(and a run that fits the machine's memory)")
-    try:
-        coarse = cells_per_axis(d["size_um"], d["h_um"])
-    except ValueError as e:
-        raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} with domain.h_um = {d['h_um']!r}: {e}; "
-                         "accepted: lengths that are whole multiples of 2·h_um") from None
-    _check_resolution(name, d, coarse)
     speed_keys = {"shear": ("shear_rate", "wall_speed", "capillary_number"),
-                  "poiseuille": ("u_max", "pressure_gradient", "capillary_number")}
+                  "poiseuille": ("u_max", "pressure_gradient", "capillary_number"), "inflow": ("u_max", "u_mean")}
     for kind, keys in speed_keys.items():
         given = [k for k in keys if f[k] is not None]
         if f["kind"] == kind and len(given) != 1:
             raise SceneError(f"{name}: flow.kind = {kind!r} needs exactly one of "
                              f"{', '.join('flow.' + k for k in keys)}; got {given or 'none'}")
-    others = {"rest": speed_keys["shear"] + speed_keys["poiseuille"],
-              "shear": ("u_max", "pressure_gradient"), "poiseuille": ("shear_rate", "wall_speed")}[f["kind"]]
+    others = {"rest": speed_keys["shear"] + speed_keys["poiseuille"] + ("u_mean",),
+              "shear": ("u_max", "pressure_gradient", "u_mean"), "poiseuille": ("shear_rate", "wall_speed", "u_mean"),
+              "inflow": ("shear_rate", "wall_speed", "pressure_gradient", "capillary_number")}[f["kind"]]
     for k in others:
         if f[k] is not None:
             raise SceneError(f"{name}: flow.{k} = {f[k]!r} does not apply to flow.kind = {f['kind']!r}")
+    if f["inflow_profile"] != "parabolic" and f["kind"] != "inflow":
+        raise SceneError(f"{name}: flow.inflow_profile = {f['inflow_profile']!r} applies to flow.kind = 'inflow'; "
+                         f"got flow.kind = {f['kind']!r}")
     if f["capillary_number"] is not None and c is None:
         raise SceneError(f"{name}: flow.capillary_number = {f['capillary_number']!r} needs a [cell] "
                          "(Ca is defined by the cell's bending modulus and radius)")
@@ -437,6 +469,148 @@ def _check_consistency(name: str, values: dict) -> None:
     if isinstance(t["dt"], (int, float)) and t["t_end"] < t["dt"]:
         raise SceneError(f"{name}: time.t_end = {t['t_end']!r} is shorter than time.dt = {t['dt']!r}")
     _check_time(name, values)
+
+
+def _check_lattice(name: str, d: dict, f: dict, cells_per_axis) -> None:
+    """The lattice of ``[domain]`` (kind rectangle or box): its sizes and resolution; no mesh keys."""
+    for key in _MESH_KEYS:
+        if d[key] is not None:
+            raise SceneError(f"{name}: domain.{key} = {d[key]!r} applies to domain.kind = 'mesh' (a gmsh file); "
+                             f"this domain is a {d['kind']!r}")
+    if f["kind"] == "inflow":
+        raise SceneError(f"{name}: flow.kind = 'inflow' needs a domain.kind = 'mesh' with domain.inflow groups; "
+                         f"this domain is a {d['kind']!r} (accepted here: 'rest', 'shear', 'poiseuille')")
+    n = len(d["size_um"])
+    if (d["kind"] == "rectangle") != (n == 2):
+        raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} does not fit domain.kind = {d['kind']!r} "
+                         "(a rectangle has 2 lengths, a box 3)")
+    if d["geometry"] == "duct" and (d["kind"] != "box" or f["kind"] == "shear" or f["capillary_number"] is not None):
+        raise SceneError(f"{name}: domain.geometry = 'duct' with domain.kind = {d['kind']!r}, flow.kind = {f['kind']!r}"
+                         f"{', flow.capillary_number' if f['capillary_number'] is not None else ''}; accepted: a "
+                         "'box' with flow.kind 'rest' or 'poiseuille' by u_max or pressure_gradient (the duct has no "
+                         "moving walls, and its capillary-number mapping is not defined)")
+    for a, L in enumerate(d["size_um"]):
+        if L / (2 * d["h_um"]) > 1e12:  # (cells_per_axis would overflow)
+            raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} with domain.h_um = {d['h_um']!r}: "
+                             f"{L / (2 * d['h_um']):.3g} coarse cells along {'xyz'[a]}; accepted: at most 1e12 "
+                             "(and a run that fits the machine's memory)")
+    try:
+        coarse = cells_per_axis(d["size_um"], d["h_um"])
+    except ValueError as e:
+        raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} with domain.h_um = {d['h_um']!r}: {e}; "
+                         "accepted: lengths that are whole multiples of 2·h_um") from None
+    _check_resolution(name, d, coarse)
+
+
+#: the [domain] keys of a user's gmsh file (kind = "mesh")
+_MESH_KEYS = ("mesh", "walls", "inflow", "outflow", "periodic")
+_CONDITIONS = ("walls", "inflow", "outflow")
+
+
+def _group_list(v) -> list[str]:
+    return [] if v is None else [v] if isinstance(v, str) else list(v)
+
+
+def _mesh_file(name: str, d: dict, base) -> tuple[str, Any]:
+    """The absolute path of ``domain.mesh`` and its :class:`~rbc_fem.domain.user_mesh.MeshFileInfo`."""
+    from .domain.user_mesh import UNITS, inspect_mesh_file
+
+    if d["mesh"] is None:
+        raise SceneError(f"{name}: domain.kind = 'mesh' needs domain.mesh (a gmsh .geo or .msh file, relative to the "
+                         "scene file)")
+    path = Path(d["mesh"]).expanduser()
+    path = path if path.is_absolute() else Path(base if base is not None else Path.cwd()) / path
+    path = str(path.resolve())
+    if path.endswith(".geo") and d["h_um"] is None:
+        raise SceneError(f"{name}: domain.mesh = {d['mesh']!r} is a .geo file: domain.h_um (the fine mesh size; gmsh "
+                         "meshes at 2·h_um) is required")
+    if path.endswith(".msh") and d["h_um"] is not None:
+        raise SceneError(f"{name}: domain.h_um = {d['h_um']!r} does not apply to the .msh file domain.mesh = "
+                         f"{d['mesh']!r} (its mesh is fixed; h is half its longest edge); accepted: no domain.h_um, "
+                         "or a .geo file")
+    h = None if d["h_um"] is None else d["h_um"] * UM / UNITS[d["unit"]]
+    try:
+        return path, inspect_mesh_file(path, h)
+    except ValueError as e:
+        raise SceneError(f"{name}: domain.mesh = {d['mesh']!r}: {e}") from None
+
+
+def _check_mesh_domain(name: str, values: dict, base) -> None:
+    """``[domain]`` of kind "mesh": the file reads (and a .geo meshes), every named boundary group of
+    the file has exactly one condition (domain.walls, inflow, outflow, periodic) and every group named
+    exists; the inflow and periodic faces fit (:meth:`~rbc_fem.fluid.flows.MeshFlow.from_groups`);
+    no cell or obstacles (they need the lattice). Fills ``domain.mesh`` (absolute), ``size_um`` and
+    ``origin_um`` (the file's bounding box) and, for a .msh, ``h_um``."""
+    from .domain.user_mesh import UNITS
+
+    d, f = values["domain"], values["flow"]
+    for key, v in (("size_um", d["size_um"]), ("origin_um", d["origin_um"])):
+        if v is not None:
+            raise SceneError(f"{name}: domain.{key} = {v!r} does not apply to domain.kind = 'mesh' (the mesh file "
+                             "fixes the domain); accepted: no domain.size_um or domain.origin_um")
+    if d["geometry"] != "channel":
+        raise SceneError(f"{name}: domain.geometry = {d['geometry']!r} does not apply to domain.kind = 'mesh' (its "
+                         "flow geometry is its groups: domain.walls, inflow, outflow, periodic)")
+    if values["cell"] is not None or values["obstacles"]:
+        raise SceneError(f"{name}: a {'[cell]' if values['cell'] is not None else '[[obstacles]]'} in a domain of kind "
+                         "'mesh': the immersed boundary and the DLM obstacles need the lattice (domain.kind "
+                         "'rectangle' or 'box'); accepted: a mesh domain with fluid only (body-fitted obstacles are "
+                         "holes of the mesh, their boundaries walls)")
+    if f["kind"] not in ("rest", "inflow"):
+        raise SceneError(f"{name}: flow.kind = {f['kind']!r} in a domain of kind 'mesh'; accepted: 'rest' or 'inflow' "
+                         "(a profile on domain.inflow)")
+    path, info = _mesh_file(name, d, base)
+    where = f"domain.mesh = {d['mesh']!r}"
+    groups = info.group_names
+    given = {k: _group_list(d[k]) for k in _CONDITIONS}
+    given["periodic"] = [g for pair in (d["periodic"] or []) for g in pair]
+    seen: dict[str, str] = {}
+    for key, names in given.items():
+        for g in names:
+            if g not in info.boundary_groups:
+                what = (f"a group of dimension {info.dim} (cells), not of boundary facets" if g in info.other_groups
+                        else f"not a boundary group of the file{_suggest(g, groups)}")
+                raise SceneError(f"{name}: domain.{key} names {g!r}: {what}; {where} has the boundary groups "
+                                 f"{groups}")
+            if g in seen:
+                raise SceneError(f"{name}: group {g!r} is given twice (domain.{seen[g]} and domain.{key}); accepted: "
+                                 "one condition per group")
+            seen[g] = key
+    bare = [g for g in groups if g not in seen]
+    if bare:
+        raise SceneError(f"{name}: the boundary group{'s' if len(bare) > 1 else ''} {bare} of {where} "
+                         f"{'have' if len(bare) > 1 else 'has'} no condition; accepted: each of {groups} named in "
+                         "domain.walls, domain.inflow, domain.outflow or domain.periodic")
+    if f["kind"] == "inflow" and not given["inflow"]:
+        raise SceneError(f"{name}: flow.kind = 'inflow' needs domain.inflow (one or more of {groups})")
+    if f["kind"] == "inflow" and not given["outflow"]:
+        raise SceneError(f"{name}: flow.kind = 'inflow' without domain.outflow: the inflow's volume has nowhere to go "
+                         f"(the flow is incompressible); accepted: an outflow among {groups}")
+    s = UNITS[d["unit"]] / UM  # the file's unit in µm
+    d["mesh"] = path
+    d["origin_um"] = [float(v) * s for v in info.lower]
+    d["size_um"] = [float(b - a) * s for a, b in zip(info.lower, info.upper)]
+    if d["h_um"] is None:
+        d["h_um"] = 0.5 * info.longest_edge * s
+    try:
+        mesh_flow_geometry(values)
+    except ValueError as e:
+        raise SceneError(f"{name}: {where}: {e}") from None
+
+
+def mesh_flow_geometry(values: dict):
+    """The :class:`~rbc_fem.fluid.flows.MeshFlow` of a validated mesh scene's values (lengths in m)."""
+    from .domain.user_mesh import UNITS, inspect_mesh_file
+    from .fluid.flows import MeshFlow
+
+    d, f = values["domain"], values["flow"]
+    u = UNITS[d["unit"]]
+    info = inspect_mesh_file(d["mesh"], None if d["mesh"].endswith(".msh") else d["h_um"] * UM / u)
+    boxes = {k: (np.asarray(g.lower) * u, np.asarray(g.upper) * u) for k, g in info.boundary_groups.items()}
+    return MeshFlow.from_groups(info.dim, np.asarray(info.lower) * u, np.asarray(info.upper) * u, boxes,
+                                walls=_group_list(d["walls"]), inflow=_group_list(d["inflow"]),
+                                outflow=_group_list(d["outflow"]), periodic=[tuple(p) for p in d["periodic"] or []],
+                                profile=f["inflow_profile"])
 
 
 _AXES = "xyz"
@@ -587,7 +761,7 @@ def load_scene(name_or_path: str | Path | None = None, profile: str | None = Non
     bundled = bundled_scenes()
     path = bundled.get(str(name_or_path), Path(name_or_path))
     return validate(_read_toml(path, str(name_or_path), bundled), name=path.stem, profile=profile,
-                    overrides=overrides)
+                    overrides=overrides, base=path.resolve().parent)
 
 
 _MAX_SCENE_BYTES = 16 * 2**20

@@ -2,16 +2,23 @@
 
 The principal axes are those of the membrane's area-weighted second moment (the inertia of a
 uniform shell, lumped on the nodes by a third of each triangle's area): L ≥ W ≥ B the extents of
-the nodes along them. The inclination is the angle of the long axis in the shear plane (x, y)
-against the flow (x); D_A and D_T the axial and transverse diameters of §4.2.1; the Taylor
-deformation (L - B)/(L + B) from the inertia ellipsoid's semi-axes.
+the nodes along them. The inclination θ is the angle of the cell's long direction in the shear
+plane (x, y) against the flow (x): the major axis of the x-y block of the second moment, which is
+the long principal axis when that lies in the plane and stays defined for a disc whose two long
+axes are equal (its symmetry axis in the plane). D_A and D_T are the axial and transverse diameters
+of §4.2.1 (the extent along the long axis, the largest extent across it); the Taylor deformation
+(L - B)/(L + B) comes from the inertia ellipsoid's semi-axes. The phase φ of the marked particle is
+the 2D one (§3.2, :func:`rbc_fem.analysis.diagnostics.phase_angle`) in the shear plane: the
+clockwise angle from the in-plane short direction to the particle, modulo π, so a rigid turn of
+the cell leaves it unchanged and the membrane's tank-treading advances it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["node_areas", "principal_axes", "cell_shape", "body_frame"]
+__all__ = ["node_areas", "principal_axes", "shear_plane_inclination", "diameters", "phase_angle_3d",
+           "cell_shape", "body_frame"]
 
 
 def node_areas(X: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -38,19 +45,55 @@ def principal_axes(X: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np
     return c, np.sqrt(3.0 * np.maximum(lam[order], 0.0)), V
 
 
-def cell_shape(X: np.ndarray, triangles: np.ndarray) -> dict[str, float]:
-    """Centre (m), inclination θ of the long axis in the x–y plane (rad, in (-π/2, π/2]), the
-    extents along the principal axes (L ≥ W ≥ B, m), the Taylor deformation (a_1 - a_3)/(a_1 + a_3)
-    of the inertia ellipsoid."""
+def _wrap_half_turn(a: float) -> float:
+    """a modulo π in (-π/2, π/2]."""
+    return float(np.pi / 2 - np.mod(np.pi / 2 - a, np.pi))
+
+
+def shear_plane_inclination(X: np.ndarray, triangles: np.ndarray) -> float:
+    """θ (rad, in (-π/2, π/2]): the angle from x to the major axis of the x-y block of the shell's
+    second moment (see the module docstring), counter-clockwise like the 2D inclination."""
+    w = node_areas(X, triangles)
+    Y = X[:, :2] - w @ X[:, :2] / w.sum()
+    M = (Y * w[:, None]).T @ Y
+    return _wrap_half_turn(0.5 * np.arctan2(2.0 * M[0, 1], M[0, 0] - M[1, 1]))
+
+
+def diameters(X: np.ndarray, triangles: np.ndarray, directions: int = 180) -> tuple[float, float]:
+    """(D_A, D_T) of §4.2.1 in the cell's own frame (m): the extent along the long principal axis,
+    and the largest extent along the ``directions`` directions across it (as
+    :func:`rbc_fem.membrane.stretching.diameters` does across x)."""
+    c, _, V = principal_axes(X, triangles)
+    Y = (X - c) @ V
+    phi = np.arange(directions) * (np.pi / directions)
+    proj = Y[:, 1:] @ np.array([np.cos(phi), np.sin(phi)])
+    return float(np.ptp(Y[:, 0])), float(np.max(np.ptp(proj, axis=0)))
+
+
+def phase_angle_3d(X: np.ndarray, triangles: np.ndarray, node: int, theta: float | None = None) -> float:
+    """φ (rad, in (-π/2, π/2]) of the marked ``node`` in the shear plane: (θ + π/2) - atan2(d_y, d_x)
+    modulo π, d the particle's offset from the area centroid, θ :func:`shear_plane_inclination`
+    (the 2D convention of :func:`rbc_fem.analysis.diagnostics.phase_angle`: φ = 0 on the in-plane
+    short direction, measured clockwise)."""
+    if theta is None:
+        theta = shear_plane_inclination(X, triangles)
+    w = node_areas(X, triangles)
+    d = X[node] - w @ X / w.sum()
+    return _wrap_half_turn(theta + np.pi / 2 - np.arctan2(d[1], d[0]))
+
+
+def cell_shape(X: np.ndarray, triangles: np.ndarray) -> dict:
+    """Centre (m), the inclination θ in the shear plane (rad, :func:`shear_plane_inclination`), the
+    principal semi-axes a (3,) and axes (3, 3) (columns, :func:`principal_axes`), the extents along
+    the principal axes (L ≥ W ≥ B, m), D_A and D_T (:func:`diameters`, m), the Taylor deformation
+    (a_1 - a_3)/(a_1 + a_3) of the inertia ellipsoid."""
     c, a, V = principal_axes(X, triangles)
-    ext = np.ptp((X - c) @ V, axis=0)
-    e1 = V[:, 0]
-    theta = float(np.arctan2(e1[1], e1[0]))
-    if theta > np.pi / 2:
-        theta -= np.pi
-    elif theta <= -np.pi / 2:
-        theta += np.pi
-    return {"center": c, "theta": theta, "L": float(ext[0]), "W": float(ext[1]), "B": float(ext[2]),
+    Y = (X - c) @ V
+    ext = np.ptp(Y, axis=0)
+    phi = np.arange(180) * (np.pi / 180)
+    D_T = float(np.max(np.ptp(Y[:, 1:] @ np.array([np.cos(phi), np.sin(phi)]), axis=0)))
+    return {"center": c, "theta": shear_plane_inclination(X, triangles), "semi_axes": a, "axes": V,
+            "L": float(ext[0]), "W": float(ext[1]), "B": float(ext[2]), "D_A": float(ext[0]), "D_T": D_T,
             "taylor": float((a[0] - a[2]) / (a[0] + a[2]))}
 
 

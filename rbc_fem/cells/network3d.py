@@ -46,7 +46,7 @@ class Network3DCell:
 
     name = "network3d"
     dim = 3
-    guard_invariants = {"volume": "volume_tolerance", "area": "area_tolerance"}
+    guard_invariants = {"volume": "volume_tolerance", "area": "surface_area_tolerance"}
     schema: dict[str, tuple] = {
         "level": ((int,), 2, lambda v: 1 <= v <= 4, "a sphere mesh level in 1..4 (§4.1: 50, 194, 770, 3074 nodes)"),
         "alpha": ((_num,), 0.0, lambda v: 0 <= v <= 1, "a number in [0, 1] (shape memory, (2.17)-(2.18))"),
@@ -134,16 +134,22 @@ class Network3DCell:
         return {"invariants": m.invariants(built.X0), "areas": m.triangle_areas(built.X0), "marked": built.marked}
 
     def record(self, membrane, X, t, reference) -> dict[str, float]:
-        from ..analysis.cell3d import body_frame, cell_shape
+        from ..analysis.cell3d import cell_shape, phase_angle_3d
 
         T = membrane.cells
         s = cell_shape(X, T)
         inv = membrane.invariants(X)
         E = membrane.energies(X)
-        b = body_frame(X, T, reference["marked"])
+        m = reference["marked"]
+        b = (X[m] - s["center"]) @ s["axes"]  # the marked particle in the body frame (cell3d.body_frame)
+        V = s["axes"]
         row = {"t_s": float(t), "theta_deg": math.degrees(s["theta"]),
+               "phi_deg": math.degrees(phase_angle_3d(X, T, m, s["theta"])),
                "xc_um": s["center"][0] / UM, "yc_um": s["center"][1] / UM, "zc_um": s["center"][2] / UM,
-               "L_um": s["L"] / UM, "W_um": s["W"] / UM, "B_um": s["B"] / UM, "taylor_deformation": s["taylor"],
+               "L_um": s["L"] / UM, "W_um": s["W"] / UM, "B_um": s["B"] / UM,
+               "D_A_um": s["D_A"] / UM, "D_T_um": s["D_T"] / UM, "taylor_deformation": s["taylor"],
+               **{f"a{i + 1}_um": s["semi_axes"][i] / UM for i in range(3)},
+               **{f"axis{i + 1}_{'xyz'[j]}": float(V[j, i]) for i in range(3) for j in range(3)},
                "marked_body_x_um": b[0] / UM, "marked_body_y_um": b[1] / UM, "marked_body_z_um": b[2] / UM,
                "volume_error": inv["volume"] / reference["invariants"]["volume"] - 1.0,
                "area_error": inv["area"] / reference["invariants"]["area"] - 1.0,
@@ -152,12 +158,24 @@ class Network3DCell:
         return row
 
     def summary(self, rows: list[dict]) -> dict:
+        """The extreme drifts, the final shape and the §4.3 motion (:mod:`rbc_fem.analysis.motion3d`:
+        kind, half-cycle shifts, tank-treading frequency f; f / K is f over the summary's
+        ``flow.shear_rate_1_per_s``)."""
+        from ..analysis.motion3d import Motion3D, classify_records_3d
+
         def worst(key):
             return float(np.max(np.abs([r[key] for r in rows])))
 
-        return {"final_inclination_deg": rows[-1]["theta_deg"], "final_taylor_deformation": rows[-1]["taylor_deformation"],
+        try:
+            motion = classify_records_3d(rows)
+        except ValueError:  # fewer than two distinct record times
+            motion = Motion3D("undetermined")
+        last = rows[-1]
+        return {"final_inclination_deg": last["theta_deg"], "final_taylor_deformation": last["taylor_deformation"],
+                "final_D_A_um": last["D_A_um"], "final_D_T_um": last["D_T_um"],
                 "max_volume_error": worst("volume_error"), "max_area_error": worst("area_error"),
-                "max_local_area_error": worst("max_local_area_error")}
+                "max_local_area_error": worst("max_local_area_error"),
+                "motion": motion.kind, "motion_3d": motion.as_dict()}
 
 
 register(Network3DCell())
