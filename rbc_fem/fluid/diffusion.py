@@ -20,6 +20,13 @@ Obstacles (§2.3.6): with ``constraints`` (a :class:`.dlm.PointConstraints`) eac
 solved together with its Lagrange multipliers, the load ⟨λ, v_h⟩ added to the right-hand side of
 (2.40) and the velocity held at zero at the points of Λ_h ((2.79), (2.82)); see :mod:`.dlm`. The
 multipliers of the last step are ``constraints.lam``.
+
+Semi-implicit convection (``convection=True``, the incremental routes of :mod:`.splitting`): the
+step becomes the Oseen problem (α M + K + N_U) u^{n+1} = α M U + F, N_U = Rᵀ ∫ ρ (U·∇)u · v with
+U = u^{n+1/3} the projected velocity, in place of the wave-like sub-step (2.39): at a fixed point
+U = u^{n+1} and N_U u = N(u) of the steady problem (:mod:`.steady`). N_U changes every step: the
+scalar block is re-assembled and factored (MUMPS, prefix ``rbc_oseen_``); Dirichlet rows are
+eliminated by rows only (no lifting). Linear maps (``t=None``) keep the diffusion operator.
 """
 
 from __future__ import annotations
@@ -37,8 +44,11 @@ class DiffusionStep:
     """Backward-Euler viscous step on the reduced space, one scalar solve per component."""
 
     def __init__(self, system: FluidSystem, dt: float, prefix: str = "rbc_diffusion_", rtol: float = 1e-8,
-                 fast: bool = True, constraints=None):
+                 fast: bool = True, constraints=None, convection: bool = False):
         s = system
+        if convection and constraints is not None:
+            raise ValueError("convection=True with obstacles (constraints): the DLM solvers factor the fixed "
+                             "diffusion operator once; accepted: convection=False with constraints")
         self.sys, self.dt = s, dt
         self.alpha = alpha = s.fluid.rho / dt
         d = s.d
@@ -99,6 +109,9 @@ class DiffusionStep:
         self.b = s.new_velocity()
         self._bs, self._xs = As_bc.createVecRight(), As_bc.createVecRight()
         self.iterations = 0
+        self.convection = None
+        if convection:
+            self.convection = _Oseen(s, As, comp0, self.dirichlet_scalar + slo)
 
     def _setup_constraints(self, constraints, defaults) -> None:
         """The DLM solver of the scalar component system ((2.40) with ⟨λ, v⟩, (2.82)), built once."""
@@ -128,8 +141,8 @@ class DiffusionStep:
         self.lam_homogeneous = np.zeros_like(constraints.lam)
         self.dlm_iterations = 0
 
-    def rhs(self, u: PETSc.Vec, t: float | None, extra: PETSc.Vec | None) -> PETSc.Vec:
-        """α M u + F_body(t) + F_extra, lifted, with the Dirichlet values g(t) in the Dirichlet rows."""
+    def rhs(self, u: PETSc.Vec, t: float | None, extra: PETSc.Vec | None, lift: bool = True) -> PETSc.Vec:
+        """α M u + F_body(t) + F_extra, lifted (``lift``), with the Dirichlet values g(t) in the Dirichlet rows."""
         s, b = self.sys, self.b
         if s.M is not None:
             s.M.mult(u, b)
@@ -142,7 +155,7 @@ class DiffusionStep:
             b.array[s.dirichlet_local] = 0.0
             return b
         s.body_force(t, b)
-        for schedule, L in self.lifts:
+        for schedule, L in (self.lifts if lift else ()):
             c = schedule(t)
             if c != 0.0:
                 b.axpy(-c, L)
@@ -150,12 +163,25 @@ class DiffusionStep:
         return b
 
     def __call__(self, u: PETSc.Vec, t: float | None, extra: PETSc.Vec | None = None) -> PETSc.Vec:
-        """u ← u^{n+1} from u = u^{n+2/3} (in place). ``t=None``: homogeneous data (a linear map)."""
-        b = self.rhs(u, t, extra)
+        """u ← u^{n+1} from u = u^{n+2/3} (in place). ``t=None``: homogeneous data (a linear map).
+        With ``convection``, u is also the convecting field U of N_U (assembled before the solve)."""
+        oseen = self.convection is not None and t is not None
+        if oseen:
+            ksp = self.convection.operator(u)
+        b = self.rhs(u, t, extra, lift=not oseen)
         d = self.sys.d
         barr, uarr = b.getArray(readonly=True), u.array
         bs, xs = self._bs, self._xs
         self.iterations = 0
+        if oseen:
+            for c in range(d):
+                bs.array[:] = barr[c::d]
+                ksp.solve(bs, xs)
+                if ksp.getConvergedReason() < 0:
+                    raise RuntimeError(f"Oseen KSP diverged (reason {ksp.getConvergedReason()})")
+                self.iterations += ksp.getIterationNumber()
+                uarr[c::d] = xs.getArray(readonly=True)
+            return u
         if self.dlm is not None:
             return self._constrained(u, t, barr, uarr)
         if self.fast is not None:  # the KSP is preonly + this solver: all components at once
@@ -191,3 +217,46 @@ class DiffusionStep:
             self.dlm_iterations += self.dlm.iterations
             uarr[c::d] = xs.getArray(readonly=True)
         return u
+
+
+class _Oseen:
+    """The scalar block α M + K + N_U of the semi-implicit convection, re-assembled per step."""
+
+    def __init__(self, s: FluidSystem, As: PETSc.Mat, comp0: PETSc.IS, dirichlet_rows: np.ndarray):
+        import ufl
+
+        from .._dolfinx import dolfinx
+
+        self._fem = fem = dolfinx.fem
+        self.sys, self.As, self.comp0 = s, As, comp0
+        self.rows = dirichlet_rows.astype(PETSc.IntType)
+        self.U = fem.Function(s.V, name="U_convecting")
+        du, v = ufl.TrialFunction(s.V), ufl.TestFunction(s.V)
+        self.form = fem.form(s.fluid.rho * ufl.inner(ufl.grad(du) * self.U, v) * ufl.dx)
+        self.A = None
+        self.ksp = None
+
+    def operator(self, U: PETSc.Vec) -> PETSc.KSP:
+        """The KSP of α M + K + N_U (rows of Dirichlet nodes replaced by identity rows)."""
+        s = self.sys
+        s.to_function(U, self.U)
+        Cf = self._fem.petsc.assemble_matrix(self.form)
+        Cf.assemble()
+        Cr = Cf.PtAP(s.Ru.R)
+        Cs = Cr.createSubMatrix(self.comp0, self.comp0)
+        Cf.destroy()
+        Cr.destroy()
+        if self.A is None:
+            self.A = Cs.copy()
+            self.A.axpy(1.0, self.As, PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+            self.A.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)
+            self.ksp = make_ksp(s.comm, self.A, "rbc_oseen_",
+                                {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"})
+        else:
+            self.A.zeroEntries()
+            self.A.axpy(1.0, Cs, PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            self.A.axpy(1.0, self.As, PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        Cs.destroy()
+        self.A.zeroRows(self.rows, diag=1.0)
+        self.ksp.setOperators(self.A)
+        return self.ksp

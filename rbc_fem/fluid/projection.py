@@ -19,6 +19,13 @@ whose matrix is a pressure Laplacian of the coarse mesh. Two routes give the sam
   -rbc_projection_pc_type gamg`` is the scalable alternative).
 
 p is defined up to a constant when no boundary is an outflow: it is then returned in L²_0 (2.32).
+
+Pressure schemes (``pressure``; Guermond, Minev & Shen 2006, §3): ``"dissertation"`` is (2.38) as
+written, the pressure is the multiplier of this projection alone. ``"incremental"`` and
+``"rotational"`` solve the same equation for an increment φ and accumulate p ← p + φ (rotational:
+p ← p + φ - μ m_p⁻¹ B ũ, the discrete μ div ũ); the diffusion step then carries Bᵀ p (see
+:mod:`.splitting`). A projection made for a linear map (``homogeneous=True``) or a look-ahead
+(``accumulate=False``) leaves the accumulated p untouched.
 """
 
 from __future__ import annotations
@@ -29,7 +36,10 @@ from .._dolfinx import PETSc
 from .linalg import make_ksp, solver_chosen_by_user
 from .system import FluidSystem
 
-__all__ = ["ProjectionStep"]
+__all__ = ["ProjectionStep", "PRESSURE_SCHEMES"]
+
+#: how the projection's multiplier becomes the pressure (module docstring)
+PRESSURE_SCHEMES = ("dissertation", "incremental", "rotational")
 
 DIRECT = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 
@@ -43,10 +53,14 @@ class ProjectionStep:
     """Solve (2.41)-(2.42) for given u* and boundary data; routes "schur" (fast) or "uzawa" (2.44)-(2.59)."""
 
     def __init__(self, system: FluidSystem, dt: float, route: str = "schur", eps: float = 1e-16,
-                 max_iterations: int = 500, prefix: str = "rbc_projection_", fast: bool = True):
+                 max_iterations: int = 500, prefix: str = "rbc_projection_", fast: bool = True,
+                 pressure: str = "dissertation"):
         if route not in ("schur", "uzawa"):
             raise ValueError(f"projection route {route!r}: accepted are 'schur' and 'uzawa'")
+        if pressure not in PRESSURE_SCHEMES:
+            raise ValueError(f"pressure scheme {pressure!r}: accepted are {', '.join(map(repr, PRESSURE_SCHEMES))}")
         self.sys, self.route, self.eps, self.max_iterations = system, route, eps, max_iterations
+        self.pressure = pressure
         self.alpha = system.fluid.rho / dt
         s = system
         Dinv = s.m.copy()
@@ -56,6 +70,9 @@ class ProjectionStep:
         self.pin = 0  # the pinned pressure row (2.32), global index: on rank 0
         self._pin_rows = np.array([self.pin] if s.comm.rank == 0 else [], dtype=PETSc.IntType)
         self.p = s.new_pressure()
+        # the unknown of the solve: p itself (dissertation) or the increment φ (incremental schemes)
+        self.phi = self.p if pressure == "dissertation" else s.new_pressure()
+        self._div = s.new_pressure() if pressure == "rotational" else None  # B ũ
         self.iterations = 0
         self._rhs, self._w = s.new_pressure(), s.new_velocity()
         self.fast = None  # the Fourier solver of S (route "schur" only)
@@ -113,19 +130,31 @@ class ProjectionStep:
         return (np.flatnonzero(red.array >= 1.0 - 1e-12) + red.getOwnershipRange()[0]).astype(PETSc.IntType)
 
     # -- the step ----------------------------------------------------------------------------
-    def __call__(self, u: PETSc.Vec, t: float, homogeneous: bool = False) -> PETSc.Vec:
-        """Project ``u`` (reduced, in place) onto discretely divergence-free fields with data g(t)."""
+    def __call__(self, u: PETSc.Vec, t: float, homogeneous: bool = False, accumulate: bool = True) -> PETSc.Vec:
+        """Project ``u`` (reduced, in place) onto discretely divergence-free fields with data g(t).
+
+        Incremental schemes: p ← p + φ (rotational: - μ m_p⁻¹ B ũ) unless ``homogeneous`` or
+        ``accumulate=False``."""
         s = self.sys
         if homogeneous:  # a linear map: no boundary data, no warm start
             u.array[s.dirichlet_local] = 0.0
-            self.p.zeroEntries()
+            self.phi.zeroEntries()
         else:
             s.apply_dirichlet(u, t)  # ũ
+        update = self.phi is not self.p and not homogeneous and accumulate
+        if update and self._div is not None:
+            s.B.mult(u, self._div)  # ∫ q div ũ
         if self.route == "schur":
             self._schur(u)
         else:
             self._uzawa(u)
-        s.remove_pressure_mean(self.p)
+        s.remove_pressure_mean(self.phi)
+        if update:
+            self.p.axpy(1.0, self.phi)
+            if self._div is not None:  # - μ div ũ as a P1(T_2h) field (lumped pressure mass)
+                self._div.pointwiseDivide(self._div, s.mp)
+                self.p.axpy(-s.fluid.mu, self._div)
+            s.remove_pressure_mean(self.p)
         return u
 
     def _schur(self, u: PETSc.Vec) -> None:
@@ -134,9 +163,9 @@ class ProjectionStep:
         rhs.scale(-self.alpha)
         if s.pressure_has_nullspace:
             rhs.array[self._pin_rows - rhs.getOwnershipRange()[0]] = 0.0
-        self.ksp.solve(rhs, self.p)
+        self.ksp.solve(rhs, self.phi)
         self.iterations = self.ksp.getIterationNumber()
-        s.B.multTranspose(self.p, w)  # u += α⁻¹ D Bᵀ p
+        s.B.multTranspose(self.phi, w)  # u += α⁻¹ D Bᵀ p
         w.pointwiseMult(w, self.D)
         u.axpy(1.0 / self.alpha, w)
 
@@ -159,7 +188,7 @@ class ProjectionStep:
     def _uzawa(self, u: PETSc.Vec) -> None:
         s, V = self.sys, self._vec
         r, g, w, rb, phib = V["r"], V["g"], V["w"], V["rb"], V["phib"]
-        p, ubar = self.p, self._ubar
+        p, ubar = self.phi, self._ubar
         # Step 0, (2.44)-(2.49): p⁰ = 0, so u⁰ = ũ (2.45). (A warm start from the previous step's
         # pressure makes the relative test (r, g)/(r⁰, g⁰) <= ε unreachable in floating point once
         # the flow is nearly steady, since r⁰ is then tiny.)

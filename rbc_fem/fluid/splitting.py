@@ -13,6 +13,20 @@ right-hand side (``extra_rhs``). :meth:`LieSplitting.force_response` applies one
 alone (zero old velocity, zero data) reusing every factorisation — the linear map that a
 semi-implicit membrane coupling applies many times per step.
 
+Pressure schemes (``pressure``, :data:`.projection.PRESSURE_SCHEMES`): ``"dissertation"`` is
+(2.37)-(2.40) as written. Its fixed point (uⁿ⁺¹ = uⁿ = u) satisfies, with u' = P u the projected
+velocity and p the projection's multiplier, K u + N_h(u') - Bᵀ p = F and B u' = 0 where u' = u +
+α⁻¹ D Bᵀ p: the steady equations with an O(Δt) gap between the velocity that diffuses and the one
+that is divergence free (the splitting error of a non-incremental projection). ``"incremental"``
+and ``"rotational"`` (Guermond, Minev & Shen 2006) let the projection compute an increment φ and
+the diffusion step carry Bᵀ p of the accumulated pressure. With the projection first and the
+diffusion last, a fixed point has φ = 0 (rotational: B u = 0 makes the correction vanish too), so
+u' = u, B u = 0 and K u + N_h(u) - Bᵀ p = F: the discrete steady problem of :mod:`.steady` exactly
+when N_h(u) = N(u), i.e. without advection (Stokes) or with ``convection="semi-implicit"``, where
+the diffusion step is the Oseen problem with U = u^{n+1/3} in place of the wave-like sub-step
+(2.39). The wave-like sub-step's fixed point has α m (u - A_Δt u) = N(u) - ½ ρ Δt (u·∇)²u + ...,
+an O(Δt) streamline diffusion of relative size Δt |u|² / (2ν).
+
 Obstacles (§2.3.6): ``constraints`` (a :class:`.dlm.PointConstraints`) adds the multiplier load
 ⟨λ, v_h⟩ to the diffusion step (2.40) and holds the velocity at zero at the points of Λ_h; the
 forces and torques on the obstacles are recorded after every step in ``obstacle_forces``
@@ -31,10 +45,13 @@ from .._dolfinx import PETSc
 from .advection import AdvectionStep
 from .base import FluidStep, HasBatchedResponses, state_array
 from .diffusion import DiffusionStep
-from .projection import ProjectionStep
+from .projection import PRESSURE_SCHEMES, ProjectionStep
 from .system import FluidSystem
 
-__all__ = ["LieSplitting"]
+__all__ = ["LieSplitting", "CONVECTION_SCHEMES"]
+
+#: how the convective term enters the step (module docstring)
+CONVECTION_SCHEMES = ("wave", "semi-implicit")
 
 
 class LieSplitting(FluidStep, HasBatchedResponses):
@@ -48,13 +65,25 @@ class LieSplitting(FluidStep, HasBatchedResponses):
 
     def __init__(self, system: FluidSystem, dt: float, *, projection: str = "schur",
                  advection: bool = True, courant: float = 0.5, uzawa_eps: float = 1e-16,
-                 diffusion_rtol: float = 1e-8, t0: float = 0.0, constraints=None):
+                 diffusion_rtol: float = 1e-8, t0: float = 0.0, constraints=None,
+                 pressure: str = "dissertation", convection: str = "wave"):
         if not dt > 0:
             raise ValueError(f"dt = {dt!r}: the time step must be a positive number of seconds")
+        if pressure not in PRESSURE_SCHEMES:
+            raise ValueError(f"pressure = {pressure!r}: accepted are {', '.join(map(repr, PRESSURE_SCHEMES))}")
+        if convection not in CONVECTION_SCHEMES:
+            raise ValueError(f"convection = {convection!r}: accepted are {', '.join(map(repr, CONVECTION_SCHEMES))}")
+        if convection == "semi-implicit" and not advection:
+            raise ValueError("convection = 'semi-implicit' with advection=False: there is no convection to treat; "
+                             "accepted: advection=True, or convection='wave'")
         self.sys, self.dt, self.t, self.n = system, dt, t0, 0
-        self.projection = ProjectionStep(system, dt, route=projection, eps=uzawa_eps)
-        self.advection = AdvectionStep(system, dt, courant=courant) if advection else None
-        self.diffusion = DiffusionStep(system, dt, rtol=diffusion_rtol, constraints=constraints)
+        self.pressure_scheme, self.convection = pressure, convection
+        self.projection = ProjectionStep(system, dt, route=projection, eps=uzawa_eps, pressure=pressure)
+        implicit = convection == "semi-implicit"
+        self.advection = AdvectionStep(system, dt, courant=courant) if advection and not implicit else None
+        self.diffusion = DiffusionStep(system, dt, rtol=diffusion_rtol, constraints=constraints,
+                                       convection=implicit)
+        self._grad_p = system.new_velocity() if pressure != "dissertation" else None  # Bᵀ p (+ loads)
         self.constraints = constraints
         self.obstacle_forces = None
         if constraints is not None:
@@ -67,8 +96,18 @@ class LieSplitting(FluidStep, HasBatchedResponses):
 
     @property
     def p(self) -> PETSc.Vec:
-        """The pressure of the last projection (2.38), in L²_0 when defined up to a constant."""
+        """The pressure of the last projection (2.38) (incremental schemes: the accumulated one), in
+        L²_0 when defined up to a constant."""
         return self.projection.p
+
+    def _load(self, extra: PETSc.Vec | None) -> PETSc.Vec | None:
+        """The diffusion step's extra load: ``extra``, plus Bᵀ p for the incremental schemes."""
+        if self._grad_p is None:
+            return extra
+        self.sys.B.multTranspose(self.projection.p, self._grad_p)
+        if extra is not None:
+            self._grad_p.axpy(1.0, extra)
+        return self._grad_p
 
     def set_velocity(self, f) -> None:
         """u⁰ from a callable ``f(x) -> (d, n)`` (m/s); projected at the first step (2.35)."""
@@ -89,7 +128,7 @@ class LieSplitting(FluidStep, HasBatchedResponses):
             self.advection(self.u, t1)
         t_c = clock()
         self.timings["advection"] += t_c - t_b
-        self.diffusion(self.u, t1, extra_rhs)
+        self.diffusion(self.u, t1, self._load(extra_rhs))
         self.timings["diffusion"] += clock() - t_c
         if self.obstacle_forces is not None:
             self.obstacle_forces.record(t1)
@@ -120,10 +159,10 @@ class LieSplitting(FluidStep, HasBatchedResponses):
         """Diffusion (2.40) with ``load`` (u_D, kept in ``u``: obstacles held) and the projection
         of its result, u₀ = P u_D: the field the next step's projection starts from, from which the
         membrane's U₀ is interpolated."""
-        self.diffusion(self.u, t1, load)
+        self.diffusion(self.u, t1, self._load(load))
         self._work()
         self.u.copy(self._u0)
-        self.projection(self._u0, t1)
+        self.projection(self._u0, t1, accumulate=False)  # the next step's projection accumulates
         return self._u0
 
     def _work(self) -> None:
