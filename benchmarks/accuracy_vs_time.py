@@ -9,10 +9,10 @@ Studies (knob lists go from the most accurate setting to the cheapest; the refer
 the first setting of every knob; see :mod:`rbc_fem.study`):
 
 - ``fluid``: the start-up Poiseuille scene against its exact series solution — mesh size h, Δt,
-  projection route, Uzawa ε, diffusion KSP rtol, advection on/off.
+  projection route, pressure scheme, Uzawa ε, diffusion KSP rtol, advection on/off.
 - ``obstacle``: the drag on a DLM disc in Poiseuille flow (the pressure matters here, unlike in
-  the parallel start-up flow) against the reference run — h, Δt, projection route, Uzawa ε,
-  DLM route, advection.
+  the parallel start-up flow) against the reference run — h, Δt, projection route, pressure
+  scheme (dissertation, incremental, rotational), Uzawa ε, DLM route, advection.
 - ``tumbling``: the tumbling period of the α = 1 cell at Ca = 0.455 (γ̇ = 500 1/s) in the 20 µm
   channel, against the reference run — Δt, h, N, the mobility solve (direct, or GMRES to a
   tolerance), penalty-stiffness scale, the fluid step (monolithic or Lie, with or without advection). The explicit coupling is not in this study: at the
@@ -37,6 +37,11 @@ from rbc_fem._dolfinx import MPI
 from rbc_fem.study import Study, run_study
 
 
+#: the Lie step's pressure scheme (numerics.pressure_scheme); the dissertation's first, so that the
+#: reference run (and every other knob's sweep) stays the dissertation's scheme
+PRESSURE_SCHEMES = [{"numerics.pressure_scheme": v} for v in ("dissertation", "incremental", "rotational")]
+
+
 def studies(quick: bool) -> dict[str, Study]:
     q = quick
     fluid = Study(
@@ -47,6 +52,7 @@ def studies(quick: bool) -> dict[str, Study]:
             "h_um": [{"domain.h_um": v} for v in ((0.125, 0.25, 0.5) if q else (0.0625, 0.125, 0.25, 0.5, 1.0))],
             "dt": [{"time.dt": v} for v in ((5e-8, 1e-7, 2e-7) if q else (2.5e-8, 5e-8, 1e-7, 2e-7, 4e-7))],
             "projection": [{"numerics.projection": v} for v in ("schur", "uzawa")],
+            "pressure_scheme": PRESSURE_SCHEMES,
             "uzawa_eps": [{"numerics.projection": "uzawa", "numerics.uzawa_eps": v}
                           for v in ((1e-16, 1e-6, 1e-2) if q else (1e-16, 1e-10, 1e-6, 1e-4, 1e-2))],
             "diffusion_rtol": [{"numerics.diffusion_rtol": v} for v in (1e-10, 1e-6, 1e-3)],
@@ -60,6 +66,7 @@ def studies(quick: bool) -> dict[str, Study]:
             "h_um": [{"domain.h_um": v} for v in (0.125, 0.25, 0.5)],
             "dt": [{"time.dt": v} for v in ((2.5e-8, 1e-7, 4e-7) if q else (2.5e-8, 5e-8, 1e-7, 2e-7, 4e-7))],
             "projection": [{"numerics.projection": v} for v in ("uzawa", "schur")],
+            "pressure_scheme": PRESSURE_SCHEMES,
             "uzawa_eps": [{"numerics.projection": "uzawa", "numerics.uzawa_eps": v} for v in (1e-16, 1e-8, 1e-4)],
             "dlm_route": [{"numerics.dlm_route": v} for v in ("saddle", "uzawa")],
             "advection": [{"numerics.advection": v} for v in (True, False)],
