@@ -136,7 +136,8 @@ class Simulation:
             return MonolithicStokes(self.system, self.dt, constraints=self.constraints)
         return LieSplitting(self.system, self.dt, projection=num["projection"], advection=adv.on,
                             uzawa_eps=num["uzawa_eps"], diffusion_rtol=num["diffusion_rtol"],
-                            constraints=self.constraints)
+                            constraints=self.constraints, pressure=num["pressure_scheme"],
+                            convection=num["convection"])
 
     def _time_step(self) -> tuple[float, str]:
         """Δt of the scene, or its a-priori estimate for ``dt = "auto"`` (:mod:`rbc_fem.ib.stability`)."""
