@@ -56,6 +56,10 @@ def scene_geometry(scene: Scene):
     from .fluid.flows import PlaneChannel, RectangularDuct
 
     d = scene["domain"]
+    if d["kind"] == "mesh":  # a user's gmsh file: its groups' flow (walls, inflow, outflow, periodic)
+        from .scene import mesh_flow_geometry
+
+        return mesh_flow_geometry(scene.values)
     lo, hi = (np.asarray(b, dtype=float) * UM for b in domain_bounds(d))
     if d["geometry"] == "duct":
         return RectangularDuct(lo, hi)
@@ -86,6 +90,8 @@ def imposed_flow(scene: Scene) -> ImposedFlow:
         else:  # the wall shear rate 4 u_max / W of the plane channel (§3.5)
             um = f["capillary_number"] / tc * W / 4.0
         out = dict(u_max=um, shear_rate=4.0 * um / W, pressure_gradient=geo.pressure_gradient_of(um, mu))
+    elif f["kind"] == "inflow":  # a user mesh's inflow profile: its peak speed, W the inflow's width
+        out = dict(u_max=float(f["u_max"]) if f["u_max"] is not None else geo.u_max_of_mean(f["u_mean"]))
     else:
         out = {}
     flow = ImposedFlow(f["kind"], W, **out)

@@ -20,15 +20,24 @@ from .effects import ImposedFlow, describe_flow, format_effects, imposed_flow, p
 from .fluid import FlowConditions, FluidSystem, GoAndStop, LieSplitting
 from .fluid.flows import flow_geometry
 from .params import FluidParameters
-from .scene import Scene, SceneError, domain_bounds
+from .scene import Scene, SceneError, domain_bounds, mesh_flow_geometry
 from .units import UM
 
 __all__ = ["Simulation", "build_domain", "flow_conditions", "steady_velocity", "check_cell_fits"]
 
 
 def build_domain(scene: Scene, comm=MPI.COMM_WORLD):
-    """The lattice domain of ``[domain]`` (its walls and periodic axes: the flow geometry)."""
+    """The domain of ``[domain]``: the lattice (its walls and periodic axes: the flow geometry), or a
+    user's gmsh file (kind "mesh": :func:`rbc_fem.domain.user_mesh.mesh_file_domain`)."""
     d = scene["domain"]
+    if d["kind"] == "mesh":
+        from .domain.user_mesh import mesh_file_domain
+
+        try:
+            return mesh_file_domain(d["mesh"], h_um=d["h_um"] if d["mesh"].endswith(".geo") else None,
+                                    unit=d["unit"], comm=comm)
+        except ValueError as e:
+            raise SceneError(f"{scene.name}: domain.mesh = {d['mesh']!r}: {e}") from None
     origin = domain_bounds(d)[0]
     if d["kind"] == "rectangle":
         return rectangle(*d["size_um"], d["h_um"], origin_um=origin, comm=comm)
@@ -38,18 +47,20 @@ def build_domain(scene: Scene, comm=MPI.COMM_WORLD):
 def _drive(flow: ImposedFlow, *keys: str) -> dict:
     """The imposed flow's values the geometry's methods take, by kind."""
     given = {"shear": {"shear_rate": flow.shear_rate, "wall_speed": flow.wall_speed},
-             "poiseuille": {"u_max": flow.u_max, "pressure_gradient": flow.pressure_gradient}}.get(flow.kind, {})
+             "poiseuille": {"u_max": flow.u_max, "pressure_gradient": flow.pressure_gradient},
+             "inflow": {"u_max": flow.u_max}}.get(flow.kind, {})
     return {k: v for k, v in given.items() if k in keys}
 
 
 def flow_conditions(geometry, flow: ImposedFlow, schedule=None) -> FlowConditions:
     """Walls, periodicity and body forces of the imposed flow (:meth:`FlowGeometry.conditions`):
     moving-wall data only for shear, a body force only when pressure driven."""
-    return geometry.conditions(flow.kind, schedule=schedule, **_drive(flow, "wall_speed", "pressure_gradient"))
+    keys = ("u_max",) if flow.kind == "inflow" else ("wall_speed", "pressure_gradient")  # (the inflow's peak speed)
+    return geometry.conditions(flow.kind, schedule=schedule, **_drive(flow, *keys))
 
 
 def steady_velocity(geometry, flow: ImposedFlow):
-    """The imposed steady flow as a callable x -> (d, n)."""
+    """The imposed steady flow as a callable x -> (d, n), or None where it has no closed form."""
     return geometry.steady_velocity(flow.kind, **_drive(flow, "shear_rate", "u_max"))
 
 
@@ -85,7 +96,8 @@ class Simulation:
         built = self.cell_model.build(c, self.effects) if c is not None else None
         self.membrane, self.X0, self.marked = (built.membrane, built.X0, built.marked) if built else (None, None, None)
         self.domain = build_domain(scene, comm)
-        self.geometry = flow_geometry(self.domain, scene["domain"]["geometry"])
+        self.geometry = (mesh_flow_geometry(scene.values) if scene["domain"]["kind"] == "mesh"
+                         else flow_geometry(self.domain, scene["domain"]["geometry"]))
         on = self.effects
         self.schedule = GoAndStop(scene["flow"]["t_stop"]) if on["moving_walls"].on and on["go_and_stop"].on else None
         self.conditions = flow_conditions(self.geometry, self.flow, self.schedule)
@@ -102,8 +114,8 @@ class Simulation:
             self.constraints = PointConstraints(self.system, obstacles, route=num["dlm_route"])
         self.dt, self.dt_reason = self._time_step()
         self.fluid = self._fluid_step()
-        if scene["flow"]["initial"] == "steady" and self.flow.kind != "rest":
-            self.fluid.set_velocity(steady_velocity(self.geometry, self.flow))
+        self.initial_pressure = None  # the steady solve's pressure (reduced), where flow.initial made one
+        self.initial_solve = self._initial_state(scene["flow"]["initial"])
         self.cell = self._coupling() if c is not None else None
         self.reference = self.cell_model.reference(built) if built is not None else None
         self.setup_s = time.perf_counter() - t0
@@ -121,6 +133,27 @@ class Simulation:
             ob.prepare(self.domain.lower, self.domain.upper, self.domain.h)
             obs.append(ob)
         return obs
+
+    def _initial_state(self, initial: str):
+        """u⁰ of ``flow.initial``: "steady" is the closed-form steady flow where the geometry has one
+        (the channel's and the duct's profiles, with obstacles too), else the steady solve; "stokes" / "navier-stokes" the steady solve of
+        :class:`~rbc_fem.fluid.steady.SteadyNavierStokes` (Newton; obstacles' multipliers included) on the
+        discrete system itself. Navier–Stokes when advection is on ("steady"). Returns the solve's
+        :class:`~rbc_fem.fluid.steady.SteadyInfo`, or None."""
+        if initial == "rest" or (self.flow.kind == "rest" and initial == "steady"):
+            return None
+        closed = steady_velocity(self.geometry, self.flow) if initial == "steady" else None
+        if closed is not None:  # (with obstacles too: they stop it within the first step)
+            self.fluid.set_velocity(closed)
+            return None
+        from .fluid.steady import SteadyNavierStokes
+
+        nonlinear = initial == "navier-stokes" or (initial == "steady" and self.effects["advection"].on)
+        solver = SteadyNavierStokes(self.system, method="newton" if nonlinear else "stokes",
+                                    constraints=self.constraints)
+        u, self.initial_pressure, info = solver.solve()
+        u.copy(self.fluid.u)
+        return info
 
     def _fluid_step(self):
         """The Lie splitting (2.37)-(2.40), or the monolithic unsteady-Stokes step (:mod:`.fluid.monolithic`)."""

@@ -8,8 +8,9 @@ Two constructions, one object (:class:`Domain`):
   P1(T_2h) ⊂ P1(T_h) and every T_h node is a lattice node, which the immersed boundary's discrete
   delta needs. Each triangle of T_2h is split into 4 similar ones by joining edge midpoints,
   exactly as the dissertation describes.
-* ``kind == "refined"``: any gmsh mesh (builders or a user's ``.msh``) is T_2h and T_h is its
-  uniform refinement by :func:`dolfinx.mesh.refine`, with the parent-cell map.
+* ``kind == "refined"``: any gmsh mesh (builders, a user's ``.msh`` or ``.geo``:
+  :mod:`.user_mesh`) is T_2h and T_h is its uniform refinement by :func:`dolfinx.mesh.refine`,
+  with the parent-cell map.
 """
 
 from .core import Domain, Lattice, boundary_measure  # noqa: F401
@@ -23,9 +24,10 @@ from .gmsh_builders import (  # noqa: F401
     rectangle_with_disc_gmsh,
 )
 from .lattice import box, rectangle  # noqa: F401
+from .user_mesh import inspect_mesh_file, mesh_file_domain  # noqa: F401
 
 __all__ = [
     "Domain", "Lattice", "rectangle", "box", "boundary_measure",
     "rectangle_gmsh", "box_gmsh", "constricted_channel_2d", "constricted_channel_3d", "from_msh",
-    "channel_wall_um", "rectangle_with_disc_gmsh",
+    "channel_wall_um", "rectangle_with_disc_gmsh", "inspect_mesh_file", "mesh_file_domain",
 ]

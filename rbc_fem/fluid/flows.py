@@ -1,11 +1,14 @@
-"""Imposed flows by geometry: the plane channel and the rectangular duct of §2.2.
+"""Imposed flows by geometry: the plane channel and the rectangular duct of §2.2, and a user's mesh.
 
 A flow geometry is read from the domain's bounding box and gives what a scene needs of its imposed
 flow: the walls, periodic axes and body force (:class:`~rbc_fem.fluid.bcs.FlowConditions`), the
 steady velocity (a scene's initial state), the exact or series solution (steady, from rest, or
 with walls that stop: the reference of fluid-only scenes), the widths, and the mapping between
 the centre-line speed u_max and the pressure gradient G. Flow kinds are the scene's
-``flow.kind``: ``"rest"``, ``"shear"`` (moving walls) and ``"poiseuille"`` (a body force G = -dp/dx).
+``flow.kind``: ``"rest"``, ``"shear"`` (moving walls) and ``"poiseuille"`` (a body force G = -dp/dx);
+on a user's gmsh mesh (:class:`MeshFlow`) ``"rest"`` and ``"inflow"`` (a velocity profile on the
+inflow groups, walls, traction-free outflows, periodic pairs), which has no closed-form steady flow
+(``steady_velocity`` returns None: the simulation then solves for it, :mod:`.steady`).
 A new geometry is a new class behind :class:`FlowGeometry`, not a branch in the simulation.
 """
 
@@ -17,11 +20,11 @@ from typing import Callable, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from .bcs import Always, BodyForce, FlowConditions, GoAndStop, Wall
+from .bcs import Always, BodyForce, FlowConditions, GoAndStop, Inflow, Outflow, Wall
 from .exact import (couette, couette_startup, duct_poiseuille, duct_poiseuille_mean, duct_poiseuille_startup,
                     poiseuille, poiseuille_startup)
 
-__all__ = ["FlowGeometry", "PlaneChannel", "RectangularDuct", "GEOMETRIES", "flow_geometry"]
+__all__ = ["FlowGeometry", "PlaneChannel", "RectangularDuct", "MeshFlow", "PROFILES", "GEOMETRIES", "flow_geometry"]
 
 AXES = "xyz"
 Velocity = Callable[[np.ndarray], np.ndarray]           # x (>= d, n) -> (d, n), m/s
@@ -58,7 +61,8 @@ class FlowGeometry(Protocol):
 
     def steady_velocity(self, kind: str, *, shear_rate: float | None = None, wall_speed: float | None = None,
                         u_max: float | None = None, pressure_gradient: float | None = None,
-                        mu: float | None = None) -> Velocity: ...
+                        mu: float | None = None) -> Velocity | None:
+        """The steady flow x -> (d, n) in closed form, or None where there is none (:class:`MeshFlow`)."""
 
     def exact(self, kind: str, from_rest: bool, *, mu: float, rho: float, shear_rate: float | None = None,
               wall_speed: float | None = None, u_max: float | None = None,
@@ -459,6 +463,184 @@ class RectangularDuct:
         startup = lambda pq, t: duct_poiseuille_startup(*pq, t, a, b, G, mu, rho, steady_terms=self.terms)  # noqa: E731
         f = _with_schedule(steady, startup, from_rest, schedule)
         return None if f is None else (lambda x, t: f(self._cross(x), t))
+
+
+# -- a user's mesh ------------------------------------------------------------------------------------
+#: inflow profiles: the peak speed's ratio to the mean speed (per non-periodic in-plane axis)
+PROFILES: dict[str, float] = {"parabolic": 2.0 / 3.0, "uniform": 1.0}
+
+
+def _fmt(x) -> str:
+    return "(" + ", ".join(f"{float(v):.6g}" for v in x) + ")"
+
+
+def _flat_axis(name: str, lower, upper, tol: float) -> int:
+    """The axis a flat, axis-normal face's bounding box is thin along; ValueError otherwise."""
+    thin = [a for a in range(len(lower)) if upper[a] - lower[a] <= tol]
+    if len(thin) != 1:
+        raise ValueError(f"group {name!r} (bounding box {_fmt(lower)} - {_fmt(upper)} m) is not a flat face "
+                         "normal to a coordinate axis; accepted: inflow and periodic groups in a plane x, y or z = const")
+    return thin[0]
+
+
+@dataclass(frozen=True)
+class MeshFlow:
+    """Flow in a user's gmsh domain: no-slip ``walls``, the velocity profile of ``flow.kind =
+    "inflow"`` on the ``inflow`` groups (Γ⁻ of the advection step), traction-free ``outflow``
+    groups ("do nothing": μ ∂u/∂n - p n = 0) and ``periodic`` axes (pairs of groups on opposite
+    faces of the bounding box, master on the lower face). Build it with :meth:`from_groups`.
+
+    The inflow is a flat face normal to ``inflow_axis`` on a face of the bounding box; the velocity
+    points into the domain (``inflow_sign``). ``"parabolic"``: u = u_max Π_t 4 s_t (1 - s_t), s_t
+    the position across the inflow face along each in-plane axis t that is not periodic (2D: the
+    plane-Poiseuille profile (2.11)-(2.13); 3D: the product profile of the 3D channel benchmarks);
+    ``"uniform"``: u = u_max. Lengths in m.
+    """
+
+    dim: int
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    walls: tuple[str, ...] = ()
+    inflow: tuple[str, ...] = ()
+    outflow: tuple[str, ...] = ()
+    periodic: tuple[int, ...] = ()
+    inflow_axis: int = 0
+    inflow_sign: int = 1
+    inflow_lower: tuple[float, ...] = ()
+    inflow_upper: tuple[float, ...] = ()
+    profile: str = "parabolic"
+
+    kinds: ClassVar[tuple[str, ...]] = ("rest", "inflow")
+    name: ClassVar[str] = "user mesh"
+
+    @classmethod
+    def from_groups(cls, dim: int, lower, upper, groups: dict[str, tuple], *, walls=(), inflow=(), outflow=(),
+                    periodic=(), profile: str = "parabolic") -> "MeshFlow":
+        """The flow of a mesh whose named boundary groups have the bounding boxes ``groups``
+        (name -> (lower, upper), m; the domain's box ``lower``, ``upper``). ``periodic``: pairs of
+        group names. Raises ValueError naming the group: an inflow or a periodic group that is not
+        a flat axis-normal face on the box, a pair not on opposite faces or of different extents."""
+        lo, hi = _box(dim, lower, upper)
+        if profile not in PROFILES:
+            raise ValueError(f"profile = {profile!r}: accepted are {', '.join(map(repr, PROFILES))}")
+        tol = 1e-6 * max(h - l for l, h in zip(lo, hi))
+
+        def box(name):
+            g_lo, g_hi = groups[name]
+            return np.asarray(g_lo, float)[:dim], np.asarray(g_hi, float)[:dim]
+
+        axes = []
+        for pair in periodic:
+            (a_lo, a_hi), (b_lo, b_hi) = box(pair[0]), box(pair[1])
+            a, b = _flat_axis(pair[0], a_lo, a_hi, tol), _flat_axis(pair[1], b_lo, b_hi, tol)
+            ends = sorted([(a_lo[a], pair[0]), (b_lo[b], pair[1])])
+            other = [k for k in range(dim) if k != a]
+            if a != b or abs(ends[0][0] - lo[a]) > tol or abs(ends[1][0] - hi[a]) > tol \
+                    or not (np.allclose(a_lo[other], b_lo[other], atol=tol) and np.allclose(a_hi[other], b_hi[other], atol=tol)):
+                raise ValueError(f"periodic pair {list(pair)}: accepted are two faces of the same extent on opposite "
+                                 f"faces of the domain's box {_fmt(lo)} - {_fmt(hi)} m (normal to one axis); got {pair[0]!r} at "
+                                 f"{_fmt(a_lo)} - {_fmt(a_hi)} and {pair[1]!r} at {_fmt(b_lo)} - {_fmt(b_hi)}")
+            if a in axes:
+                raise ValueError(f"periodic pair {list(pair)}: axis {AXES[a]} is made periodic twice")
+            axes.append(a)
+        kw = {}
+        if inflow:
+            boxes = [box(n) for n in inflow]
+            f_lo = np.min([b[0] for b in boxes], axis=0)
+            f_hi = np.max([b[1] for b in boxes], axis=0)
+            a = _flat_axis(" + ".join(inflow), f_lo, f_hi, tol)
+            if abs(f_lo[a] - lo[a]) <= tol:
+                sign = 1
+            elif abs(f_lo[a] - hi[a]) <= tol:
+                sign = -1
+            else:
+                raise ValueError(f"inflow {list(inflow)} at {AXES[a]} = {f_lo[a]:g} m is not on a face of the domain's "
+                                 f"box {_fmt(lo)} - {_fmt(hi)} m; accepted: an inflow on the box's faces")
+            if a in axes:
+                raise ValueError(f"inflow {list(inflow)} lies on the periodic axis {AXES[a]}")
+            kw = dict(inflow_axis=a, inflow_sign=sign, inflow_lower=tuple(map(float, f_lo)),
+                      inflow_upper=tuple(map(float, f_hi)))
+        return cls(dim, lo, hi, tuple(walls), tuple(inflow), tuple(outflow), tuple(sorted(axes)), profile=profile, **kw)
+
+    # geometry
+    @property
+    def flow_axis(self) -> int:
+        return self.inflow_axis
+
+    @property
+    def wall_axes(self) -> tuple[int, ...]:
+        """No axis-normal walls in general (the walls are the named groups)."""
+        return ()
+
+    @property
+    def across(self) -> tuple[int, ...]:
+        """The in-plane axes of the inflow face the parabolic profile varies along (not periodic)."""
+        return tuple(a for a in range(self.dim) if a != self.inflow_axis and a not in self.periodic)
+
+    @property
+    def widths(self) -> tuple[float, ...]:
+        """The inflow face's extents along :attr:`across` (m); without them (no inflow, or every
+        in-plane axis periodic) the domain's extents off the periodic axes."""
+        if self.inflow and self.across:
+            return tuple(self.inflow_upper[a] - self.inflow_lower[a] for a in self.across)
+        return tuple(self.upper[a] - self.lower[a] for a in range(self.dim) if a not in self.periodic)
+
+    def mean_factor(self) -> float:
+        """Mean / peak speed of the inflow profile over the inflow face."""
+        return PROFILES[self.profile] ** len(self.across) if self.profile == "parabolic" else 1.0
+
+    def u_max_of_mean(self, u_mean: float) -> float:
+        return u_mean / self.mean_factor()
+
+    def inflow_profile(self, u_max: float) -> Velocity:
+        """x -> (d, n): the inflow velocity of peak speed ``u_max`` (m/s), into the domain."""
+        d, a, s = self.dim, self.inflow_axis, self.inflow_sign
+        lo, hi = self.inflow_lower, self.inflow_upper
+
+        def profile(x):
+            v = np.zeros((d, x.shape[1]))
+            w = np.full(x.shape[1], float(u_max))
+            if self.profile == "parabolic":
+                for t in self.across:
+                    st = np.clip((x[t] - lo[t]) / (hi[t] - lo[t]), 0.0, 1.0)
+                    w *= 4.0 * st * (1.0 - st)
+            v[a] = s * w
+            return v
+
+        return profile
+
+    def conditions(self, kind: str, *, u_max: float | None = None, shear_rate: float | None = None,
+                   wall_speed: float | None = None, pressure_gradient: float | None = None,
+                   schedule=None) -> FlowConditions:
+        """Walls, the inflow (kind ``"inflow"``: peak speed ``u_max``, on ``schedule``), outflows, periodic axes.
+        At rest the inflow groups are no-slip."""
+        given = dict(u_max=u_max, shear_rate=shear_rate, wall_speed=wall_speed, pressure_gradient=pressure_gradient)
+        _drive_args(self.name, kind, self.kinds, given, {"inflow": ("u_max",)}.get(kind, ()))
+        walls = [Wall(self.walls)] if self.walls else []
+        inflows = []
+        if kind == "inflow":
+            if not self.inflow:
+                raise ValueError("'inflow' flow needs inflow groups (domain.inflow)")
+            U = _one_of(kind, u_max=u_max)[1]
+            inflows = [Inflow(self.inflow, self.inflow_profile(U), **_schedule_kw(schedule))]
+        elif self.inflow:
+            walls.append(Wall(self.inflow))
+        outflows = [Outflow(self.outflow)] if self.outflow else []
+        return FlowConditions(periodic=self.periodic, walls=walls, inflows=inflows, outflows=outflows)
+
+    def steady_velocity(self, kind: str, **drive) -> Velocity | None:
+        """None: flow in a user's mesh has no closed form (zero at rest)."""
+        if kind not in self.kinds:
+            raise ValueError(f"flow kind {kind!r} is not a flow of the {self.name}; accepted: {self.kinds}")
+        return (lambda x: np.zeros((self.dim, x.shape[1]))) if kind == "rest" else None
+
+    def exact(self, kind: str, from_rest: bool, **drive) -> Reference | None:
+        return None
+
+    def _no_drive(self, *_):
+        raise ValueError("a user mesh's flow is driven by its inflow, not by a pressure gradient")
+
+    u_max_of = pressure_gradient_of = mean_velocity_of = _no_drive
 
 
 # -- the factory --------------------------------------------------------------------------------------

@@ -1,0 +1,145 @@
+"""Scenes with user meshes (issue 26 item 5): a gmsh .geo/.msh with named groups as a scene's domain,
+and ``flow.initial`` from the steady solve for any flow.
+
+The bundled cylinder channel (Schäfer–Turek 2D-1 scaled by 1e-3) is built from its scene at the
+coarsest useful mesh and its steady drag, lift and pressure difference checked against golden values
+and against the benchmark's reference; a periodic .msh with a uniform inflow reproduces the exact
+uniform flow to round-off; bad mesh scenes are in tests/bad_scenes (mesh_*.toml, test_bad_input.py).
+"""
+
+import numpy as np
+import pytest
+
+from rbc_fem.domain.user_mesh import inspect_mesh_file
+from rbc_fem.fluid.flows import MeshFlow
+from rbc_fem.scene import SceneError, load_scene, validate
+from rbc_fem.simulation import Simulation
+
+from conftest import ROOT
+
+GEO = ROOT / "meshes" / "cylinder_channel_2d.geo"
+REF = {"c_D": 5.57953523384, "c_L": 0.010618948146, "dp": 0.11752016697}  # Schäfer–Turek 2D-1
+RHO, U_BAR, D = 1000.0, 0.2, 1e-4  # the scene's (SI): Re = ρŪD/μ = 20
+
+
+def _coefficients(sim):
+    """c_D, c_L (the residual form on the cylinder) and Δp/ρ = (p(150, 200) - p(250, 200) µm)/ρ of the
+    simulation's current (initial) state."""
+    from rbc_fem.fluid.forces import BoundaryForce, PointValues
+
+    s = sim.system
+    p = sim.initial_pressure
+    F = BoundaryForce(s, "cylinder").residual(sim.fluid.u, p).force
+    pa, pb = PointValues(s, np.array([[150e-6, 200e-6], [250e-6, 200e-6]])).pressure(p)
+    c = 2.0 * F / (RHO * U_BAR**2 * D)
+    return c[0], c[1], (pa - pb) / RHO
+
+
+def test_the_geo_file_is_inspected_without_building():
+    info = inspect_mesh_file(GEO, 20.0)
+    assert info.dim == 2 and info.group_names == ["cylinder", "inlet", "outlet", "walls"]
+    assert info.other_groups == ("fluid",)
+    assert np.allclose(info.lower, [0, 0], atol=1e-9) and np.allclose(info.upper, [2200, 410], atol=1e-9)
+    assert inspect_mesh_file(GEO, 20.0) is info  # cached while the file is unchanged
+    assert info.cells > 0 and 40.0 <= info.longest_edge <= 1.5 * 160.0  # 2h = 40 at the cylinder, 8h = 160 away
+
+
+def test_cylinder_channel_scene_steady_drag_lift_and_pressure_difference():
+    """The bundled scene at h = 10 µm (D/h = 10, 2500 velocity unknowns): flow.initial = "steady" is
+    the steady Navier–Stokes solve (Re = 123 on the channel width: advection on). Golden values of
+    this mesh, and the benchmark's reference within 1.5 % (c_D), 15 % (c_L), 1.5 % (Δp)."""
+    scene = load_scene("cylinder_channel_2d", profile="quick")
+    assert scene["domain"]["h_um"] == 10.0 and scene["domain"]["size_um"] == pytest.approx([2200, 410])
+    sim = Simulation(scene)
+    info = sim.initial_solve
+    assert info is not None and info.method == "newton" and info.converged
+    assert sim.system.Ru.n_reduced_global == 2500
+    c_D, c_L, dp = _coefficients(sim)
+    assert (c_D, c_L, dp) == pytest.approx((5.526199, 0.011760, 0.118579), rel=2e-5)  # golden
+    assert abs(c_D / REF["c_D"] - 1) < 0.015 and abs(c_L / REF["c_L"] - 1) < 0.15 and abs(dp / REF["dp"] - 1) < 0.015
+    # the inflow: u = 4 u_max y (H - y) / H² at x = 0 (a node at y = 205 µm? the peak is bounded by it)
+    assert sim.max_speed() == pytest.approx(0.3, rel=0.4)  # (the flow accelerates past the cylinder)
+    u0 = sim.fluid.u.copy()
+    sim.step()  # the Lie step from the steady state: it stays near it (its fixed point is O(Δt) away)
+    du = u0.copy()
+    du.axpy(-1.0, sim.fluid.u)
+    assert du.norm() / u0.norm() < 0.05
+
+
+def _periodic_msh(path, h_um=1.0):
+    """A 40 × 10 µm rectangle, periodic in x (setPeriodic), groups left/right/bottom/top, as a .msh."""
+    import gmsh
+
+    gmsh.initialize(interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("periodic")
+        occ = gmsh.model.occ
+        occ.addRectangle(0, 0, 0, 40, 10)
+        occ.synchronize()
+        groups = {}
+        for _, t in gmsh.model.getEntities(1):
+            x0, y0, _, x1, y1, _ = gmsh.model.getBoundingBox(1, t)
+            name = "left" if x1 < 1e-3 else "right" if x0 > 40 - 1e-3 else "bottom" if y1 < 1e-3 else "top"
+            groups[name] = t
+        for k, (name, t) in enumerate(groups.items(), start=1):
+            gmsh.model.addPhysicalGroup(1, [t], k, name=name)
+        gmsh.model.addPhysicalGroup(2, [1], 10, name="fluid")
+        T = np.eye(4)
+        T[0, 3] = 40.0
+        gmsh.model.mesh.setPeriodic(1, [groups["right"]], [groups["left"]], T.ravel().tolist())
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 2 * h_um)
+        gmsh.model.mesh.generate(2)
+        gmsh.write(str(path))
+    finally:
+        gmsh.finalize()
+
+
+def test_periodic_msh_with_a_uniform_inflow_is_exact(tmp_path):
+    """Periodic in x (the pair left/right), a uniform inflow through the bottom, outflow at the top:
+    u = (0, V), p = 0 solves Navier–Stokes exactly; the steady solve of flow.initial = "navier-stokes"
+    gives it to round-off on the unstructured .msh (h_um from the file)."""
+    msh = tmp_path / "periodic.msh"
+    _periodic_msh(msh)
+    V = 1e-3
+    raw = {"domain": {"kind": "mesh", "mesh": "periodic.msh", "periodic": [["left", "right"]], "inflow": "bottom",
+                      "outflow": "top"},
+           "flow": {"kind": "inflow", "u_mean": V, "inflow_profile": "parabolic", "initial": "navier-stokes"},
+           "time": {"dt": 1e-6, "t_end": 1e-5}}
+    scene = validate(raw, name="periodic", base=tmp_path)
+    assert scene["domain"]["h_um"] == pytest.approx(1.0, rel=0.5)  # half the file's longest edge
+    sim = Simulation(scene)
+    assert sim.system.flow.periodic == (0,) and sim.initial_solve.converged
+    u = sim.fluid.u.getArray().reshape(-1, 2)
+    assert np.abs(u[:, 0]).max() < 1e-12 * V and np.abs(u[:, 1] - V).max() < 1e-10 * V
+    with pytest.raises(SceneError, match=r"domain.periodic names 'west': not a boundary group of the file"):
+        validate({**raw, "domain": {**raw["domain"], "periodic": [["west", "right"]]}}, name="p", base=tmp_path)
+
+
+def test_mesh_flow_checks_its_faces():
+    box = {"a": ((0, 0, 0), (0, 1, 0)), "b": ((2, 0, 0), (2, 1, 0)), "c": ((2, 0, 0), (2, 0.5, 0)),
+           "d": ((0, 0, 0), (2, 0, 0))}
+    f = MeshFlow.from_groups(2, (0, 0), (2, 1), box, inflow=["b"], outflow=["a"], walls=["d"])
+    assert f.inflow_axis == 0 and f.inflow_sign == -1 and f.widths == (1.0,)
+    x = np.array([[2.0, 2.0, 2.0], [0.0, 0.25, 0.5], [0, 0, 0]])
+    assert np.allclose(f.inflow_profile(3.0)(x)[0], [0.0, -2.25, -3.0])  # into the domain, 4 u s (1 - s)
+    assert f.u_max_of_mean(2.0) == pytest.approx(3.0)
+    with pytest.raises(ValueError, match=r"periodic pair \['a', 'c'\]: accepted are two faces of the same extent"):
+        MeshFlow.from_groups(2, (0, 0), (2, 1), box, periodic=[("a", "c")])
+    with pytest.raises(ValueError, match=r"group 'd' .* is not a flat face|inflow \['d'\] at y = 0"):
+        MeshFlow.from_groups(2, (0, 0), (2, 1), {"d": ((0, 0.5, 0), (2, 0.5, 0))}, inflow=["d"])
+
+
+def test_initial_stokes_on_the_lattice_holds_the_obstacle():
+    """flow.initial = "stokes" for a lattice flow with a DLM disc: the steady Stokes solve with the
+    multipliers (the fluid at rest inside the disc to solver tolerance), where "steady" starts from
+    the parabola through the disc."""
+    over = {"domain": {"size_um": [10.0, 5.0], "h_um": 0.25}, "obstacles": [{"center_um": [5.0, 2.5], "radius_um": 1.0}]}
+    steady = Simulation(load_scene("disc_in_channel_2d", overrides=over))
+    assert steady.initial_solve is None
+    assert steady.constraints.max_violation(steady.fluid.u) > 0.5 * 0.025
+    over["flow"] = {"initial": "stokes"}
+    sim = Simulation(load_scene("disc_in_channel_2d", overrides=over))
+    assert sim.initial_solve.method == "stokes" and sim.initial_solve.converged
+    assert sim.constraints.max_violation(sim.fluid.u) < 1e-10 * 0.025
+    assert 0.2 * 0.025 < sim.max_speed() < 0.025  # the disc slows the channel's flow
