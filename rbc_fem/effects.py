@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .cells import cell_model
-from .scene import Scene, domain_bounds
+from .scene import Scene, domain_bounds, uses_named_boundaries
 from .units import UM
 
 __all__ = ["ImposedFlow", "Effect", "imposed_flow", "scene_geometry", "plan_effects", "format_effects"]
@@ -56,7 +56,7 @@ def scene_geometry(scene: Scene):
     from .fluid.flows import PlaneChannel, RectangularDuct
 
     d = scene["domain"]
-    if d["kind"] == "mesh":  # a user's gmsh file: its groups' flow (walls, inflow, outflow, periodic)
+    if uses_named_boundaries(d):  # a gmsh file's groups or the lattice's faces: walls, inflow, outflow, periodic
         from .scene import mesh_flow_geometry
 
         return mesh_flow_geometry(scene.values)

@@ -37,7 +37,7 @@ import numpy as np
 from .units import UM
 
 __all__ = ["SceneError", "SceneWarning", "Scene", "load_scene", "validate", "bundled_scenes", "DEFAULT_SCENE",
-           "capillary_time", "mesh_flow_geometry"]
+           "capillary_time", "mesh_flow_geometry", "uses_named_boundaries"]
 
 DEFAULT_SCENE = "cell_tumbling_2d_short"
 
@@ -472,14 +472,11 @@ def _check_consistency(name: str, values: dict, base=None) -> None:
 
 
 def _check_lattice(name: str, d: dict, f: dict, cells_per_axis) -> None:
-    """The lattice of ``[domain]`` (kind rectangle or box): its sizes and resolution; no mesh keys."""
-    for key in _MESH_KEYS:
-        if d[key] is not None:
-            raise SceneError(f"{name}: domain.{key} = {d[key]!r} applies to domain.kind = 'mesh' (a gmsh file); "
-                             f"this domain is a {d['kind']!r}")
-    if f["kind"] == "inflow":
-        raise SceneError(f"{name}: flow.kind = 'inflow' needs a domain.kind = 'mesh' with domain.inflow groups; "
-                         f"this domain is a {d['kind']!r} (accepted here: 'rest', 'shear', 'poiseuille')")
+    """The lattice of ``[domain]`` (kind rectangle or box): its sizes and resolution; its faces'
+    conditions where named (domain.walls, inflow, outflow, periodic: xmin, xmax, ymin, ...)."""
+    if d["mesh"] is not None:
+        raise SceneError(f"{name}: domain.mesh = {d['mesh']!r} applies to domain.kind = 'mesh' (a gmsh file); "
+                         f"this domain is a {d['kind']!r}")
     n = len(d["size_um"])
     if (d["kind"] == "rectangle") != (n == 2):
         raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} does not fit domain.kind = {d['kind']!r} "
@@ -500,11 +497,37 @@ def _check_lattice(name: str, d: dict, f: dict, cells_per_axis) -> None:
         raise SceneError(f"{name}: domain.size_um = {d['size_um']!r} with domain.h_um = {d['h_um']!r}: {e}; "
                          "accepted: lengths that are whole multiples of 2·h_um") from None
     _check_resolution(name, d, coarse)
+    if f["kind"] == "inflow" and not uses_named_boundaries(d):
+        raise SceneError(f"{name}: flow.kind = 'inflow' needs domain.inflow (a gmsh file's groups, or faces of the "
+                         f"lattice: {_lattice_faces(n)}), domain.outflow and the other faces' conditions")
+    if uses_named_boundaries(d):
+        if f["kind"] not in ("rest", "inflow"):
+            raise SceneError(f"{name}: flow.kind = {f['kind']!r} with named boundary conditions (domain.walls, inflow, "
+                             "outflow, periodic); accepted: 'rest' or 'inflow' ('shear' and 'poiseuille' are the "
+                             "periodic channel's, whose walls are implied)")
+        if d["geometry"] != "channel":
+            raise SceneError(f"{name}: domain.geometry = {d['geometry']!r} with named boundary conditions: the "
+                             "conditions are the faces' (domain.walls, inflow, outflow, periodic)")
+        _check_groups(name, {"domain": d, "flow": f}, _lattice_faces(n), where=f"the {d['kind']}")
+        try:
+            mesh_flow_geometry({"domain": d, "flow": f})
+        except ValueError as e:
+            raise SceneError(f"{name}: the {d['kind']}'s faces: {e}") from None
 
 
-#: the [domain] keys of a user's gmsh file (kind = "mesh")
-_MESH_KEYS = ("mesh", "walls", "inflow", "outflow", "periodic")
+#: the [domain] keys naming boundary conditions (a gmsh file's groups, a lattice's faces)
+_GROUP_KEYS = ("walls", "inflow", "outflow", "periodic")
 _CONDITIONS = ("walls", "inflow", "outflow")
+
+
+def uses_named_boundaries(d: dict) -> bool:
+    """Whether ``[domain]`` gives its boundaries' conditions by name (a gmsh file always does), so
+    that its flow is a :class:`~rbc_fem.fluid.flows.MeshFlow` rather than the plane channel or duct."""
+    return d["kind"] == "mesh" or any(d[k] is not None for k in _GROUP_KEYS)
+
+
+def _lattice_faces(n: int) -> list[str]:
+    return [f"{_AXES[a]}{e}" for a in range(n) for e in ("min", "max")]
 
 
 def _group_list(v) -> list[str]:
@@ -535,6 +558,38 @@ def _mesh_file(name: str, d: dict, base) -> tuple[str, Any]:
         raise SceneError(f"{name}: domain.mesh = {d['mesh']!r}: {e}") from None
 
 
+def _check_groups(name: str, values: dict, groups: list[str], other: tuple = (), dim: int = 0,
+                  where: str = "the domain") -> None:
+    """Every boundary group has exactly one condition (domain.walls, inflow, outflow, periodic) and
+    every group named exists; an inflow has an outflow."""
+    d, f = values["domain"], values["flow"]
+    given = {k: _group_list(d[k]) for k in _CONDITIONS}
+    given["periodic"] = [g for pair in (d["periodic"] or []) for g in pair]
+    seen: dict[str, str] = {}
+    for key, names in given.items():
+        for g in names:
+            if g not in groups:
+                what = (f"a group of dimension {dim} (cells), not of boundary facets" if g in other
+                        else f"not a boundary group of the file{_suggest(g, groups)}" if d["kind"] == "mesh"
+                        else f"not a face of the {d['kind']}{_suggest(g, groups)}")
+                raise SceneError(f"{name}: domain.{key} names {g!r}: {what}; {where} has the boundary groups "
+                                 f"{groups}")
+            if g in seen:
+                raise SceneError(f"{name}: group {g!r} is given twice (domain.{seen[g]} and domain.{key}); accepted: "
+                                 "one condition per group")
+            seen[g] = key
+    bare = [g for g in groups if g not in seen]
+    if bare:
+        raise SceneError(f"{name}: the boundary group{'s' if len(bare) > 1 else ''} {bare} of {where} "
+                         f"{'have' if len(bare) > 1 else 'has'} no condition; accepted: each of {groups} named in "
+                         "domain.walls, domain.inflow, domain.outflow or domain.periodic")
+    if f["kind"] == "inflow" and not given["inflow"]:
+        raise SceneError(f"{name}: flow.kind = 'inflow' needs domain.inflow (one or more of {groups})")
+    if f["kind"] == "inflow" and not given["outflow"]:
+        raise SceneError(f"{name}: flow.kind = 'inflow' without domain.outflow: the inflow's volume has nowhere to go "
+                         f"(the flow is incompressible); accepted: an outflow among {groups}")
+
+
 def _check_mesh_domain(name: str, values: dict, base) -> None:
     """``[domain]`` of kind "mesh": the file reads (and a .geo meshes), every named boundary group of
     the file has exactly one condition (domain.walls, inflow, outflow, periodic) and every group named
@@ -561,31 +616,7 @@ def _check_mesh_domain(name: str, values: dict, base) -> None:
                          "(a profile on domain.inflow)")
     path, info = _mesh_file(name, d, base)
     where = f"domain.mesh = {d['mesh']!r}"
-    groups = info.group_names
-    given = {k: _group_list(d[k]) for k in _CONDITIONS}
-    given["periodic"] = [g for pair in (d["periodic"] or []) for g in pair]
-    seen: dict[str, str] = {}
-    for key, names in given.items():
-        for g in names:
-            if g not in info.boundary_groups:
-                what = (f"a group of dimension {info.dim} (cells), not of boundary facets" if g in info.other_groups
-                        else f"not a boundary group of the file{_suggest(g, groups)}")
-                raise SceneError(f"{name}: domain.{key} names {g!r}: {what}; {where} has the boundary groups "
-                                 f"{groups}")
-            if g in seen:
-                raise SceneError(f"{name}: group {g!r} is given twice (domain.{seen[g]} and domain.{key}); accepted: "
-                                 "one condition per group")
-            seen[g] = key
-    bare = [g for g in groups if g not in seen]
-    if bare:
-        raise SceneError(f"{name}: the boundary group{'s' if len(bare) > 1 else ''} {bare} of {where} "
-                         f"{'have' if len(bare) > 1 else 'has'} no condition; accepted: each of {groups} named in "
-                         "domain.walls, domain.inflow, domain.outflow or domain.periodic")
-    if f["kind"] == "inflow" and not given["inflow"]:
-        raise SceneError(f"{name}: flow.kind = 'inflow' needs domain.inflow (one or more of {groups})")
-    if f["kind"] == "inflow" and not given["outflow"]:
-        raise SceneError(f"{name}: flow.kind = 'inflow' without domain.outflow: the inflow's volume has nowhere to go "
-                         f"(the flow is incompressible); accepted: an outflow among {groups}")
+    _check_groups(name, values, info.group_names, info.other_groups, info.dim, where)
     s = UNITS[d["unit"]] / UM  # the file's unit in µm
     d["mesh"] = path
     d["origin_um"] = [float(v) * s for v in info.lower]
@@ -599,15 +630,29 @@ def _check_mesh_domain(name: str, values: dict, base) -> None:
 
 
 def mesh_flow_geometry(values: dict):
-    """The :class:`~rbc_fem.fluid.flows.MeshFlow` of a validated mesh scene's values (lengths in m)."""
+    """The :class:`~rbc_fem.fluid.flows.MeshFlow` of a scene's values whose boundaries are named
+    (:func:`uses_named_boundaries`: a gmsh file's groups, or a lattice's faces; lengths in m)."""
     from .domain.user_mesh import UNITS, inspect_mesh_file
     from .fluid.flows import MeshFlow
 
     d, f = values["domain"], values["flow"]
-    u = UNITS[d["unit"]]
-    info = inspect_mesh_file(d["mesh"], None if d["mesh"].endswith(".msh") else d["h_um"] * UM / u)
-    boxes = {k: (np.asarray(g.lower) * u, np.asarray(g.upper) * u) for k, g in info.boundary_groups.items()}
-    return MeshFlow.from_groups(info.dim, np.asarray(info.lower) * u, np.asarray(info.upper) * u, boxes,
+    walled = ()
+    if d["kind"] == "mesh":
+        u = UNITS[d["unit"]]
+        info = inspect_mesh_file(d["mesh"], None if d["mesh"].endswith(".msh") else d["h_um"] * UM / u)
+        boxes = {k: (np.asarray(g.lower) * u, np.asarray(g.upper) * u) for k, g in info.boundary_groups.items()}
+        dim, lo, hi = info.dim, np.asarray(info.lower) * u, np.asarray(info.upper) * u
+    else:  # the lattice's faces xmin, xmax, ...
+        lo, hi = (np.asarray(b, dtype=float) * UM for b in domain_bounds(d))
+        dim, boxes = len(lo), {}
+        for a in range(dim):
+            for e, v in (("min", lo[a]), ("max", hi[a])):
+                f_lo, f_hi = lo.copy(), hi.copy()
+                f_lo[a] = f_hi[a] = v
+                boxes[f"{_AXES[a]}{e}"] = (f_lo, f_hi)
+        walls = set(_group_list(d["walls"]))
+        walled = tuple(a for a in range(dim) if {f"{_AXES[a]}min", f"{_AXES[a]}max"} <= walls)
+    return MeshFlow.from_groups(dim, lo, hi, boxes, walled=walled,
                                 walls=_group_list(d["walls"]), inflow=_group_list(d["inflow"]),
                                 outflow=_group_list(d["outflow"]), periodic=[tuple(p) for p in d["periodic"] or []],
                                 profile=f["inflow_profile"])

@@ -20,7 +20,7 @@ from .effects import ImposedFlow, describe_flow, format_effects, imposed_flow, p
 from .fluid import FlowConditions, FluidSystem, GoAndStop, LieSplitting
 from .fluid.flows import flow_geometry
 from .params import FluidParameters
-from .scene import Scene, SceneError, domain_bounds, mesh_flow_geometry
+from .scene import Scene, SceneError, domain_bounds, mesh_flow_geometry, uses_named_boundaries
 from .units import UM
 
 __all__ = ["Simulation", "build_domain", "flow_conditions", "steady_velocity", "check_cell_fits"]
@@ -96,7 +96,7 @@ class Simulation:
         built = self.cell_model.build(c, self.effects) if c is not None else None
         self.membrane, self.X0, self.marked = (built.membrane, built.X0, built.marked) if built else (None, None, None)
         self.domain = build_domain(scene, comm)
-        self.geometry = (mesh_flow_geometry(scene.values) if scene["domain"]["kind"] == "mesh"
+        self.geometry = (mesh_flow_geometry(scene.values) if uses_named_boundaries(scene["domain"])
                          else flow_geometry(self.domain, scene["domain"]["geometry"]))
         on = self.effects
         self.schedule = GoAndStop(scene["flow"]["t_stop"]) if on["moving_walls"].on and on["go_and_stop"].on else None
@@ -136,10 +136,11 @@ class Simulation:
 
     def _initial_state(self, initial: str):
         """u⁰ of ``flow.initial``: "steady" is the closed-form steady flow where the geometry has one
-        (the channel's and the duct's profiles, with obstacles too), else the steady solve; "stokes" / "navier-stokes" the steady solve of
-        :class:`~rbc_fem.fluid.steady.SteadyNavierStokes` (Newton; obstacles' multipliers included) on the
-        discrete system itself. Navier–Stokes when advection is on ("steady"). Returns the solve's
-        :class:`~rbc_fem.fluid.steady.SteadyInfo`, or None."""
+        (the channel's and the duct's profiles, with obstacles too), else the steady solve (Navier–Stokes
+        when advection is on, else Stokes); "stokes" / "navier-stokes" that solve for any flow:
+        :class:`~rbc_fem.fluid.steady.SteadyNavierStokes` on the discrete system itself, the obstacles'
+        multipliers included (u⁰ and p⁰). Returns the solve's :class:`~rbc_fem.fluid.steady.SteadyInfo`,
+        or None."""
         if initial == "rest" or (self.flow.kind == "rest" and initial == "steady"):
             return None
         closed = steady_velocity(self.geometry, self.flow) if initial == "steady" else None
@@ -153,6 +154,7 @@ class Simulation:
                                     constraints=self.constraints)
         u, self.initial_pressure, info = solver.solve()
         u.copy(self.fluid.u)
+        self.initial_pressure.copy(self.fluid.p)  # (an incremental projection starts from it)
         return info
 
     def _fluid_step(self):

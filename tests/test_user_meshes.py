@@ -143,3 +143,21 @@ def test_initial_stokes_on_the_lattice_holds_the_obstacle():
     assert sim.initial_solve.method == "stokes" and sim.initial_solve.converged
     assert sim.constraints.max_violation(sim.fluid.u) < 1e-10 * 0.025
     assert 0.2 * 0.025 < sim.max_speed() < 0.025  # the disc slows the channel's flow
+
+
+def test_lattice_faces_named_with_an_inflow_and_a_dlm_disc():
+    """The lattice's faces as named boundaries (walls ymin/ymax, inflow xmin, outflow xmax) with a DLM
+    disc: flow.initial = "stokes" holds the fluid at the constraint points to round-off, and the
+    force on the disc (-Σλ) is the golden value of this lattice."""
+    raw = {"domain": {"size_um": [40.0, 10.0], "h_um": 0.5, "walls": ["ymin", "ymax"], "inflow": "xmin",
+                      "outflow": "xmax"},
+           "flow": {"kind": "inflow", "u_mean": 0.01, "initial": "stokes"},
+           "obstacles": [{"kind": "disc", "center_um": [10.0, 5.0], "radius_um": 2.0}],
+           "time": {"dt": 1e-7, "t_end": 1e-6}}
+    sim = Simulation(validate(raw, name="lattice_inflow"))
+    assert sim.geometry.wall_axes == (1,) and sim.flow.u_max == pytest.approx(0.015)
+    assert sim.initial_solve.method == "stokes" and sim.constraints.max_violation(sim.fluid.u) < 1e-12 * 0.01
+    F = sim.constraints.hydrodynamic(None)[0][0]
+    # drag along the flow; on the mid-line the exact lift is zero, the lattice's DLM disc gives 3.6 % of the drag
+    assert F[0] > 0 and abs(F[1]) < 0.05 * F[0]
+    assert F[0] == pytest.approx(1.05303792e-03, rel=1e-6)  # golden (N/m)

@@ -485,7 +485,8 @@ def _flat_axis(name: str, lower, upper, tol: float) -> int:
 
 @dataclass(frozen=True)
 class MeshFlow:
-    """Flow in a user's gmsh domain: no-slip ``walls``, the velocity profile of ``flow.kind =
+    """Flow in a domain whose boundaries are named (a user's gmsh mesh's groups, or a lattice's
+    faces xmin, xmax, ...): no-slip ``walls``, the velocity profile of ``flow.kind =
     "inflow"`` on the ``inflow`` groups (Γ⁻ of the advection step), traction-free ``outflow``
     groups ("do nothing": μ ∂u/∂n - p n = 0) and ``periodic`` axes (pairs of groups on opposite
     faces of the bounding box, master on the lower face). Build it with :meth:`from_groups`.
@@ -509,13 +510,14 @@ class MeshFlow:
     inflow_lower: tuple[float, ...] = ()
     inflow_upper: tuple[float, ...] = ()
     profile: str = "parabolic"
+    walled: tuple[int, ...] = ()  # axes both of whose box faces are walls (a lattice's; a cell stays between)
 
     kinds: ClassVar[tuple[str, ...]] = ("rest", "inflow")
     name: ClassVar[str] = "user mesh"
 
     @classmethod
     def from_groups(cls, dim: int, lower, upper, groups: dict[str, tuple], *, walls=(), inflow=(), outflow=(),
-                    periodic=(), profile: str = "parabolic") -> "MeshFlow":
+                    periodic=(), profile: str = "parabolic", walled=()) -> "MeshFlow":
         """The flow of a mesh whose named boundary groups have the bounding boxes ``groups``
         (name -> (lower, upper), m; the domain's box ``lower``, ``upper``). ``periodic``: pairs of
         group names. Raises ValueError naming the group: an inflow or a periodic group that is not
@@ -560,7 +562,8 @@ class MeshFlow:
                 raise ValueError(f"inflow {list(inflow)} lies on the periodic axis {AXES[a]}")
             kw = dict(inflow_axis=a, inflow_sign=sign, inflow_lower=tuple(map(float, f_lo)),
                       inflow_upper=tuple(map(float, f_hi)))
-        return cls(dim, lo, hi, tuple(walls), tuple(inflow), tuple(outflow), tuple(sorted(axes)), profile=profile, **kw)
+        return cls(dim, lo, hi, tuple(walls), tuple(inflow), tuple(outflow), tuple(sorted(axes)), profile=profile,
+                   walled=tuple(walled), **kw)
 
     # geometry
     @property
@@ -569,8 +572,8 @@ class MeshFlow:
 
     @property
     def wall_axes(self) -> tuple[int, ...]:
-        """No axis-normal walls in general (the walls are the named groups)."""
-        return ()
+        """The axes both of whose box faces are walls (:attr:`walled`; none on a general mesh)."""
+        return self.walled
 
     @property
     def across(self) -> tuple[int, ...]:
