@@ -63,13 +63,21 @@ class _Table:
 
 class Recorder:
     """The outputs of a run at its record steps: a diagnostics row, the shapes for the plots, the
-    fluid and membrane XDMF frames (``output.xdmf``)."""
+    fluid and membrane XDMF frames (``output.xdmf``) and, for a triangulated (3D) membrane, a
+    pyvista picture at every step that is a multiple of ``snapshot_steps`` (``output.every`` ×
+    ``output.snapshots_every``: every k-th record of the run, a restarted leg included; in
+    ``snapshots/``, each written atomically: :class:`rbc_fem.io.render3d.MembraneSnapshots`)."""
 
-    def __init__(self, sim: Simulation, out: Path, xdmf):
-        self.sim = sim
+    def __init__(self, sim: Simulation, out: Path, xdmf, snapshot_steps: int = 0, log=print):
+        self.sim, self.log = sim, log
         self.table = _Table(out / "diagnostics.csv", sim.comm.rank)
         self.shapes: list[tuple[float, np.ndarray]] = []
-        self.fluid = self.membrane = None
+        self.fluid = self.membrane = self.snapshots = None
+        self.snapshot_steps = snapshot_steps
+        if snapshot_steps and sim.cell is not None and sim.membrane.cells.shape[1] == 3:
+            from .io.render3d import MembraneSnapshots
+
+            self.snapshots = MembraneSnapshots(out / "snapshots", sim.membrane.cells, sim.marked, rank=sim.comm.rank)
         if xdmf in (True, "fluid"):
             from .io.xdmf import FluidWriter
 
@@ -92,6 +100,17 @@ class Recorder:
             self.fluid.write(sim.t, sim.fluid.u, sim.fluid.p)
         if self.membrane:
             self.membrane.write(sim.t, sim.cell.X, force=sim.cell.F, velocity=sim.cell.U)
+        if self.snapshots is not None and sim.n % self.snapshot_steps == 0:
+            self._snapshot()
+
+    def _snapshot(self) -> None:
+        """One picture; a missing pyvista or a failing renderer stops the pictures (said once), not the run."""
+        try:
+            self.snapshots.write(self.sim.t, self.sim.n, self.sim.cell.X)
+        except Exception as e:  # ImportError (no pyvista) or a VTK failure
+            if self.sim.comm.rank == 0:
+                self.log(f"rbc-fem: no more membrane snapshots ({type(e).__name__}: {e})")
+            self.snapshots = None
 
     def close(self) -> None:
         if self.fluid:
@@ -167,7 +186,7 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
         guard = Guard(sim, scene["guard"], every_step=sim.effects["guard"].on)
         if guard_state:
             guard.set_state(guard_state)
-        rec = Recorder(sim, out, o["xdmf"])
+        rec = Recorder(sim, out, o["xdmf"], o["every"] * o["snapshots_every"] if o["plots"] else 0, log=log)
         clock = _CheckpointClock(o["checkpoint_every"], comm)
         bar = _progress(n_steps, scene.name, sim, progress)
         stop, done, loop = None, n_steps, 0.0
@@ -264,7 +283,13 @@ def _finish(sim, rec, out, stop, done, n_steps, loop, t_start, interrupt, log) -
             try:
                 from .io.plots import plot_run
 
-                plot_run(rec.rows, out, sim.scene.name, marked=sim.marked, shapes=rec.shapes or None)
+                three_d = sim.cell is not None and sim.membrane.cells.shape[1] == 3
+                plot_run(rec.rows, out, sim.scene.name, marked=sim.marked,
+                         shapes=None if three_d else rec.shapes or None)  # shapes.png draws 2D rings
+                if three_d:
+                    from .io.plots3d import plot_cell3d
+
+                    plot_cell3d(rec.rows, out, sim.scene.name)
             except ImportError as e:  # matplotlib is an optional extra
                 log(f"rbc-fem: no plots ({e})")
     return summary

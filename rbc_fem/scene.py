@@ -217,6 +217,9 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "xdmf": ((bool, str), True, lambda v: isinstance(v, bool) or v in ("fluid", "membrane"),
                  "true (fluid and membrane), false, 'fluid' or 'membrane' (that one only)"),
         "plots": ((bool,), True, None, "true or false (PNG plots at the end of the run)"),
+        "snapshots_every": ((int,), 10, lambda v: v >= 0,
+                            "a number of records >= 0: a pyvista picture of a 3D cell's membrane every that many "
+                            "records, in snapshots/ (0: none; only with output.plots)"),
         "checkpoint_every": ((int, str), "auto", lambda v: v == "auto" if isinstance(v, str) else v >= 0,
                              "'auto' (at the first record after every 10 minutes of wall time), or a number "
                              "of steps >= 0 (0: only at the end of the run)"),

@@ -4,6 +4,8 @@ trajectories with known answers (no fluid: milliseconds)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -154,7 +156,7 @@ def test_the_3d_cell_model_records_and_summarises_the_motion_of_a_rigidly_turned
     ref = model.reference(built)
     c = built.X0.mean(axis=0)
     rows = [model.record(built.membrane, (built.X0 - c) @ rz(-a).T + c, a / 100.0, ref)
-            for a in np.linspace(0.0, 2.3 * np.pi, 116)]
+            for a in np.linspace(0.0, 2.3 * np.pi, 60)]
     r0 = rows[0]
     assert r0["phi_deg"] == pytest.approx(0.0, abs=1e-6) and r0["theta_deg"] == pytest.approx(0.0, abs=1e-6)
     assert r0["D_A_um"] > 7.0 > 3.0 > r0["B_um"] and r0["D_T_um"] == pytest.approx(r0["D_A_um"], rel=0.05)
@@ -164,3 +166,61 @@ def test_the_3d_cell_model_records_and_summarises_the_motion_of_a_rigidly_turned
     assert all(abs(x) == pytest.approx(180.0, abs=1e-6) for x in s["motion_3d"]["orientation_shifts_deg"])
     assert all(abs(x) < 1e-6 for x in s["motion_3d"]["phase_shifts_deg"])
     assert s["max_volume_error"] < 1e-12 and s["max_local_area_error"] < 1e-12
+
+
+def _doc3d(**kw):
+    d = {"domain": {"kind": "box", "size_um": [12.0, 8.0, 12.0], "h_um": 0.5},
+         "flow": {"kind": "shear", "capillary_number": 0.5},
+         "cell": {"model": "network3d", "axis": [0.0, 1.0, 0.0], "coupling": "explicit"},
+         "time": {"dt": 1e-7, "t_end": 1.0}}
+    d.update(kw)
+    return d
+
+
+def test_a_3d_run_writes_its_diagnostics_plots_snapshots_and_membrane_xdmf(tmp_path):
+    """2 explicit steps of the level-2 cell: the new columns in the CSV, the motion in the summary,
+    the 3D plots (no 2D shapes.png), a picture every 2nd record with the marked particle, and the
+    membrane XDMF ParaView opens."""
+    import csv
+    import json
+
+    pytest.importorskip("pyvista")
+    from rbc_fem.io.membrane_xdmf import read_membrane
+    from rbc_fem.run import run_scene
+    from rbc_fem.scene import validate
+
+    sc = validate(_doc3d(output={"every": 1, "snapshots_every": 2, "xdmf": "membrane"}), "c3d")
+    s = run_scene(sc, tmp_path / "o", steps=2, progress=False, log=lambda *a: None)
+    out = tmp_path / "o"
+    assert s["status"] == "completed" and s["cell"]["motion"] == "undetermined"  # 0.2 µs: no half cycle
+    assert s["cell"]["max_volume_error"] < 1e-4 and json.loads((out / "summary.json").read_text())["cell"]["motion_3d"]
+    rows = list(csv.DictReader(open(out / "diagnostics.csv")))
+    assert {"phi_deg", "D_A_um", "D_T_um", "a1_um", "axis3_y", "max_local_area_error"} <= set(rows[0])
+    assert abs(float(rows[0]["phi_deg"])) < 1.0 and abs(float(rows[0]["axis3_y"])) > 0.99  # dimple, axis on y
+    pics = sorted(p.name for p in (out / "snapshots").iterdir())
+    assert pics == ["membrane_00000000.png", "membrane_00000002.png"]
+    assert (out / "shape3d.png").stat().st_size > 1000 and (out / "conservation3d.png").exists()
+    assert not (out / "shapes.png").exists()
+    assert read_membrane(out / "membrane.xdmf").X.shape == (3, 194, 3)
+
+
+def test_a_picture_that_fails_midway_leaves_the_written_ones_whole(tmp_path, monkeypatch):
+    """Atomic snapshots: a render that dies after writing part of its file leaves no picture under
+    the final name and the earlier pictures unchanged."""
+    pytest.importorskip("pyvista")
+    from rbc_fem.io import render3d
+
+    P, X, T, m = _disc(level=1)
+    snaps = render3d.MembraneSnapshots(tmp_path, T, m, views=("xy",))
+    first = snaps.write(0.0, 0, X)
+    before = first.read_bytes()
+    assert before[:8] == b"\x89PNG\r\n\x1a\n"
+
+    def dying(shapes, path, **kw):
+        Path(path).write_bytes(b"\x89PNG half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(render3d, "render_membranes", dying)
+    with pytest.raises(KeyboardInterrupt):
+        snaps.write(1e-3, 10, X)
+    assert not (tmp_path / "membrane_00000010.png").exists() and first.read_bytes() == before

@@ -3,7 +3,8 @@
 :func:`render_membranes` draws one or several shapes (X, triangles) side by side or in a grid, each
 panel with its camera view, title and an optional marked node (a sphere glyph, the dissertation's
 marked particle); :func:`write_membrane_movie` writes a GIF (or, with imageio-ffmpeg, an MP4) of a
-sequence of frames with a fixed camera. Everything renders off screen (``pyvista.OFF_SCREEN``), so
+sequence of frames with a fixed camera; :class:`MembraneSnapshots` writes a run's pictures, one
+PNG per chosen record, each written atomically (a killed run leaves only whole pictures). Everything renders off screen (``pyvista.OFF_SCREEN``), so
 no X server is needed (VTK may print a harmless "bad X server connection" warning). pyvista is the
 ``viz`` extra and is imported only when a picture is made. Coordinates are drawn in µm.
 """
@@ -17,7 +18,7 @@ import numpy as np
 
 from ..units import UM_PER_M
 
-__all__ = ["VIEWS", "render_membranes", "write_membrane_movie"]
+__all__ = ["VIEWS", "render_membranes", "write_membrane_movie", "MembraneSnapshots"]
 
 #: The camera views a panel may ask for: looking down -z ("xy"), along +y ("xz"), down -x ("yz"),
 #: or isometric ("iso").
@@ -186,3 +187,33 @@ def write_membrane_movie(frames, triangles: np.ndarray, path: str | Path, *, mar
     finally:
         plotter.close()
     return path
+
+
+class MembraneSnapshots:
+    """A run's membrane pictures: :meth:`write` renders the shape at one record into
+    ``folder/membrane_<step>.png`` (panels ``views``, the marked particle as a red sphere, the time
+    in the titles). Each picture is rendered to a temporary name and renamed when complete, so a
+    run killed while rendering never leaves a broken or half-written picture and never touches
+    the pictures already written. Written by the caller's rank 0 only (``rank``)."""
+
+    def __init__(self, folder: str | Path, triangles: np.ndarray, marked: int | None = None,
+                 views: Sequence[str] = ("xy", "iso"), rank: int = 0):
+        for v in views:
+            if v not in VIEWS:
+                raise ValueError(f"MembraneSnapshots: view {v!r}: accepted {', '.join(map(repr, VIEWS))}")
+        self.folder, self.triangles, self.marked = Path(folder), np.asarray(triangles), marked
+        self.views, self.rank = tuple(views), rank
+        self.written: list[Path] = []
+
+    def write(self, t: float, step: int, X: np.ndarray) -> Path | None:
+        """The picture of positions ``X`` (n, 3) in m at time ``t`` (s), record step ``step``."""
+        if self.rank != 0:
+            return None
+        path = self.folder / f"membrane_{int(step):08d}.png"
+        tmp = path.with_name(f".{path.stem}.partial.png")
+        titles = [f"t = {t * 1e3:.4g} ms ({v})" for v in self.views]
+        render_membranes([(X, self.triangles)] * len(self.views), tmp, marked=self.marked, views=list(self.views),
+                         titles=titles)
+        tmp.replace(path)
+        self.written.append(path)
+        return path
