@@ -44,6 +44,9 @@ def test_bad_parameters_raise_clear_errors():
         (lambda: PointConstraints(s, ConstrictedChannel(2), boundary_spacing=0.0), "boundary_spacing"),
         (lambda: PointConstraints(s, ConstrictedChannel(2), route="lu"), "route"),
         (lambda: PointConstraints(s, ConstrictedChannel(2), min_free_weight=1.5), "min_free_weight"),
+        (lambda: PointConstraints(s, ConstrictedChannel(2), boundary_weights="q2"), "boundary_weights"),
+        (lambda: PointConstraints(s, ConstrictedChannel(2), boundary_inset=1.0 * UM), "boundary_inset"),
+        (lambda: PointConstraints(s, ConstrictedChannel(2), boundary_inset=-0.1 * UM), "boundary_inset"),
         (lambda: PointConstraints(s, Disc((25, 0), 0.1), margin=0.5 * UM, boundary_points=False),
          "no constraint point"),
         (lambda: LieSplitting(s, 1e-7, constraints="disc"), "constraints"),
@@ -490,3 +493,78 @@ def test_serial_equals_two_ranks(tmp_path, case, route):
         rel = np.abs(x - y).max() / np.abs(x).max()
         print(case, route, key, "relative difference", rel)
         assert rel < 1e-10, (case, route, key, rel)
+
+
+# ------------------------------------------------------------------------------------------------
+# The monolithic step with obstacles at the semi-implicit coupling's time steps (issue 26, item 2)
+# ------------------------------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=None)
+def _constricted_lattice(d, h, weights):
+    if d == 2:
+        s = _channel_2d_lattice(h)
+    else:
+        s = FluidSystem(box((10, 10, 50), h, origin_um=(-5, -5, 0)), FLUID,
+                        FlowConditions(periodic=(2,), walls=[Wall(("xmin", "xmax", "ymin", "ymax"))],
+                                       body_forces=[BodyForce((0, 0, G))]))
+    return s, PointConstraints(s, ConstrictedChannel(d), boundary_weights=weights)
+
+
+@pytest.mark.parametrize("d,h", [(2, 0.5), (3, 1.25)])
+@pytest.mark.parametrize("weights", ["p1", "tensor"])
+def test_monolithic_step_holds_the_obstacle_at_large_dt(d, h, weights):
+    """Backward-Euler saddle points with the multipliers (MonolithicStokes) at Δt = 1e-5 and
+    1e-4 s, 10²-10⁴ times the viscous time ρh²/μ: the velocity at the points of Λ_h is zero to the
+    direct solver's round-off after every step, and the constrained steady Stokes solution is the
+    step's fixed point (started there, three steps stay on it)."""
+    from rbc_fem.fluid.monolithic import MonolithicStokes
+
+    s, pc = _constricted_lattice(d, h, weights)
+    u_st, _ = StokesSolver(s, constraints=pc).solve(None)
+    ref = np.abs(u_st.getArray()).max()
+    for dt in (1e-5, 1e-4):
+        fl = MonolithicStokes(s, dt, constraints=pc)
+        u_st.copy(fl.u)
+        worst = 0.0
+        for _ in range(3):
+            fl.step()
+            worst = max(worst, pc.max_violation(fl.u) / fl.u.norm(PETSc.NormType.INFINITY))
+        gap = np.abs(fl.u.getArray() - u_st.getArray()).max() / ref
+        print(f"{d}D h = {h} µm, {weights}, Δt = {dt:g} s: max |u(x_i)| / max |u| = {worst:.1e}, "
+              f"|u - u_Stokes| / max |u_Stokes| = {gap:.1e}")
+        assert worst < 1e-11
+        assert gap < 1e-8  # (3D: 1.3e-9, the saddle point's conditioning)
+
+
+@pytest.mark.parametrize("solve", ["direct", "krylov"])
+def test_semi_implicit_2d_on_the_monolithic_step_next_to_a_dlm_disc(solve):
+    """The 2D twin of tests/test_ib_implicit_3d.py::test_semi_implicit_3d_next_to_a_dlm_ball: the
+    biconcave cell beside a disc obstacle in shear, semi-implicit on the monolithic step at
+    Δt = 1e-5 s (300x the explicit limit 3.3e-8 s): area within 0.1 %, the fluid held at the disc's
+    points to round-off after every step, the membrane kept out of the disc; both solves of the
+    coupling (MUMPS's selected inverse block, GMRES on the mobility)."""
+    from rbc_fem.fluid.monolithic import MonolithicStokes
+    from rbc_fem.ib.implicit import SemiImplicitIB
+    from rbc_fem.membrane import Ring2DParameters, get_rest_shape
+
+    uw = 3e-3
+    s = FluidSystem(rectangle(24, 12, 0.25, origin_um=(-12, -6)), FLUID,
+                    FlowConditions(periodic=(0,), walls=[Wall(("ymax",), (uw, 0)), Wall(("ymin",), (-uw, 0))]))
+    cons = PointConstraints(s, [Disc((6.5, 0.0), 1.5)], boundary_weights="tensor")
+    rest = get_rest_shape(Ring2DParameters(alpha=1.0), 0.481)
+    m = rest.model()
+    fl = MonolithicStokes(s, 1e-5, constraints=cons)
+    fl.set_velocity(lambda x: np.vstack([uw / 6e-6 * x[1], 0 * x[0]]))
+    ib = SemiImplicitIB(fl, m, rest.X, solve=solve)
+    held = 0.0
+    for _ in range(8):
+        ib.step()
+        held = max(held, cons.max_violation(fl.u) / uw)
+    area = m.area(ib.X) / m.area(rest.X) - 1
+    gap = np.min(np.hypot(ib.X[:, 0] - 6.5e-6, ib.X[:, 1])) - 1.5e-6
+    print(f"solve {ib.solve}: area {area:.2e}, max |u(x_i)| / wall speed {held:.1e}, gap {gap * 1e6:.3f} µm, "
+          f"centroid {ib.X.mean(axis=0) * 1e6} µm")
+    assert ib.solve == solve, ib.solve_note
+    assert np.all(np.isfinite(ib.X)) and abs(area) < 1e-3
+    assert held < 1e-10 and gap > 0.25e-6

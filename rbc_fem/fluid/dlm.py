@@ -3,7 +3,8 @@
 A blockage ω (:mod:`.obstacles`) is held at rest inside the box Ω by a multiplier λ on the points
 of Λ_h = {Σ_i μ_i δ(x - x_i)}: the nodes of T_h deeper in ω than a margin (default h/2), completed
 by selected points of ∂ω ∩ Ω (at most one per free node: every candidate at spacing h makes
-C A⁻¹ Cᵀ nearly singular), never a point on ∂Ω. The constraint matrix C (points × reduced scalar
+C A⁻¹ Cᵀ nearly singular), never a point on ∂Ω; a point of ∂ω's row holds its P1 weights or, on the
+lattice, the bi-/trilinear hat weights of its lattice cell (``boundary_weights``). The constraint matrix C (points × reduced scalar
 velocity nodes: P1 weights, unit rows at nodes) is built once; (2.82) reads C u_c = 0 per
 component, and the diffusion step (2.40) gains ⟨λ, v⟩ (the text after (2.82)), solved by
 :mod:`.dlm_solvers`. First order in h; measured accuracy: ``docs/dlm.md``.
@@ -63,6 +64,17 @@ class PointConstraints:
     one_per_node:
         Select at most one point of ∂ω per free node of T_h (default True; False keeps every
         candidate, which is worse conditioned).
+    boundary_weights:
+        The row of a point of ∂ω: ``"p1"`` (default) the P1 basis values of its triangle or
+        tetrahedron, u_h(x_i); ``"tensor"`` (uniform lattices only) the bi-/trilinear hat weights of
+        its lattice square or cube, the immersed boundary method's linear kernel, symmetric under
+        the lattice's reflections where the right-diagonal triangles are not. The P1 rows give a
+        spurious lift (the cylinder of ``docs/dlm.md`` on the channel's mid-line: c_L = -0.16 at
+        D/h = 20, against 0.0002 with ``"tensor"`` at D/h = 40); measurements in ``docs/dlm.md``.
+    boundary_inset:
+        Move the points of ∂ω this far (m) into ω along -∇φ, in [0, h) (default 0): an
+        effective-radius correction (``docs/dlm.md``: it lowers the drag, but its effect on the
+        lift is not monotone).
 
     Attributes
     ----------
@@ -81,10 +93,12 @@ class PointConstraints:
     """
 
     ROUTES = ("saddle", "uzawa")
+    BOUNDARY_WEIGHTS = ("p1", "tensor")
 
     def __init__(self, system, obstacles, *, margin: float | None = None, boundary_spacing: float | None = None,
                  boundary_points: bool = True, min_free_weight: float = 0.5, route: str = "saddle",
-                 torque_about_um=None, one_per_node: bool = True):
+                 torque_about_um=None, one_per_node: bool = True, boundary_weights: str = "p1",
+                 boundary_inset: float = 0.0):
         if isinstance(obstacles, Obstacle):
             obstacles = [obstacles]
         obstacles = list(obstacles) if obstacles is not None else []
@@ -109,6 +123,18 @@ class PointConstraints:
             raise ValueError(f"min_free_weight = {min_free_weight!r}: accepted values are in (0, 1]")
         if route not in self.ROUTES:
             raise ValueError(f"route = {route!r}: accepted are {self.ROUTES}")
+        if boundary_weights not in self.BOUNDARY_WEIGHTS:
+            raise ValueError(f"boundary_weights = {boundary_weights!r}: accepted are {self.BOUNDARY_WEIGHTS}")
+        if boundary_weights == "tensor" and getattr(system.domain, "lattice", None) is None:
+            raise ValueError("boundary_weights = 'tensor' needs a uniform lattice (rbc_fem.domain.rectangle / box); "
+                             f"the domain is {system.domain.kind!r}: use 'p1'")
+        try:
+            inset = float(boundary_inset)
+        except (TypeError, ValueError):
+            inset = float("nan")
+        if not (np.isfinite(inset) and 0.0 <= inset < h):
+            raise ValueError(f"boundary_inset = {boundary_inset!r} m: accepted values are in [0, h) = [0, {h:.3g})")
+        self.boundary_weights, self.inset = boundary_weights, inset
         self.sys, self.d, self.comm = system, d, system.comm
         self.obstacles, self.route, self.min_free_weight = obstacles, route, mfw
         self.use_boundary_points = bool(boundary_points)
@@ -199,19 +225,31 @@ class PointConstraints:
         int_obst = np.argmin(phi[:, deep], axis=0) if deep.size else np.zeros(0, dtype=np.int64)
 
         Xb, idb = self._boundary_candidates()
+        if self.inset > 0.0 and len(Xb):
+            Xb = self._inset(Xb, idb)
         self.n_boundary_candidates = len(Xb)
         mine, dofs, lam, found = _locate(s, Xb)
         self.n_unlocated = int((~found).sum())
+        red = _reduced_node_index(s)
         free_vec = s.new_velocity()
         free_vec.array[:] = s.free_mask.astype(float)
-        free_full = _ghosted_node_values(s, free_vec)[:, 0]
-        free_w = (lam * free_full[dofs]).sum(axis=1) if mine.size else np.zeros(0)
+        free_full = _ghosted_node_values(s, free_vec)[:, 0] > 0.5
+        held = s.new_velocity()
+        ha = held.array.reshape(-1, d)
+        ha[:] = (~s.free_mask.reshape(-1, d)).astype(float)
+        ha[deep] = 1.0
+        unheld_full = _ghosted_node_values(s, held)[:, 0] < 0.5
+        if self.boundary_weights == "tensor":
+            cols, lam, free_c, unheld_c = self._tensor_rows(Xb[mine], red, free_full, unheld_full)
+        else:
+            cols, free_c, unheld_c = red[dofs], free_full[dofs], unheld_full[dofs]
+        free_w = (lam * free_c).sum(axis=1) if mine.size else np.zeros(0)
         keep = free_w >= self.min_free_weight - 1e-12
-        mine, dofs, lam = mine[keep], dofs[keep], lam[keep]
+        mine, cols, lam, unheld_c = mine[keep], cols[keep], lam[keep], unheld_c[keep]
         self.n_boundary_dropped = comm.allreduce(int((~keep).sum()))
-        red = _reduced_node_index(s)
         if self.one_per_node and comm.allreduce(mine.size):
-            mine, dofs, lam = self._one_per_node(mine, dofs, lam, deep, red)
+            keep = self._one_per_node(mine, cols, lam, unheld_c)
+            mine, cols, lam = mine[keep], cols[keep], lam[keep]
 
         n_int, n_bnd = deep.size, mine.size
         self.node_local, self.n_node_rows = deep.astype(np.int64), n_int  # unit rows: local nodes
@@ -229,8 +267,8 @@ class PointConstraints:
         self.obstacle_index = np.concatenate([int_obst, idb[mine]]).astype(np.int64)
 
         rows = np.concatenate([self.offset + np.arange(n_int),
-                               np.repeat(self.offset + n_int + np.arange(n_bnd), d + 1)])
-        cols = np.concatenate([red_lo + deep, red[dofs].reshape(-1)])
+                               np.repeat(self.offset + n_int + np.arange(n_bnd), lam.shape[1])])
+        cols = np.concatenate([red_lo + deep, cols.reshape(-1)])
         vals = np.concatenate([np.ones(n_int), lam.reshape(-1)])
         nz = vals != 0.0
         rows, cols, vals = rows[nz], cols[nz], vals[nz]
@@ -261,25 +299,21 @@ class PointConstraints:
         self._point_lever = self._lever(self.points, self.obstacle_index)
         self._body_terms = self._body_force_terms()
 
-    def _one_per_node(self, mine, dofs, lam, deep, red):
+    def _one_per_node(self, mine, cols, lam, unheld) -> np.ndarray:
         """Keep at most one point of ∂ω per *unheld* node (free: not a point node, not a wall).
 
-        Each point of ∂ω is assigned the unheld node of its cell with the largest P1 weight; of
-        the points assigned to one node, the one with the largest weight stays (ties: the lower
-        candidate index). Consecutive points of ∂ω that share their unheld nodes make
-        C A⁻¹ Cᵀ nearly singular (an alternating mode along ∂ω); the condition numbers with and
-        without this rule: ``docs/dlm.md``.
+        Each point of ∂ω is assigned the unheld node of its weights (``cols``: global reduced
+        nodes, ``lam`` the weights, ``unheld`` their mask) with the largest weight; of the points
+        assigned to one node, the one with the largest weight stays (ties: the lower candidate
+        index). Consecutive points of ∂ω that share their unheld nodes make C A⁻¹ Cᵀ nearly
+        singular (an alternating mode along ∂ω); the condition numbers with and without this
+        rule: ``docs/dlm.md``. Returns the mask of the kept points among ``mine``.
         """
-        s, comm, d = self.sys, self.comm, self.d
-        held = s.new_velocity()
-        ha = held.array.reshape(-1, d)
-        ha[:] = (~s.free_mask.reshape(-1, d)).astype(float)
-        ha[deep] = 1.0
-        unheld = _ghosted_node_values(s, held)[:, 0] < 0.5
-        w = lam * unheld[dofs]
+        comm = self.comm
+        w = lam * unheld
         rng = np.arange(mine.size)
         j = np.argmax(w, axis=1) if mine.size else np.zeros(0, dtype=np.int64)
-        node = red[dofs[rng, j]] if mine.size else np.zeros(0, dtype=np.int64)
+        node = cols[rng, j] if mine.size else np.zeros(0, dtype=np.int64)
         wmax = w[rng, j] if mine.size else np.zeros(0)
         allv = comm.allgather((node, wmax, mine))
         N = np.concatenate([a[0] for a in allv])
@@ -292,7 +326,66 @@ class PointConstraints:
         winners[I[order][first]] = True
         keep = winners[mine]
         self.n_boundary_merged = comm.allreduce(int((~keep).sum()))
-        return mine[keep], dofs[keep], lam[keep]
+        return keep
+
+    def _inset(self, X: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """The points X of ∂ω moved by ``boundary_inset`` into their obstacle along -∇φ_k
+        (central differences of the signed distance, step 1e-3 h)."""
+        eps = 1e-3 * self.sys.domain.h
+        grad = np.empty_like(X)
+        rows = np.arange(len(X))
+        for a in range(self.d):
+            e = np.zeros(self.d)
+            e[a] = eps
+            grad[:, a] = (self.signed_distances(X + e)[index, rows] - self.signed_distances(X - e)[index, rows]) / (2 * eps)
+        n = grad / np.maximum(np.linalg.norm(grad, axis=1, keepdims=True), 1e-300)
+        return X - self.inset * n
+
+    def _tensor_rows(self, X: np.ndarray, red: np.ndarray, free_full: np.ndarray, unheld_full: np.ndarray):
+        """Tensor-product (bi-/trilinear) hat weights of the lattice cell (square / cube of T_h's
+        nodes) holding each point of X: the rows of ``boundary_weights = "tensor"``.
+
+        ⟨μ_i, v⟩ = Σ_j Π_a (1 - |x_i,a - x_j,a| / h) v_j over the 2^d corners j: the linear kernel
+        of the immersed boundary method, symmetric under the lattice's reflections (the P1
+        weights are not: a right-diagonal triangle reflects to a left-diagonal one). The corners'
+        global reduced node index, free and unheld flags come from the ranks that hold them
+        (an allgather of the nodes within (√d + 1) h of ∂ω). Returns (cols, weights, free,
+        unheld), each (n, 2^d).
+        """
+        import itertools
+
+        s, d, comm = self.sys, self.d, self.comm
+        lat = s.domain.lattice
+        shape = np.asarray(lat.shape, dtype=np.int64)
+        h, origin = float(lat.spacing), np.asarray(lat.origin, dtype=float)
+
+        def keys(idx):
+            idx = idx.copy()
+            for a in self.periodic:
+                idx[..., a] = np.mod(idx[..., a], shape[a])
+            return np.ravel_multi_index(np.moveaxis(idx, -1, 0), tuple(shape + 1))
+
+        xyz = s.V.tabulate_dof_coordinates()[:, :d]
+        near = np.abs(self.signed_distances(xyz).min(axis=0)) < (np.sqrt(d) + 1.0) * h
+        k_local = keys(np.rint((xyz[near] - origin) / h).astype(np.int64))
+        parts = comm.allgather((k_local, red[near], free_full[near], unheld_full[near]))
+        K = np.concatenate([p[0] for p in parts])
+        uk, first = np.unique(K, return_index=True)
+        Rg = np.concatenate([p[1] for p in parts])[first]
+        Fg = np.concatenate([p[2] for p in parts])[first]
+        Ug = np.concatenate([p[3] for p in parts])[first]
+        corners = np.array(list(itertools.product((0, 1), repeat=d)), dtype=np.int64)  # (2^d, d)
+        t = (X - origin) / h
+        i0 = np.clip(np.floor(t).astype(np.int64), 0, shape - 1)
+        f = t - i0
+        w = np.prod(np.where(corners[None] == 1, f[:, None, :], 1.0 - f[:, None, :]), axis=2)
+        kc = keys(i0[:, None, :] + corners[None])
+        pos = np.searchsorted(uk, kc)
+        ok = (pos < uk.size) & (uk[np.minimum(pos, uk.size - 1)] == kc)
+        if not np.all(ok):
+            raise RuntimeError(f"boundary_weights = 'tensor': {int((~ok).sum())} lattice corners of points of ∂ω "
+                               "were found on no rank (is the mesh the uniform lattice of the domain?)")
+        return Rg[pos], w, Fg[pos], Ug[pos]
 
     # -- C and the velocity ----------------------------------------------------------------------
     def blocked_matrix(self) -> PETSc.Mat:
