@@ -184,3 +184,41 @@ def test_bad_scheme_names_are_refused():
         LieSplitting(s, 1e-6, convection="implicit")
     with pytest.raises(ValueError, match="advection=False"):
         LieSplitting(s, 1e-6, advection=False, convection="semi-implicit")
+
+
+def test_constrained_projection_holds_the_obstacle_at_every_step():
+    """constrained_projection=True: the projected velocity u^{n+1/3} (divergence free) holds the
+    DLM points to round-off at every step from rest, as does the end-of-step velocity; without it
+    u^{n+1/3} slips by 18 % (rotational) to 62 % (dissertation) of Ū in the same 60 steps."""
+    from rbc_fem.fluid.dlm import PointConstraints
+    from rbc_fem.fluid.obstacles import Disc
+
+    h, um = 0.0625, 1e-4
+    flow = FlowConditions(walls=[Wall(("ymin", "ymax"))], outflows=[Outflow(("xmax",))],
+                          inflows=[Inflow(("xmin",), parabolic_profile(0, 1, 0.0, 1e-6, um, 2))])
+    s = FluidSystem(rectangle(3.0, 1.0, h), FLUID, flow)
+    ubar = 2 * um / 3
+    slip = {}
+    for pressure, held in (("dissertation", False), ("dissertation", True), ("rotational", False), ("rotational", True)):
+        c = PointConstraints(s, Disc((1.0, 0.5), 0.2))
+        ls = LieSplitting(s, (h * 1e-6) ** 2 / FLUID.nu, advection=False, constraints=c, pressure=pressure,
+                          constrained_projection=held)
+        third, divergence = [], []
+
+        def between(u):
+            third.append(c.max_violation(u) / ubar)
+            divergence.append(s.divergence_norm(u))
+
+        for _ in range(60):
+            ls.step(between=between)
+        slip[pressure, held] = (max(third[5:]), c.max_violation(ls.u) / ubar, max(divergence))
+    print(slip)
+    for pressure in ("dissertation", "rotational"):
+        assert slip[pressure, True][0] < 1e-12 and slip[pressure, True][1] < 1e-12
+        assert slip[pressure, True][2] < 1e-12  # still divergence free
+        assert slip[pressure, False][0] > 0.1
+    with pytest.raises(ValueError, match="constrained_projection=True without constraints"):
+        LieSplitting(s, 1e-6, constrained_projection=True)
+    with pytest.raises(ValueError, match="route 'uzawa' with obstacles in the projection"):
+        LieSplitting(s, 1e-6, projection="uzawa", constraints=PointConstraints(s, Disc((1.0, 0.5), 0.2)),
+                     constrained_projection=True)

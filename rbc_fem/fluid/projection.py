@@ -26,6 +26,12 @@ written, the pressure is the multiplier of this projection alone. ``"incremental
 p ← p + φ - μ m_p⁻¹ B ũ, the discrete μ div ũ); the diffusion step then carries Bᵀ p (see
 :mod:`.splitting`). A projection made for a linear map (``homogeneous=True``) or a look-ahead
 (``accumulate=False``) leaves the accumulated p untouched.
+
+Obstacles in the projection (``constraints``, a :class:`.dlm.PointConstraints`; route "schur"):
+the projected velocity also satisfies the point constraints (2.82), C u = 0, with multipliers μ of
+the stacked constraint G = [B; C ⊗ I_d]: u = ũ + α⁻¹ D Gᵀ (p, μ), G D Gᵀ (p, μ) = -α G ũ, factored
+once by MUMPS. The pressure rows whose velocity dofs are all held (points at nodes, or Dirichlet),
+whose divergence C u = 0 already implies, get δ · max diag(S) (δ = 1e-10) on the diagonal.
 """
 
 from __future__ import annotations
@@ -54,13 +60,15 @@ class ProjectionStep:
 
     def __init__(self, system: FluidSystem, dt: float, route: str = "schur", eps: float = 1e-16,
                  max_iterations: int = 500, prefix: str = "rbc_projection_", fast: bool = True,
-                 pressure: str = "dissertation"):
+                 pressure: str = "dissertation", constraints=None):
         if route not in ("schur", "uzawa"):
             raise ValueError(f"projection route {route!r}: accepted are 'schur' and 'uzawa'")
         if pressure not in PRESSURE_SCHEMES:
             raise ValueError(f"pressure scheme {pressure!r}: accepted are {', '.join(map(repr, PRESSURE_SCHEMES))}")
+        if constraints is not None and route != "schur":
+            raise ValueError(f"projection route {route!r} with obstacles in the projection: accepted is 'schur'")
         self.sys, self.route, self.eps, self.max_iterations = system, route, eps, max_iterations
-        self.pressure = pressure
+        self.pressure, self.constraints = pressure, constraints
         self.alpha = system.fluid.rho / dt
         s = system
         Dinv = s.m.copy()
@@ -76,7 +84,9 @@ class ProjectionStep:
         self.iterations = 0
         self._rhs, self._w = s.new_pressure(), s.new_velocity()
         self.fast = None  # the Fourier solver of S (route "schur" only)
-        if route == "schur":
+        if constraints is not None:
+            self._constrained_setup(constraints, prefix)
+        elif route == "schur":
             BD = s.B.copy()
             BD.diagonalScale(None, self.D)
             S = BD.matTransposeMult(s.B)  # B D Bᵀ
@@ -112,6 +122,64 @@ class ProjectionStep:
             self._ubar = s.new_velocity()
             self._B_norm = s.B.norm(PETSc.NormType.INFINITY)
 
+    def _constrained_setup(self, constraints, prefix: str) -> None:
+        """G = [B; C ⊗ I_d], S = G D Gᵀ (regularised inside ω, pinned without outflow), MUMPS."""
+        s = self.sys
+        if constraints.sys is not s:
+            raise ValueError("constraints were built for another FluidSystem; build them on this one")
+        nest = PETSc.Mat().createNest([[s.B], [constraints.blocked_matrix()]], comm=s.comm)
+        self.G = nest.convert("aij")  # in place (petsc4py converts ``self`` when no ``out`` is given)
+        GD = self.G.copy()
+        GD.diagonalScale(None, self.D)
+        S = GD.matTransposeMult(self.G)
+        self.S = S.copy()
+        S.destroy()
+        GD.destroy()
+        dg = self.S.getDiagonal()
+        reg = self.G.createVecLeft()
+        reg.zeroEntries()
+        n_p = s.mp.getLocalSize()
+        reg.array[:n_p][self._implied_rows(constraints)] = 1e-10 * dg.max()[1]
+        self.S.setDiagonal(reg, addv=PETSc.InsertMode.ADD_VALUES)
+        if s.pressure_has_nullspace:
+            _pin(self.S, self._pin_rows)
+        self.ksp = make_ksp(s.comm, self.S, prefix, DIRECT)
+        self._grhs, self._y = self.G.createVecLeft(), self.G.createVecLeft()
+        self.mu = np.zeros((constraints.n_local, s.d))  # the projection's multipliers (impulses)
+
+    def _implied_rows(self, constraints) -> np.ndarray:
+        """Mask of the local pressure rows of B whose velocity dofs are all held (points of Λ_h
+        at nodes, or Dirichlet): their divergence is implied by C u = 0 and S is singular there."""
+        s = self.sys
+        ai, aj, av = s.B.getValuesCSR()
+        B2 = s.B.duplicate()
+        B2.setValuesCSR(ai, aj, av * av)
+        B2.assemble()
+        unheld = s.new_velocity()
+        ua = unheld.array.reshape(-1, s.d)
+        ua[:] = s.free_mask.reshape(-1, s.d).astype(float)
+        ua[constraints.node_local] = 0.0
+        r = s.new_pressure()
+        B2.mult(unheld, r)
+        B2.destroy()
+        return r.getArray(readonly=True) == 0.0
+
+    def _schur_constrained(self, u: PETSc.Vec) -> None:
+        s, G, rhs, y, w = self.sys, self.G, self._grhs, self._y, self._w
+        G.mult(u, rhs)
+        rhs.scale(-self.alpha)
+        if s.pressure_has_nullspace:
+            rhs.array[self._pin_rows - rhs.getOwnershipRange()[0]] = 0.0
+        self.ksp.solve(rhs, y)
+        self.iterations = self.ksp.getIterationNumber()
+        G.multTranspose(y, w)  # u += α⁻¹ D Gᵀ (p, μ)
+        w.pointwiseMult(w, self.D)
+        u.axpy(1.0 / self.alpha, w)
+        n_p = self.phi.getLocalSize()
+        ya = y.getArray(readonly=True)
+        self.phi.array[:] = ya[:n_p]
+        self.mu[...] = ya[n_p:].reshape(self.mu.shape)
+
     def _outflow_pressure_rows(self) -> np.ndarray:
         s = self.sys
         dom = s.domain
@@ -144,7 +212,9 @@ class ProjectionStep:
         update = self.phi is not self.p and not homogeneous and accumulate
         if update and self._div is not None:
             s.B.mult(u, self._div)  # ∫ q div ũ
-        if self.route == "schur":
+        if self.constraints is not None:
+            self._schur_constrained(u)
+        elif self.route == "schur":
             self._schur(u)
         else:
             self._uzawa(u)

@@ -28,9 +28,11 @@ the diffusion step is the Oseen problem with U = u^{n+1/3} in place of the wave-
 an O(Δt) streamline diffusion of relative size Δt |u|² / (2ν).
 
 Obstacles (§2.3.6): ``constraints`` (a :class:`.dlm.PointConstraints`) adds the multiplier load
-⟨λ, v_h⟩ to the diffusion step (2.40) and holds the velocity at zero at the points of Λ_h; the
-forces and torques on the obstacles are recorded after every step in ``obstacle_forces``
-(:class:`.dlm.ObstacleForceHistory`). Immersed-boundary loads still enter through ``extra_rhs``.
+⟨λ, v_h⟩ to the diffusion step (2.40) and holds the velocity at zero at the points of Λ_h;
+``constrained_projection=True`` also holds them in the projection (2.38) (:mod:`.projection`), so
+that u^{n+1/3}, the divergence-free velocity that the membrane moves with, holds them too. The
+forces and torques on the obstacles (the diffusion step's multipliers) are recorded after every
+step in ``obstacle_forces`` (:class:`.dlm.ObstacleForceHistory`). Immersed-boundary loads still enter through ``extra_rhs``.
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ class LieSplitting(FluidStep, HasBatchedResponses):
     def __init__(self, system: FluidSystem, dt: float, *, projection: str = "schur",
                  advection: bool = True, courant: float = 0.5, uzawa_eps: float = 1e-16,
                  diffusion_rtol: float = 1e-8, t0: float = 0.0, constraints=None,
-                 pressure: str = "dissertation", convection: str = "wave"):
+                 pressure: str = "dissertation", convection: str = "wave", constrained_projection: bool = False):
         if not dt > 0:
             raise ValueError(f"dt = {dt!r}: the time step must be a positive number of seconds")
         if pressure not in PRESSURE_SCHEMES:
@@ -76,9 +78,13 @@ class LieSplitting(FluidStep, HasBatchedResponses):
         if convection == "semi-implicit" and not advection:
             raise ValueError("convection = 'semi-implicit' with advection=False: there is no convection to treat; "
                              "accepted: advection=True, or convection='wave'")
+        if constrained_projection and constraints is None:
+            raise ValueError("constrained_projection=True without constraints: there are no obstacles to hold; "
+                             "accepted: constraints=PointConstraints(...), or constrained_projection=False")
         self.sys, self.dt, self.t, self.n = system, dt, t0, 0
         self.pressure_scheme, self.convection = pressure, convection
-        self.projection = ProjectionStep(system, dt, route=projection, eps=uzawa_eps, pressure=pressure)
+        self.projection = ProjectionStep(system, dt, route=projection, eps=uzawa_eps, pressure=pressure,
+                                         constraints=constraints if constrained_projection else None)
         implicit = convection == "semi-implicit"
         self.advection = AdvectionStep(system, dt, courant=courant) if advection and not implicit else None
         self.diffusion = DiffusionStep(system, dt, rtol=diffusion_rtol, constraints=constraints,
