@@ -13,7 +13,9 @@
 # * α = 0.5 (and α = 1, "like α = 0.5"), Ca = 9.093: after a few swings, an *equilibrium shape
 #   without tank-treading* (Fig. 3.26);
 # * Table 3.1: the tank-treading period at α = 0 is 170.81 / 80.49 / 50.84 / 41.30 ms at
-#   Ca = 3.637 / 5.456 / 7.275 / 9.093 (and it rises as α rises).
+#   Ca = 3.637 / 5.456 / 7.275 / 9.093 (and it rises as α rises);
+# * α = 1, Ca = 9.093 in the *wider* channel, 80 × 20 µm (Fig. 3.23): "tumbling motion after a
+#   series of swingings ... and does not stay in the middle of the channel".
 #
 # `[mpiexec -n 2] python demos/ch3_5_poiseuille.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
 #
@@ -33,7 +35,7 @@ from rbc_fem.analysis.angles import unwrap_axis_angle
 from rbc_fem.analysis.diagnostics import center_of_mass, shape_distance
 from rbc_fem.analysis.motion import rotation_events
 from rbc_fem.io.membrane_xdmf import read_membrane
-from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
+from rbc_fem.runs import RESULTS_DIR, demo_arguments, markdown_table, read_rows, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
 SCENE = "ch3_5_poiseuille"
@@ -73,12 +75,26 @@ out = Path(args.out)
 
 # +
 TABLE_3_1_ALPHA0 = {3.637: 170.81e-3, 5.456: 80.49e-3, 7.275: 50.84e-3, 9.093: 41.30e-3}  # s
+WIDTH_UM = {"wide_alpha1": 20.0}                              # else the narrow channel's 10 µm
+DT_S = {"wide_alpha1": {"quick": 4e-6, "dissertation": 2e-6}}  # else the profile's Δt
+# The quick span of the wide case: measured on the quick lattice (24 × 20 µm, Δt = 4e-6 s, 0.5 µm
+# above the centre line), the cell tumbles from the start, θ passing 90° at ≈ 9, 23, 33 and 41 ms,
+# while y_c rises in steps, 10.5 → 11.0 µm by 12 ms, 11.4 by 32 ms, 11.6 by 42 ms: 40 ms hold two
+# half-turns of θ and a mean offset ≈ 1 µm in the window (the last half); 10 000 steps (that
+# trial's 10 743 took 18 min of wall time at a load of 8-11 on the 2 cores).
+WIDE_SPAN_QUICK = 0.04
+WIDE_OFFSET_UM = 0.25   # "does not stay in the middle": the window's mean |y_c − W/2| above this
 
 CASES = [  # name, α, Ca, expected outcome, {profile: t_end (s)}, start above the centre line (µm)
     ("table_alpha0_Ca9.093", 0.0, 9.093, "tank-treading", {"quick": 0.13, "dissertation": 0.5}, 0.5),
     ("slipper_alpha0.05", 0.05, 9.093, "tank-treading", {"quick": 0.13, "dissertation": 0.5}, 2.0),
     ("steady_alpha0.5", 0.5, 9.093, "steady", {"quick": 0.14, "dissertation": 0.5}, 0.5),
 ]
+# Fig. 3.23: α = 1 in the wider channel (80 × 20 µm, Ca = 9.093 by the same wall shear rate, so
+# u_max = 5 cm/s): "tumbling after a series of swingings ... does not stay in the middle of the
+# channel". The cell is carried twice as fast, so Δt is set by the membrane CFL bound u_max Δt < h
+# (0.8 h / u_max: 4e-6 s on h = 1/4 µm, 2e-6 s on h = 1/8 µm).
+CASES += [("wide_alpha1", 1.0, 9.093, "tumbling", {"quick": WIDE_SPAN_QUICK, "dissertation": 0.2}, 0.5)]
 if args.profile == "dissertation":
     CASES += [("steady_alpha1", 1.0, 9.093, "steady", {"dissertation": 0.5}, 0.5)]
     CASES += [("snaking_alpha0.05", 0.05, 9.093, "snaking", {"dissertation": 0.5}, 0.5)]
@@ -218,6 +234,10 @@ def analyse(res, W_um: float) -> dict:
     m["lateral_period_ms"] = float(1e3 * np.diff(tw[up]).mean()) if up.size >= 2 else float("nan")
     m["sense"] = "clockwise" if m["dpsi_window_deg"] < 0 else "counter-clockwise"
     m["shape"] = "slipper" if m["asymmetry"] > ASYMMETRY_SLIPPER or abs(d) > OFFSET_SLIPPER_UM else "parachute"
+    # the body's rotation (Fig. 3.23): tumbling when the unwrapped θ turns by 180° or more in the window
+    m["dtheta_run_deg"] = float(np.degrees(th[-1] - th[0]))
+    m["dtheta_window_deg"] = float(np.degrees(th[w][-1] - th[w][0]))
+    m["tumbling"] = bool(abs(m["dtheta_window_deg"]) >= 180.0)
     m["tank_treading"] = bool(abs(m["dpsi_window_deg"]) >= 180.0)
     m["no_tank_treading"] = bool(abs(m["dpsi_run_deg"]) < 180.0)
     m["steady_shape"] = bool(change / (R0_UM * 1e-6) < STEADY_SHAPE and m["theta_range_window_deg"] < STEADY_THETA_DEG)
@@ -234,17 +254,19 @@ def analyse(res, W_um: float) -> dict:
 # +
 def run_one(case, sub):
     name, alpha, ca, expected, spans, offset = case
-    size = load_scene(SCENE, profile=args.profile)["domain"]["size_um"]
+    size = [load_scene(SCENE, profile=args.profile)["domain"]["size_um"][0], WIDTH_UM.get(name, 10.0)]
     overrides = {"cell": {"alpha": alpha, "center_um": [size[0] / 2, size[1] / 2 + offset]},
-                 "flow": {"capillary_number": ca}}
+                 "flow": {"capillary_number": ca}, "domain": {"size_um": size}, "time": {}}
     if args.profile in spans:
-        overrides["time"] = {"t_end": spans[args.profile]}
+        overrides["time"]["t_end"] = spans[args.profile]
+    if name in DT_S:
+        overrides["time"]["dt"] = DT_S[name][args.profile]
     cpu0 = time.process_time()
     res = run_case(SCENE, out / name, profile=args.profile, overrides=overrides,
                    steps=4 if args.smoke else None, comm=sub)
     cpu = time.process_time() - cpu0
     m = analyse(res, res.scene["domain"]["size_um"][1])
-    m.update(name=name, alpha=alpha, ca=ca, expected=expected, cpu_s=cpu)
+    m.update(name=name, alpha=alpha, ca=ca, expected=expected, cpu_s=cpu, out=str(res.out))
     print(f"{name}: {json.dumps(m, default=str)}", flush=True)
     (res.out / "poiseuille_measures.json").write_text(json.dumps(m, indent=2, default=str))
     return m
@@ -303,6 +325,11 @@ if not args.smoke:
               f"{name}: area/perimeter error {m['max_area_error']:.2e}/{m['max_perimeter_error']:.2e} (bounds 1e-3/5e-3)")
         if expected == "snaking":  # a finding of this code, not an outcome the dissertation reports
             continue
+        if expected == "tumbling":  # Fig. 3.23: the body turns over, and the cell leaves the centre line
+            check(m["tumbling"], f"{name}: no tumbling (Δθ window {m['dtheta_window_deg']:.0f}°)")
+            check(abs(m["offset_um"]) > WIDE_OFFSET_UM,
+                  f"{name}: stays in the middle (mean offset {m['offset_um']:+.2f} µm in the window)")
+            continue
         if expected == "tank-treading":
             check(m["tank_treading"], f"{name}: no TT (Δψ run {m['dpsi_run_deg']:.0f}°, window {m['dpsi_window_deg']:.0f}°)")
             check(m["shape"] == "slipper", f"{name}: not a slipper (A = {m['asymmetry']:.3f}, d = {m['offset_um']:+.2f} µm)")
@@ -322,10 +349,13 @@ if not args.smoke:
 DISSERTATION = {("tank-treading", True): "breathing slipper with TT (Fig. 3.24)",
                 ("snaking", True): "— (its start is not stated; from 0.5 µm this code finds snaking)",
                 ("tank-treading", False): "TT (Table 3.1); slipper at Ca = 9.093 (Fig. 3.27)",
-                ("steady", True): "a few swings, then a steady shape without TT (Figs 3.26, 3.28)"}
+                ("steady", True): "a few swings, then a steady shape without TT (Figs 3.26, 3.28)",
+                ("tumbling", True): "80 × 20 µm: tumbling after a series of swings, off the middle (Fig. 3.23)"}
 
 
 def ours(m):
+    if m["tumbling"]:
+        return f"tumbling ({abs(m['dtheta_run_deg']) / 180:.1f} half-turns of θ), y_c − W/2 = {m['offset_um']:+.2f} µm"
     tt = "TT" if m["tank_treading"] else "no TT" if m["no_tank_treading"] else "partial TT"
     if not m["steady_shape"] and m["lateral_amplitude_um"] > OFFSET_SLIPPER_UM and np.isfinite(m["lateral_period_ms"]):
         return f"{tt}, snaking (y_c ± {m['lateral_amplitude_um']:.1f} µm, period {m['lateral_period_ms']:.1f} ms)"
@@ -356,7 +386,8 @@ text = "\n\n".join([
     f"# §3.5 Poiseuille flow in the narrow channel (profile `{args.profile}`"
     f"{', SMOKE: 4 steps per case, no physics' if args.smoke else ''})",
     f"Scene `rbc_fem/scenes/{SCENE}.toml`, demo `demos/ch3_5_poiseuille.py`. Channel width 10 µm "
-    f"(confinement 0.56), walls at rest, body force; u_max = {100 * r0['u_max_m_per_s']:.3f} cm/s at Ca = 9.093 "
+    f"(confinement 0.56; `wide_alpha1`: 20 µm, u_max = 5 cm/s, Δt = {DT_S['wide_alpha1'][args.profile]:g} s "
+    f"by the membrane CFL bound), walls at rest, body force; u_max = {100 * r0['u_max_m_per_s']:.3f} cm/s at Ca = 9.093 "
     f"(wall shear rate 4 u_max / W); Δt = {r0['dt_s']:.3g} s. The cell starts from its biconcave rest shape "
     "(s* = 0.481), long axis along the flow, 0.5 µm above the centre line (α = 0.05: 2 µm). Analysis window: the last half of "
     "each run.",
@@ -386,10 +417,48 @@ text = "\n\n".join([
 verdict = ("not checked (smoke run)" if args.smoke else "all as in the dissertation" if not failures
            else "MISMATCH: " + "; ".join(failures))
 text += f"\n\n## Outcomes versus the dissertation\n\n{verdict}"
+text += (f"\n\nη (the orientation angle of §3.5: mass centre to the marked particle) and the mass centre's height "
+         f"y_c against t, one row per case (cf. Fig. 3.23 for `wide_alpha1`): ![histories]({SCENE}_histories.png)")
 KEY_NUMBERS = ("dpsi_run_deg", "dpsi_window_deg", "theta_range_window_deg", "rate_psi_deg_per_ms", "T_full_ms",
                "shape_change_over_R0", "asymmetry", "offset_um", "lateral_amplitude_um", "max_area_error",
-               "max_perimeter_error", "u_max_m_per_s", "capillary_number", "steps")
+               "max_perimeter_error", "u_max_m_per_s", "capillary_number", "steps", "dtheta_run_deg")
 numbers = {name: {k: m[k] for k in KEY_NUMBERS} for name, m in results.items()}
 write_results(SCENE, text, out, args.record, comm, numbers=numbers)
+# -
+
+# ## The histories of η and of the mass centre (cf. Fig. 3.23)
+#
+# η in (-180°, 180°] (left) and y_c (right, the centre line dashed) against t, one row per case:
+# `ch3_5_poiseuille_histories.png` in the output folder.
+
+# +
+if comm.rank == 0:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(CASES), 2, figsize=(9, 1.6 * len(CASES) + 0.6), squeeze=False)
+    for (ax_e, ax_y), (name, alpha, ca, expected, spans, offset) in zip(axes, CASES):
+        rows = read_rows(Path(results[name]["out"]) / "diagnostics.csv")
+        t_ms = 1e3 * np.array([r["t_s"] for r in rows])
+        ax_e.plot(t_ms, [r["eta_deg"] for r in rows], ".", ms=1)
+        ax_y.plot(t_ms, [r["yc_um"] for r in rows], lw=1, color="C1")
+        ax_y.axhline(WIDTH_UM.get(name, 10.0) / 2, ls="--", lw=0.7, color="k")
+        ax_e.set_ylabel(f"{name}\nη (°)", fontsize=8)
+        ax_y.set_ylabel("y_c (µm)", fontsize=8)
+        ax_y.set_title(ours(results[name]), fontsize=7, loc="right")
+        ax_e.set_ylim(-185, 185)
+        ax_e.set_yticks([-180, 0, 180])
+        for ax in (ax_e, ax_y):
+            ax.tick_params(labelsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (ms)")
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / f"{SCENE}_histories.png", dpi=110)
+    if args.record:
+        fig.savefig(RESULTS_DIR / f"{SCENE}_histories.png", dpi=110)
+    plt.close(fig)
 assert not failures, failures
 # -

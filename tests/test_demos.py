@@ -72,6 +72,9 @@ GOLDEN: dict[str, dict[str, float | int | str]] = {
         "steady_alpha0.5/dpsi_run_deg": 3.1289111235999965,
         "steady_alpha0.5/max_area_error": 8.503474114851528e-07,
         "steady_alpha0.5/u_max_m_per_s": 0.024963328473404184,
+        "wide_alpha1/dpsi_run_deg": 0.6383222598900102,
+        "wide_alpha1/offset_um": 0.4999984899999994,
+        "wide_alpha1/u_max_m_per_s": 0.04992665694680837,
     },
     "ch3_cell_in_shear_quick": {
         "cell/final_theta_deg": 39.901661575959714,
