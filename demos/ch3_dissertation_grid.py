@@ -1,0 +1,127 @@
+# # Chapter 3 on the dissertation's grid: one case per section, beside the quick profile
+#
+# The quick profiles of the Chapter 3 demos run a coarser grid (h = 1/4 µm) in a shorter periodic
+# channel (24-40 µm); their claim to represent the dissertation rests on running the same cases on
+# the dissertation's grid: 80 × 20 / 80 × 10 µm (100 × W for §3.1.1) at h = 1/8 µm, N = 76. This
+# script runs one named case of a section there, with *the quick profile's coupling, Δt and span*
+# (so the grid and the channel's length are the only differences), and prints the numbers the
+# section's demo reports for it. The dissertation's own scheme, explicit coupling at Δt = 1e-8 s,
+# is out of reach here: the §3.2 span at γ̇ = 500 1/s (0.05 s) is 5e6 explicit steps, ≈ 14 h at the
+# 10 ms per step of the bare fluid step on this grid, ≈ 2 days at the 33 ms with advection.
+#
+# `python demos/ch3_dissertation_grid.py CASE [--out DIR]` (one case, serial; `--list` names them;
+# `--steps N` for a timed start). Results: docs/results/ch3_dissertation_grid.md.
+
+# +
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rbc_fem._dolfinx import MPI
+from rbc_fem.analysis.angles import unwrap_axis_angle
+from rbc_fem.analysis.motion import classify_records
+from rbc_fem.runs import run_case
+
+GRID = {"h_um": 0.125}
+SEMI = {"coupling": "semi-implicit", "implicit_solve": "direct"}
+OUT = {"every": 10, "xdmf": False, "plots": False}
+CA_PER_SHEAR = 9.0934e-4   # s: the dissertation's Ca / γ̇ (demos/ch3_4_intermittency.py)
+
+# name: (scene, overrides on the dissertation profile, transient (s) left out of the classification,
+#        the quick profile's result as recorded in docs/results/ (for the table))
+CASES = {
+    # §3.2 (b): Ca = 0.455 in the narrow channel, α = 0.05; quick span 2.2 × 40 ms, at Δt = 2e-5 s
+    # (the quick profile's scene file records its TT period at 2e-5 s too: 34.23 ms, 33.80 at 1e-5 s)
+    "s3.2_b_alpha0.05": ("ch3_2_motions", {
+        "domain": {"size_um": [80.0, 10.0], **GRID}, "flow": {"shear_rate": 500.0},
+        "cell": {"alpha": 0.05, **SEMI}, "time": {"dt": 2e-5, "t_end": 2.2 * 0.04}, "output": OUT}, 0.2 * 0.088),
+    # §3.2 (b): α = 0.1, quick span 2.6 × 40 ms
+    "s3.2_b_alpha0.1": ("ch3_2_motions", {
+        "domain": {"size_um": [80.0, 10.0], **GRID}, "flow": {"shear_rate": 500.0},
+        "cell": {"alpha": 0.1, **SEMI}, "time": {"dt": 1e-5, "t_end": 2.6 * 0.04}, "output": OUT}, 0.2 * 0.104),
+    # §3.2 (a): α = 1, Ca = 9.093 in the wide channel (SW with TT), quick span 1.3 × 40 ms × 500/1e4
+    "s3.2_a_Ca9.093": ("ch3_2_motions", {
+        "domain": {"size_um": [80.0, 20.0], **GRID}, "flow": {"shear_rate": 1e4},
+        "cell": {"alpha": 1.0, **SEMI}, "time": {"dt": 2e-6, "t_end": 1.3 * 0.04 * 500 / 1e4},
+        "numerics": {"advection": "auto"}, "output": OUT}, 0.2 * 0.0026),
+    # §3.4: α = 1, wide channel, Ca = 4.41 (the dissertation's intermittent 1 TB : 1 TT), 130 γ̇t
+    "s3.4_wide_Ca4.41": ("ch3_4_intermittency", {
+        "domain": {"size_um": [80.0, 20.0], **GRID}, "flow": {"shear_rate": 4.41 / CA_PER_SHEAR},
+        "cell": {"alpha": 1.0, "center_um": [40.0, 10.0], **SEMI},
+        "time": {"dt": "auto", "t_end": 130.0 * CA_PER_SHEAR / 4.41},
+        "numerics": {"shear_strain_per_step": 0.02, "advection": "auto"}, "output": OUT}, 15.0 * CA_PER_SHEAR / 4.41),
+    # §3.1.1: α = 0, s* = 0.9, χ = 0.4 (W = 14 µm), 100 µm channel, γ̇Δt = 0.0025, 20 ms (quick span)
+    "s3.1.1_W14_s0.9": ("ch3_1_tank_treading", {
+        "domain": {"size_um": [100.0, 14.0], **GRID}, "cell": {"swelling_ratio": 0.9},
+        "time": {"t_end": 0.02}, "numerics": {"shear_strain_per_step": 0.0025},
+        "output": {"every": 20}}, 0.012),
+    # §3.5: α = 0, Ca = 9.093 (Table 3.1), 80 × 10 µm, Δt = 1e-5 s (the quick profile's), 130 ms
+    "s3.5_alpha0_Ca9.093": ("ch3_5_poiseuille", {
+        "domain": {"size_um": [80.0, 10.0], **GRID}, "flow": {"capillary_number": 9.093},
+        "cell": {"alpha": 0.0, "center_um": [40.0, 5.5], "implicit_solve": "direct"},
+        "time": {"dt": 1e-5, "t_end": 0.13}, "output": {"every": 20, "xdmf": False}}, 0.065),
+}
+# -
+
+# ## Run one case and measure it
+#
+# Shear flow: the motion classified from θ and φ (:func:`rbc_fem.analysis.motion.classify_records`,
+# as the demos of §3.2-§3.4), θ's mean and amplitude over the window. Poiseuille flow: ψ = η − θ,
+# the marked particle's angle on the membrane, and its mean rate over the last half of the run
+# (the full-circuit period 360°/|dψ/dt| of demos/ch3_5_poiseuille.py), the mass centre's offset.
+
+# +
+def measure(rows, transient, poiseuille=False):
+    t = np.array([r["t_s"] for r in rows])
+    th = np.array([r["theta_deg"] for r in rows])
+    w = t >= transient
+    m = classify_records(rows, transient=transient)
+    out = {"kind": m.kind, "events": m.events,
+           "tumbling_period_ms": 1e3 * float(np.mean(m.tumbling_periods)) if m.tumbling_periods.size else None,
+           "tank_treading_period_ms": 1e3 * float(np.mean(m.tank_treading_periods)) if m.tank_treading_periods.size else None,
+           "theta_mean_deg": float(np.degrees(m.theta_mean)), "theta_amplitude_deg": float(np.degrees(m.theta_amplitude)),
+           "theta_window_mean_deg": float(th[w].mean()), "theta_window_amplitude_deg": float(0.5 * np.ptp(th[w])),
+           "event_times_ms": [1e3 * float(x) for x in m.event_times]}
+    if poiseuille:
+        eta = np.unwrap(np.radians([r["eta_deg"] for r in rows]))
+        psi = eta - unwrap_axis_angle(np.radians(th))
+        h = t >= 0.5 * t[-1]
+        rate = float(np.polyfit(t[h], psi[h], 1)[0])
+        yc = np.array([r["yc_um"] for r in rows])
+        out.update(dpsi_window_deg=float(np.degrees(psi[h][-1] - psi[h][0])),
+                   T_full_ms=2e3 * np.pi / abs(rate), T_half_ms=1e3 * np.pi / abs(rate),
+                   yc_window_um=[float(yc[h].min()), float(yc[h].max())], yc_mean_window_um=float(yc[h].mean()))
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description="one Chapter 3 case on the dissertation's grid")
+    ap.add_argument("case", nargs="?", choices=sorted(CASES))
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--steps", type=int, default=None, help="a timed start of this many steps")
+    ap.add_argument("--list", action="store_true")
+    a = ap.parse_args()
+    if a.list or a.case is None:
+        print("\n".join(sorted(CASES)))
+        return
+    scene, overrides, transient = CASES[a.case]
+    out = Path(a.out or f"output/ch3_dissertation_grid/{a.case}")
+    c0, w0 = time.process_time(), time.perf_counter()
+    r = run_case(scene, out, profile="dissertation", overrides=overrides, steps=a.steps, comm=MPI.COMM_SELF)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    m = measure(r.rows, transient if a.steps is None else 0.0, poiseuille=scene == "ch3_5_poiseuille")
+    c = r.summary["cell"]
+    m.update(case=a.case, scene=scene, steps=r.summary["steps"], dt_s=r.summary["dt_s"],
+             ms_per_step=r.summary["ms_per_step"], wall_s=wall, cpu_s=cpu, status=r.summary["status"],
+             max_area_error=c["max_area_error"], max_perimeter_error=c["max_perimeter_error"],
+             domain=r.summary["domain"], capillary_number=r.summary["flow"]["capillary_number"])
+    (r.out / "grid_measures.json").write_text(json.dumps(m, indent=1, default=float) + "\n")
+    print(json.dumps(m, default=float))
+
+
+if __name__ == "__main__":
+    main()
+# -
