@@ -185,7 +185,10 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
                             "correction: the steady state is the steady solution's; Lie step only)"),
         "convection": ((str,), "wave", lambda v: v in ("wave", "semi-implicit"),
                        "'wave' (the wave-like sub-step (2.39)) or 'semi-implicit' (in the diffusion step, about "
-                       "u^{n+1/3}; needs advection on and no obstacles)"),
+                       "u^{n+1/3}; needs advection on)"),
+        "constrained_projection": ((bool,), False, None,
+                                   "true or false (obstacles held in the projection too: the divergence-free "
+                                   "velocity holds them; Lie step with obstacles only)"),
         "advection": ((bool, str), "auto", lambda v: v == "auto" if isinstance(v, str) else True,
                       "true, false or 'auto' (on when the Reynolds number >= numerics.reynolds_threshold)"),
         "reynolds_threshold": ((_num,), 1.0, lambda v: v > 0, "a positive Reynolds number"),

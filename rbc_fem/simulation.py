@@ -172,7 +172,8 @@ class Simulation:
         return LieSplitting(self.system, self.dt, projection=num["projection"], advection=adv.on,
                             uzawa_eps=num["uzawa_eps"], diffusion_rtol=num["diffusion_rtol"],
                             constraints=self.constraints, pressure=num["pressure_scheme"],
-                            convection=num["convection"])
+                            convection=num["convection"],
+                            constrained_projection=num["constrained_projection"])
 
     def _time_step(self) -> tuple[float, str]:
         """Δt of the scene, or its a-priori estimate for ``dt = "auto"`` (:mod:`rbc_fem.ib.stability`)."""
