@@ -66,8 +66,8 @@ def test_cylinder_channel_scene_steady_drag_lift_and_pressure_difference():
     assert du.norm() / u0.norm() < 0.05
 
 
-def _periodic_msh(path, h_um=1.0):
-    """A 40 × 10 µm rectangle, periodic in x (setPeriodic), groups left/right/bottom/top, as a .msh."""
+def _periodic_msh(path, h_um=1.0, skip=()):
+    """A 40 × 10 µm rectangle, periodic in x (setPeriodic), groups left/right/bottom/top (but ``skip``), as a .msh."""
     import gmsh
 
     gmsh.initialize(interruptible=False)
@@ -83,7 +83,8 @@ def _periodic_msh(path, h_um=1.0):
             name = "left" if x1 < 1e-3 else "right" if x0 > 40 - 1e-3 else "bottom" if y1 < 1e-3 else "top"
             groups[name] = t
         for k, (name, t) in enumerate(groups.items(), start=1):
-            gmsh.model.addPhysicalGroup(1, [t], k, name=name)
+            if name not in skip:
+                gmsh.model.addPhysicalGroup(1, [t], k, name=name)
         gmsh.model.addPhysicalGroup(2, [1], 10, name="fluid")
         T = np.eye(4)
         T[0, 3] = 40.0
@@ -114,6 +115,16 @@ def test_periodic_msh_with_a_uniform_inflow_is_exact(tmp_path):
     assert np.abs(u[:, 0]).max() < 1e-12 * V and np.abs(u[:, 1] - V).max() < 1e-10 * V
     with pytest.raises(SceneError, match=r"domain.periodic names 'west': not a boundary group of the file"):
         validate({**raw, "domain": {**raw["domain"], "periodic": [["west", "right"]]}}, name="p", base=tmp_path)
+
+
+def test_a_boundary_in_no_group_is_refused(tmp_path):
+    from rbc_fem.domain.user_mesh import mesh_file_domain
+
+    msh = tmp_path / "open.msh"
+    _periodic_msh(msh, h_um=2.0, skip=("top",))
+    with pytest.raises(ValueError, match=r"open.msh: 20 boundary facets of the refined mesh belong to no named "
+                                         r"physical group; the file names \['bottom', 'left', 'right'\]"):
+        mesh_file_domain(msh)
 
 
 def test_mesh_flow_checks_its_faces():

@@ -224,14 +224,16 @@ def inspect_mesh_file(path, h: float | None = None) -> MeshFileInfo:
 
 
 def _untagged_boundary(domain: Domain) -> int:
-    """The number of boundary facets of T_h in no facet tag (over all ranks)."""
+    """The number of boundary facets of T_h in no named group (over all ranks)."""
     fine = domain.fine
     fdim = fine.topology.dim - 1
     fine.topology.create_connectivity(fdim, fdim + 1)
     ext = dolfinx.mesh.exterior_facet_indices(fine.topology)
     n_own = fine.topology.index_map(fdim).size_local
     ext = ext[ext < n_own]
-    return domain.comm.allreduce(int(np.setdiff1d(ext, domain.facet_tags.indices).size), op=MPI.SUM)
+    tags = domain.facet_tags
+    named = tags.indices[np.isin(tags.values, np.fromiter(domain.boundary_ids.values(), dtype=np.int64))]
+    return domain.comm.allreduce(int(np.setdiff1d(ext, named).size), op=MPI.SUM)
 
 
 def mesh_file_domain(path, *, h_um: float | None = None, unit: str = "um",
@@ -239,8 +241,8 @@ def mesh_file_domain(path, *, h_um: float | None = None, unit: str = "um",
     """The gmsh file ``path`` as T_2h, refined once to T_h (§2.3.2); lengths in ``unit``.
 
     A ``.geo`` is meshed by gmsh (:func:`inspect_mesh_file`: a child process of rank 0) with the
-    parser variable h = ``h_um`` in the file's unit (required); a ``.msh`` is read as it is (``h_um`` None: Domain.h is half its
-    longest edge). Raises ValueError naming the file when gmsh cannot mesh it or a boundary facet
+    parser variable h = ``h_um`` in the file's unit (required); a ``.msh`` is read as it is
+    (``h_um`` None: Domain.h is half its longest edge). Raises ValueError naming the file when gmsh cannot mesh it or a boundary facet
     belongs to no named group.
     """
     from .gmsh_builders import from_msh
