@@ -26,7 +26,8 @@ step becomes the Oseen problem (α M + K + N_U) u^{n+1} = α M U + F, N_U = Rᵀ
 U = u^{n+1/3} the projected velocity, in place of the wave-like sub-step (2.39): at a fixed point
 U = u^{n+1} and N_U u = N(u) of the steady problem (:mod:`.steady`). N_U changes every step: the
 scalar block is re-assembled and factored (MUMPS, prefix ``rbc_oseen_``); Dirichlet rows are
-eliminated by rows only (no lifting). Linear maps (``t=None``) keep the diffusion operator.
+eliminated by rows only (no lifting); with obstacles the DLM saddle point of the Oseen block is
+factored anew every step. Linear maps (``t=None``) keep the diffusion operator.
 """
 
 from __future__ import annotations
@@ -46,9 +47,6 @@ class DiffusionStep:
     def __init__(self, system: FluidSystem, dt: float, prefix: str = "rbc_diffusion_", rtol: float = 1e-8,
                  fast: bool = True, constraints=None, convection: bool = False):
         s = system
-        if convection and constraints is not None:
-            raise ValueError("convection=True with obstacles (constraints): the DLM solvers factor the fixed "
-                             "diffusion operator once; accepted: convection=False with constraints")
         self.sys, self.dt = s, dt
         self.alpha = alpha = s.fluid.rho / dt
         d = s.d
@@ -173,6 +171,13 @@ class DiffusionStep:
         barr, uarr = b.getArray(readonly=True), u.array
         bs, xs = self._bs, self._xs
         self.iterations = 0
+        if oseen and self.dlm is not None:  # the saddle point of this step's Oseen operator, factored anew
+            from .dlm_solvers import SaddlePointSolve
+
+            cons = self.constraints
+            solver = SaddlePointSolve(self.convection.A, cons.C_free, cons.node_local, cons.n_node_rows,
+                                      prefix="rbc_dlm_oseen_")
+            return self._constrained(u, t, barr, uarr, solver)
         if oseen:
             for c in range(d):
                 bs.array[:] = barr[c::d]
@@ -197,8 +202,10 @@ class DiffusionStep:
             uarr[c::d] = xs.getArray(readonly=True)
         return u
 
-    def _constrained(self, u, t, barr, uarr) -> PETSc.Vec:
-        """Each component with its multipliers: A u_c - C_fᵀ λ_c = b_c, C u_c = 0 (C_D g_c on walls)."""
+    def _constrained(self, u, t, barr, uarr, solver=None) -> PETSc.Vec:
+        """Each component with its multipliers: A u_c - C_fᵀ λ_c = b_c, C u_c = 0 (C_D g_c on walls);
+        ``solver``: another DLM solve of the same form (the Oseen step's), default the factored one."""
+        solver = self.dlm if solver is None else solver
         d, cons = self.sys.d, self.constraints
         bs, xs, lam = self._bs, self._xs, self._lam
         g = self.sys.dirichlet_values(t).getArray(readonly=True) if (t is not None and self._moving) else None
@@ -212,9 +219,9 @@ class DiffusionStep:
                 r = cons.wall_rhs(self._gs, self._rs).getArray(readonly=True)
             store = cons.lam if t is not None else self.lam_homogeneous
             lam[:] = store[:, c]
-            self.dlm.solve(bs, r, xs, lam)
+            solver.solve(bs, r, xs, lam)
             store[:, c] = lam
-            self.dlm_iterations += self.dlm.iterations
+            self.dlm_iterations += solver.iterations
             uarr[c::d] = xs.getArray(readonly=True)
         return u
 
