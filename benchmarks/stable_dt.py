@@ -56,6 +56,30 @@ stable Δt is 2.11e-8 s and 2.31e-8 s is unstable (energy), ratio 1.00; and on t
 (80 × 20 µm, the cell from 45°, ``benchmarks/explicit_period_2d.toml``) 2e-8 s grew unstable after
 4243 steps (85 µs). The 300-step thresholds above are upper bounds; use ``dt = "auto"`` (or the
 dissertation's 1e-8 s) for long runs.
+
+3D rows (``--3d``; issue 23): the real network of ``cell.model = "network3d"`` (§4.1 rest shape,
+α = 0, the scenes' default moduli) in a 12 × 8 × 12 µm shear box at h = 0.5 µm, Ca = 0.5
+(K = 483 1/s), its symmetry axis on y. "model estimate" is the uncalibrated model's Δt, "estimate"
+× ``CALIBRATION[3]`` = 0.4. Measured 2026-12-20 on the loaded 2-core machine (ms/step under load
+8-11; level 2 in 177 s wall, level 3 in 303 s wall / 47 s user):
+
+| level | steps | guard | model estimate s | estimate s | largest stable s | smallest unstable s | estimate / measured | measured / model | stopped by |
+|---|---|---|---|---|---|---|---|---|---|
+| 2 | 300  | §4.2.2 bounds          | 2.76e-6 | 1.10e-6 | 1.70e-6 | 1.86e-6 | 0.65 | 0.62 | local_area |
+| 2 | 1000 | blow-up only (`--drift off --local-area 1`) | 2.76e-6 | 1.10e-6 | 1.70e-6 | 1.86e-6 | 0.65 | 0.62 | energy |
+| 3 | 300  | blow-up only           | 2.38e-6 | 9.50e-7 | 1.34e-6 | 1.47e-6 | 0.71 | 0.57 | energy |
+
+    python benchmarks/stable_dt.py --3d                                              # row 1
+    python benchmarks/stable_dt.py --3d --drift off --local-area 1 --steps 1000      # row 2
+    python benchmarks/stable_dt.py --3d --level 3 --drift off --local-area 1         # row 3
+
+The blow-up threshold of the real network lies at 0.57-0.62 of the model, so the 3D calibration
+0.4 (measured on the stiffer spring test membrane of ``tests/spring_sphere.py``, unstable there at
+0.5 of the model) is conservative for it by 1.5-1.6x and is kept: raising it to the network's 0.57
+would make the estimate unstable for that membrane. With §4.2.2's volume bound over 1000 steps the
+run is stopped by the volume drift (0.4 % at t ≈ 0.77 ms, at every Δt from 7.8e-7 s up): a leak of
+this coarse cell (node spacing 2.2 h) that grows with time, not a Δt limit — at Δt = 1e-6 s the
+volume falls by 0.47 % at 0.9 ms and 1.10 % at 3 ms while the area stays within 0.01 %.
 """
 
 from __future__ import annotations
@@ -81,14 +105,34 @@ def scene_doc(h_um: float, shear_rate: float, k_l: float, dt, midpoint: bool = T
             "output": {"xdmf": False, "plots": False}}
 
 
-def trial(h_um, shear_rate, k_l, dt, steps, midpoint=True):
+def scene_doc3d(h_um: float, capillary_number: float, level: int, dt, size_um=(12.0, 8.0, 12.0),
+                local_area="auto", drift=(4e-3, 7e-3)) -> dict:
+    """The 3D configuration: the level-``level`` network (§4.1 rest shape, the scenes' default moduli,
+    α = 0) at the centre of a small shear box (walls in y, periodic in x and z), its symmetry axis on y
+    (the walls' normal), under the guard with §4.2.2's bounds (volume ±0.4 %, area ±0.7 %; the local
+    area bound of the level)."""
+    return {"domain": {"kind": "box", "size_um": list(size_um), "h_um": h_um},
+            "flow": {"kind": "shear", "capillary_number": capillary_number},
+            "cell": {"model": "network3d", "level": level, "axis": [0.0, 1.0, 0.0], "coupling": "explicit"},
+            "time": {"dt": dt, "t_end": 1.0},
+            "guard": {"volume_tolerance": drift[0], "surface_area_tolerance": drift[1], "local_area_tolerance": local_area,
+                      "every": 1},
+            "output": {"xdmf": False, "plots": False}}
+
+
+def trial(h_um, shear_rate, k_l, dt, steps, midpoint=True, doc=None):
     """Run ``steps`` explicit steps at Δt under the guard: (stable, check that stopped it or '',
-    steps run, s per step)."""
+    steps run, s per step). ``doc``: a scene document (its ``time.dt`` replaced by ``dt``) instead
+    of the 2D configuration (h_um, shear_rate, k_l)."""
     from rbc_fem.guard import Guard
     from rbc_fem.scene import validate
     from rbc_fem.simulation import Simulation
 
-    scene = validate(scene_doc(h_um, shear_rate, k_l, float(dt), midpoint), "stable_dt")
+    if doc is None:
+        doc = scene_doc(h_um, shear_rate, k_l, float(dt), midpoint)
+    else:
+        doc = {**doc, "time": {**doc["time"], "dt": float(dt)}}
+    scene = validate(doc, "stable_dt")
     sim = Simulation(scene)
     guard = Guard(sim, scene["guard"])
     t0 = time.perf_counter()
@@ -103,18 +147,23 @@ def trial(h_um, shear_rate, k_l, dt, steps, midpoint=True):
     return True, "", steps, (time.perf_counter() - t0) / steps
 
 
-def one(h_um, shear_rate, k_l, steps, ratio, midpoint=True) -> dict:
-    """Bisection for one configuration; returns a JSON-able record."""
+def one(h_um, shear_rate, k_l, steps, ratio, midpoint=True, doc=None) -> dict:
+    """Bisection for one configuration (the 2D one of (h_um, shear_rate, k_l), or the scene
+    document ``doc``); returns a JSON-able record."""
+    from rbc_fem.ib.stability import CALIBRATION
     from rbc_fem.scene import validate
     from rbc_fem.simulation import Simulation
 
     t_start = time.perf_counter()
-    sim = Simulation(validate(scene_doc(h_um, shear_rate, k_l, "auto", midpoint), "stable_dt"))
+    auto = scene_doc(h_um, shear_rate, k_l, "auto", midpoint) if doc is None else {**doc, "time": {**doc["time"], "dt": "auto"}}
+    sim = Simulation(validate(auto, "stable_dt"))
     est = sim.dt / sim.scene["numerics"]["dt_safety"]
+    calibration = CALIBRATION[sim.domain.gdim]
+    shear_rate = sim.flow.shear_rate
     trials = []
 
     def run(dt):
-        ok, check, n, s = trial(h_um, shear_rate, k_l, dt, steps, midpoint)
+        ok, check, n, s = trial(h_um, shear_rate, k_l, dt, steps, midpoint, doc=doc)
         trials.append({"dt": dt, "stable": ok, "check": check, "steps": n, "s_per_step": s})
         return ok
 
@@ -132,9 +181,10 @@ def one(h_um, shear_rate, k_l, steps, ratio, midpoint=True) -> dict:
     stable_s = [t["s_per_step"] for t in trials if t["stable"]]
     unstable = [t for t in trials if not t["stable"] and t["dt"] == hi]
     return {"h_um": h_um, "shear_rate": shear_rate, "k_l": k_l, "advection": sim.effects["advection"].on,
+            "dim": sim.domain.gdim, "calibration": calibration, "model_estimate": est / calibration,
             "estimate": est, "stable": lo, "unstable": hi, "stopped_by": unstable[0]["check"] if unstable else "",
             "ms_per_step": 1e3 * float(np.median(stable_s)) if stable_s else float("nan"),
-            "trials": len(trials), "wall_s": time.perf_counter() - t_start,
+            "trials": len(trials), "trial_log": trials, "wall_s": time.perf_counter() - t_start,
             "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
@@ -149,10 +199,22 @@ def main():
     ap.add_argument("--midpoint", choices=("on", "off"), default="on",
                     help="cell.midpoint (the scenes' default: on; ExplicitIB's and ib_stable_dt.py's: off)")
     ap.add_argument("--json", default=None, help="also write the records to this file")
+    ap.add_argument("--3d", dest="three_d", action="store_true",
+                    help="the 3D row instead: the network of --level in the 12 × 8 × 12 µm shear box at "
+                         "--h (default 0.5) and capillary number --ca")
+    ap.add_argument("--level", type=int, default=2, help="3D: the sphere mesh level (default 2, 194 nodes)")
+    ap.add_argument("--local-area", type=lambda v: v if v == "auto" else float(v), default="auto",
+                    help="3D: guard.local_area_tolerance (default 'auto', §4.2.2's figure; 1 = off: the blow-up alone)")
+    ap.add_argument("--drift", choices=("on", "off"), default="on",
+                    help="3D: the volume and area bounds (on: §4.2.2's ±0.4 %% and ±0.7 %%; off: 100 %%, the blow-up alone)")
+    ap.add_argument("--ca", type=float, default=0.5, help="3D: the capillary number Ca = μ K a / G_s (§4.2.2)")
     ap.add_argument("--one", nargs=3, type=float, metavar=("H", "SHEAR", "K_L"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one:
         print("RECORD " + json.dumps(one(*args.one, args.steps, args.ratio, args.midpoint == "on")), flush=True)
+        return
+    if args.three_d:
+        main3d(args)
         return
     if args.quick:
         args.h = [h for h in args.h if h >= 0.25]
@@ -179,6 +241,35 @@ def main():
         print(f"| {h} | {g:g} | {kl:g} | {'on' if r['advection'] else 'off'} | {r['estimate']:.3g} | "
               f"{r['stable']:.3g} | {r['unstable']:.3g} | {r['estimate'] / r['stable']:.2f} | {r['stopped_by']} | "
               f"{r['ms_per_step']:.2f} | {r['trials']} | {r['peak_rss_mib']:.0f} |", flush=True)
+    print(f"# total wall time {time.perf_counter() - t0:.0f} s")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(records, f, indent=1)
+
+
+def main3d(args) -> None:
+    """The 3D row(s): one bisection per --h (in this process)."""
+    hs = [0.5] if args.h == [0.5, 0.25, 0.125] else args.h
+    print(f"# 3D explicit coupling (midpoint on), 12 × 8 × 12 µm shear box, level-{args.level} network "
+          f"(§4.1 rest shape, α = 0, scenes' default moduli), Ca = {args.ca:g}; {args.steps} steps per trial, "
+          "stable = no guard stop (volume and area drift "
+          f"{args.drift}, local area {args.local_area}, inverted triangles, energy ×100, CFL, walls, finite); bisection to hi/lo <= {args.ratio}", flush=True)
+    print("| h µm | level | K 1/s | model estimate s | calibration | estimate s | largest stable s | "
+          "smallest unstable s | estimate / measured | measured / model | unstable run stopped by | ms/step | "
+          "trials | peak RSS MiB |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|", flush=True)
+    t0 = time.perf_counter()
+    records = []
+    for h in hs:
+        r = one(h, 0.0, 0.0, args.steps, args.ratio,
+                doc=scene_doc3d(h, args.ca, args.level, "auto", local_area=args.local_area,
+                                drift=(4e-3, 7e-3) if args.drift == "on" else (1.0, 1.0)))
+        r["level"] = args.level
+        records.append(r)
+        print(f"| {h} | {args.level} | {r['shear_rate']:.4g} | {r['model_estimate']:.3g} | {r['calibration']:g} | "
+              f"{r['estimate']:.3g} | {r['stable']:.3g} | {r['unstable']:.3g} | {r['estimate'] / r['stable']:.2f} | "
+              f"{r['stable'] / r['model_estimate']:.2f} | {r['stopped_by']} | {r['ms_per_step']:.1f} | "
+              f"{r['trials']} | {r['peak_rss_mib']:.0f} |", flush=True)
     print(f"# total wall time {time.perf_counter() - t0:.0f} s")
     if args.json:
         with open(args.json, "w") as f:

@@ -13,11 +13,11 @@ Checked every ``guard.every`` steps (:meth:`Guard.check`), in this order:
 6. the drift of each invariant the cell model names (``guard_invariants``: area and perimeter of
    the ring, volume and global area of a 3D cell, by default §4.2.2's ±0.4 % and ±0.7 %) beyond its
    ``[guard]`` tolerance;
-7. a triangulated (3D) membrane: the largest element-area change beyond ``local_area_tolerance``
-   ("auto": §4.2.2's figure for the mesh, :func:`local_area_bound`), and inverted triangles — a
-   triangle whose normal points against the mean normal of its three edge neighbours (a fold of
-   more than 90° against the surface around it; the rest shape's sharpest, at the rim, is far
-   below), which a rigid turn of the cell leaves alone;
+7. a triangulated (3D) membrane: inverted triangles — a triangle whose normal turns by more than
+   90° against an edge neighbour's (:func:`inverted_triangles`; measured against the neighbours,
+   not the rest orientation, so neither a tumbling turn nor tank-treading trips it) — and the
+   largest element-area change beyond ``local_area_tolerance`` ("auto": §4.2.2's figure for the
+   mesh, :func:`local_area_bound`);
 
 and a solver failing inside the step (the semi-implicit GMRES diverging) is turned into a stop
 ('solver') the same way. The references (invariants, energy, speed) are part of the checkpoint, so
@@ -71,11 +71,12 @@ def triangle_neighbours(triangles: np.ndarray) -> np.ndarray:
 
 
 def inverted_triangles(X: np.ndarray, triangles: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
-    """Indices of the triangles whose normal n_i has n_i · Σ_j n_j < 0 over its edge neighbours j
-    (area-weighted normals): flipped against the surface around them."""
+    """Indices of the triangles whose normal n_i has n_i · n_j < 0 with an edge neighbour j: the
+    surface folds by more than 90° across that edge (a triangle turned over, or a node pushed
+    through the surface; the rest shapes' sharpest folds are 63°, 38°, 18° at levels 1, 2, 3)."""
     P = X[triangles]
     n = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
-    return np.flatnonzero(np.einsum("ij,ij->i", n, n[neighbours].sum(axis=1)) < 0)
+    return np.flatnonzero((np.einsum("ij,ikj->ik", n, n[neighbours]) < 0).any(axis=1))
 
 
 @dataclass

@@ -32,7 +32,9 @@ def membrane_stiffness(model, X: np.ndarray) -> float:
     return float(sla.eigsh(H, k=1, which="LA", return_eigenvectors=False)[0])
 
 
-#: the measured largest stable Δt over the model's, per dimension (see the module docstring)
+#: the measured largest stable Δt over the model's, per dimension (see the module docstring). In 3D
+#: the smallest measured: 0.4 on the spring test membrane; the Chapter 4 network measured 0.62
+#: (level 2) and 0.57 (level 3), for which 0.4 is conservative (benchmarks/stable_dt.py --3d)
 CALIBRATION = {2: 1.0, 3: 0.4}
 
 
