@@ -149,3 +149,16 @@ def test_an_unstable_explicit_3d_run_is_stopped_with_cause_advice_and_last_good_
     meta, state = read_checkpoint(tmp_path / "o" / "checkpoint_last_good.npz", MPI.COMM_WORLD)
     assert int(state["last_good"]) == g["step"] and int(state["n"]) == g["step"] - 1  # checked every step
     assert np.all(np.isfinite(state["X"]))
+
+
+def test_dt_auto_for_the_3d_cell_keeps_the_measured_margin(sim):
+    """time.dt = "auto" (explicit) for this cell: dt_safety 0.5 × the calibrated estimate
+    (0.4 × the model's 2.76e-6 s) = 5.52e-7 s, 3.1x below the blow-up threshold measured by
+    ``benchmarks/stable_dt.py --3d`` (stable 1.70e-6 s, unstable 1.86e-6 s)."""
+    from rbc_fem.ib.stability import CALIBRATION, auto_time_step
+
+    dt, why = auto_time_step(sim.membrane, sim.X0, sim.flow, sim.domain.h, 3, sim.fluid_params,
+                             sim.scene["numerics"], "explicit", False, 1.0)
+    assert CALIBRATION[3] == 0.4 and "explicit IB estimate" in why
+    assert dt == pytest.approx(5.52e-7, rel=2e-3)
+    assert 1.70e-6 / dt > 3.0
