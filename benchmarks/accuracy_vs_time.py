@@ -12,7 +12,8 @@ the first setting of every knob; see :mod:`rbc_fem.study`):
   projection route, pressure scheme, Uzawa ε, diffusion KSP rtol, advection on/off.
 - ``obstacle``: the drag on a DLM disc in Poiseuille flow (the pressure matters here, unlike in
   the parallel start-up flow) against the reference run — h, Δt, projection route, pressure
-  scheme (dissertation, incremental, rotational), Uzawa ε, DLM route, advection.
+  scheme (dissertation, incremental, rotational), the obstacle in the projection too, Uzawa ε,
+  DLM route, advection.
 - ``tumbling``: the tumbling period of the α = 1 cell at Ca = 0.455 (γ̇ = 500 1/s) in the 20 µm
   channel, against the reference run — Δt, h, N, the mobility solve (direct, or GMRES to a
   tolerance), penalty-stiffness scale, the fluid step (monolithic or Lie, with or without advection). The explicit coupling is not in this study: at the
@@ -67,6 +68,7 @@ def studies(quick: bool) -> dict[str, Study]:
             "dt": [{"time.dt": v} for v in ((2.5e-8, 1e-7, 4e-7) if q else (2.5e-8, 5e-8, 1e-7, 2e-7, 4e-7))],
             "projection": [{"numerics.projection": v} for v in ("uzawa", "schur")],
             "pressure_scheme": PRESSURE_SCHEMES,
+            "constrained_projection": [{"numerics.constrained_projection": v} for v in (False, True)],
             "uzawa_eps": [{"numerics.projection": "uzawa", "numerics.uzawa_eps": v} for v in (1e-16, 1e-8, 1e-4)],
             "dlm_route": [{"numerics.dlm_route": v} for v in ("saddle", "uzawa")],
             "advection": [{"numerics.advection": v} for v in (True, False)],
