@@ -168,6 +168,13 @@ class Simulation:
                 raise SceneError(f"{self.scene.name}: numerics.fluid_step = 'monolithic' has no advection step, but "
                                  f"advection is on ({adv.reason}); accepted: numerics.advection = false, or "
                                  "fluid_step = 'lie'")
+            lie_only = {k: num[k] for k, v in (("pressure_scheme", "dissertation"), ("convection", "wave"),
+                                                ("constrained_projection", False)) if num[k] != v}
+            if lie_only:
+                raise SceneError(f"{self.scene.name}: the monolithic fluid step ({self.effects['monolithic'].reason}) "
+                                 f"has no projection or convection sub-step, but "
+                                 f"{', '.join(f'numerics.{k} = {v!r}' for k, v in lie_only.items())} is set; "
+                                 "accepted: numerics.fluid_step = 'lie', or those keys at their defaults")
             return MonolithicStokes(self.system, self.dt, constraints=self.constraints)
         return LieSplitting(self.system, self.dt, projection=num["projection"], advection=adv.on,
                             uzawa_eps=num["uzawa_eps"], diffusion_rtol=num["diffusion_rtol"],
