@@ -462,7 +462,7 @@ else:
                           body_forces=[BodyForce((0, 0, 1e5))])
     obs = [ConstrictedChannel(3)]
 s = FluidSystem(dom, flow=flow)
-pc = PointConstraints(s, obs, route=route)
+pc = PointConstraints(s, obs, route=route, layout=sys.argv[3])
 ls = LieSplitting(s, 1e-7, constraints=pc)
 for _ in range(6):
     ls.step()
@@ -481,10 +481,13 @@ if comm.rank == 0:
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("case,route", [("2d", "saddle"), ("2d", "uzawa"), ("3d", "saddle")])
-def test_serial_equals_two_ranks(tmp_path, case, route):
-    run_script(MPI_SCRIPT, tmp_path, ranks=1, args=(case, route))
-    run_script(MPI_SCRIPT, tmp_path, ranks=2, args=(case, route))
+# (3D "hat-inset" at h = 1.25 µm, where no node lies deeper than h, differed by 1.4e-6 in u between 1 and
+# 2 ranks, 4.6e-7 on the monolithic step: not resolved, docs/dlm.md)
+@pytest.mark.parametrize("case,route,layout", [("2d", "saddle", "dissertation"), ("2d", "uzawa", "dissertation"),
+                                               ("3d", "saddle", "dissertation"), ("2d", "saddle", "hat-inset")])
+def test_serial_equals_two_ranks(tmp_path, case, route, layout):
+    run_script(MPI_SCRIPT, tmp_path, ranks=1, args=(case, route, layout))
+    run_script(MPI_SCRIPT, tmp_path, ranks=2, args=(case, route, layout))
     a = json.loads((tmp_path / "out_1.json").read_text())
     b = json.loads((tmp_path / "out_2.json").read_text())
     assert a["n"] == b["n"]
@@ -568,3 +571,55 @@ def test_semi_implicit_2d_on_the_monolithic_step_next_to_a_dlm_disc(solve):
     assert ib.solve == solve, ib.solve_note
     assert np.all(np.isfinite(ib.X)) and abs(area) < 1e-3
     assert held < 1e-10 and gap > 0.25e-6
+
+
+# ------------------------------------------------------------------------------------------------
+# The hat rows of the points of ∂ω and the "hat-inset" layout (issue 26, item 2: the DLM's drag and lift)
+# ------------------------------------------------------------------------------------------------
+
+
+def test_tensor_rows_reproduce_bilinear_fields_and_inset_moves_the_points():
+    """boundary_weights = "tensor": each row of a point of ∂ω holds the 2^d bilinear hat weights
+    of its lattice square (sum 1; C u = u(x_i) exactly for u bilinear on every lattice square, as
+    a + b x + c y + e x y); boundary_inset moves the points h/2 into ω; on a gmsh mesh "tensor" is
+    refused with the reason."""
+    s = _channel_2d_lattice(0.5)
+    pc = PointConstraints(s, Disc((25.0, 0.3), 2.1), boundary_weights="tensor")
+    rows, cols, vals = pc._triplets
+    bnd = pc.kind == 1
+    per_row = np.bincount(rows - pc.offset, minlength=pc.n_local)
+    assert np.all(per_row[bnd] <= 4) and np.all(per_row[bnd] >= 1)
+    assert np.allclose(np.bincount(rows - pc.offset, weights=vals, minlength=pc.n_local), 1.0, atol=1e-13)
+    f = lambda x: np.vstack([1 + 2e5 * x[0] - 3e5 * x[1] + 4e10 * x[0] * x[1], 0.5 - 1e11 * x[0] * x[1]])  # noqa: E731
+    assert np.abs(pc.evaluate(s.from_callable(f)) - f(pc.points.T).T).max() < 1e-9
+    pi = PointConstraints(s, Disc((25.0, 0.3), 2.1), layout="hat-inset")
+    r = np.hypot(pi.points[pi.kind == 1, 0] - 25e-6, pi.points[pi.kind == 1, 1] - 0.3e-6)
+    assert np.allclose(r, 2.1e-6 - 0.25e-6, rtol=0, atol=1e-12)
+    assert pi.margin == pytest.approx(0.5e-6) and pi.boundary_weights == "tensor"
+    sg = FluidSystem(rectangle_gmsh(20, 10, 1.0, origin_um=(0, -5), periodic_axes=(0,), comm=MPI.COMM_SELF), FLUID,
+                     FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
+    with pytest.raises(ValueError, match="uniform lattice"):
+        PointConstraints(sg, Disc((10.0, 0.0), 2.0), layout="hat-inset")
+    with pytest.raises(ValueError, match="layout"):
+        PointConstraints(s, Disc((25.0, 0.3), 2.1), layout="best")
+
+
+def test_hat_inset_layout_disc_drag_within_one_percent_and_no_spurious_lift():
+    """The centred disc in the periodic channel (Stokes, D/h = 16; the lift is 0 by symmetry):
+    layout "hat-inset" gives the drag within 1 % of the body-fitted answer (measured -0.66 %; the
+    dissertation layout +2.6 %) and a spurious lift below 3e-3 of the drag (measured 1.8e-3;
+    the dissertation layout's P1 rows 1.5e-2). docs/dlm.md has D/h = 32 and the cylinder channel."""
+    h = 0.25
+    Db = _bodyfitted_drag(h)
+    out = {}
+    for layout in ("dissertation", "hat-inset"):
+        s = FluidSystem(rectangle(DISC["L"], DISC["W"], h, origin_um=(0, -5)), FLUID,
+                        FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))], body_forces=[BodyForce((G, 0))]))
+        pc = PointConstraints(s, Disc(DISC["c"], DISC["r"]), layout=layout)
+        u, _ = StokesSolver(s, constraints=pc).solve(None)
+        F = pc.hydrodynamic(0.0)[0][0]
+        out[layout] = (F[0] / Db[0] - 1, abs(F[1] / F[0]), pc.max_violation(u) / u.norm(PETSc.NormType.INFINITY))
+        print(f"{layout}: drag error {out[layout][0]:+.4f}, |lift / drag| {out[layout][1]:.1e}, "
+              f"slip {out[layout][2]:.1e}")
+    assert abs(out["hat-inset"][0]) < 0.01 and out["hat-inset"][1] < 3e-3 and out["hat-inset"][2] < 1e-11
+    assert out["dissertation"][0] > 0.02 and out["dissertation"][1] > 1e-2  # what the layout fixes

@@ -50,7 +50,7 @@ class PointConstraints:
         One :class:`Obstacle` or a sequence of them (their union is ω).
     margin:
         Nodes of T_h inside ω are points when their distance to ∂ω exceeds ``margin`` (m);
-        default h/2, as the dissertation suggests.
+        default by ``layout`` (h/2, as the dissertation suggests; h for ``"hat-inset"``).
     boundary_spacing:
         Spacing (m) of the points on ∂ω; default h. ``boundary_points=False`` uses nodes only.
     min_free_weight:
@@ -64,16 +64,22 @@ class PointConstraints:
     one_per_node:
         Select at most one point of ∂ω per free node of T_h (default True; False keeps every
         candidate, which is worse conditioned).
+    layout:
+        ``"dissertation"`` (default: P1 rows, margin h/2, no inset) or ``"hat-inset"`` (uniform
+        lattices: ``boundary_weights="tensor"``, margin h, inset h/2; the steady cylinder's drag
+        within 0.8 % of the body-fitted answer at D/h = 20 and 40 and the lift of the right sign,
+        against +4.5 % / +1.8 % and the wrong sign: ``docs/dlm.md``). Explicit ``margin``,
+        ``boundary_weights``, ``boundary_inset`` override its values.
     boundary_weights:
-        The row of a point of ∂ω: ``"p1"`` (default) the P1 basis values of its triangle or
+        The row of a point of ∂ω: ``"p1"`` (the dissertation layout) the P1 basis values of its triangle or
         tetrahedron, u_h(x_i); ``"tensor"`` (uniform lattices only) the bi-/trilinear hat weights of
         its lattice square or cube, the immersed boundary method's linear kernel, symmetric under
         the lattice's reflections where the right-diagonal triangles are not. The P1 rows give a
         spurious lift (the cylinder of ``docs/dlm.md`` on the channel's mid-line: c_L = -0.16 at
-        D/h = 20, against 0.0002 with ``"tensor"`` at D/h = 40); measurements in ``docs/dlm.md``.
+        D/h = 20; with ``"tensor"`` 8e-5 at D/h = 40); measurements in ``docs/dlm.md``.
     boundary_inset:
-        Move the points of ∂ω this far (m) into ω along -∇φ, in [0, h) (default 0): an
-        effective-radius correction (``docs/dlm.md``: it lowers the drag, but its effect on the
+        Move the points of ∂ω this far (m) into ω along -∇φ, in [0, h) (default by ``layout``):
+        an effective-radius correction (``docs/dlm.md``: it lowers the drag; its effect on the
         lift is not monotone).
 
     Attributes
@@ -94,11 +100,16 @@ class PointConstraints:
 
     ROUTES = ("saddle", "uzawa")
     BOUNDARY_WEIGHTS = ("p1", "tensor")
+    #: the choices of Λ_h by name (margin and inset in units of h; explicit keywords override them):
+    #: "dissertation" §2.3.6 as written (P1 rows, nodes deeper than h/2); "hat-inset" the lattice
+    #: choice measured in docs/dlm.md (hat rows, nodes deeper than h, points of ∂ω h/2 inside ω)
+    LAYOUTS = {"dissertation": {"boundary_weights": "p1", "margin": 0.5, "inset": 0.0},
+               "hat-inset": {"boundary_weights": "tensor", "margin": 1.0, "inset": 0.5}}
 
     def __init__(self, system, obstacles, *, margin: float | None = None, boundary_spacing: float | None = None,
                  boundary_points: bool = True, min_free_weight: float = 0.5, route: str = "saddle",
-                 torque_about_um=None, one_per_node: bool = True, boundary_weights: str = "p1",
-                 boundary_inset: float = 0.0):
+                 torque_about_um=None, one_per_node: bool = True, layout: str = "dissertation",
+                 boundary_weights: str | None = None, boundary_inset: float | None = None):
         if isinstance(obstacles, Obstacle):
             obstacles = [obstacles]
         obstacles = list(obstacles) if obstacles is not None else []
@@ -113,7 +124,14 @@ class PointConstraints:
             if ob.dim is not None and ob.dim != d:
                 raise ValueError(f"obstacle {ob.name!r} is {ob.dim}D but the domain is {d}D")
         h = system.domain.h
-        self.margin = 0.5 * h if margin is None else _positive(margin, "margin")
+        if layout not in self.LAYOUTS:
+            raise ValueError(f"layout = {layout!r}: accepted are {tuple(self.LAYOUTS)}")
+        preset = self.LAYOUTS[layout]
+        margin = preset["margin"] * h if margin is None else margin
+        boundary_weights = preset["boundary_weights"] if boundary_weights is None else boundary_weights
+        boundary_inset = preset["inset"] * h if boundary_inset is None else boundary_inset
+        self.layout = layout
+        self.margin = _positive(margin, "margin")
         self.spacing = h if boundary_spacing is None else _positive(boundary_spacing, "boundary_spacing")
         try:
             mfw = float(min_free_weight)
