@@ -60,10 +60,10 @@ def test_cylinder_channel_scene_steady_drag_lift_and_pressure_difference():
     # the inflow: u = 4 u_max y (H - y) / H² at x = 0 (a node at y = 205 µm? the peak is bounded by it)
     assert sim.max_speed() == pytest.approx(0.3, rel=0.4)  # (the flow accelerates past the cylinder)
     u0 = sim.fluid.u.copy()
-    sim.step()  # the Lie step from the steady state: it stays near it (its fixed point is O(Δt) away)
+    sim.step()  # the scene's step (incremental, semi-implicit convection): the steady state is its fixed point
     du = u0.copy()
     du.axpy(-1.0, sim.fluid.u)
-    assert du.norm() / u0.norm() < 0.05
+    assert du.norm() / u0.norm() < 1e-12  # (measured 1e-15; the dissertation's Lie step moves it by O(Δt))
 
 
 def _periodic_msh(path, h_um=1.0, skip=()):
@@ -172,3 +172,50 @@ def test_lattice_faces_named_with_an_inflow_and_a_dlm_disc():
     # drag along the flow; on the mid-line the exact lift is zero, the lattice's DLM disc gives 3.6 % of the drag
     assert F[0] > 0 and abs(F[1]) < 0.05 * F[0]
     assert F[0] == pytest.approx(1.05303792e-03, rel=1e-6)  # golden (N/m)
+
+
+def _box_msh(path, h_um=1.0):
+    """An 8 × 2 × 2 µm box with groups inlet (x = 0), outlet (x = 8), sides (the four others), as a .msh."""
+    import gmsh
+
+    gmsh.initialize(interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("box")
+        gmsh.model.occ.addBox(0, 0, 0, 8, 2, 2)
+        gmsh.model.occ.synchronize()
+        groups = {"inlet": [], "outlet": [], "sides": []}
+        for _, t in gmsh.model.getEntities(2):
+            x0, _, _, x1, _, _ = gmsh.model.getBoundingBox(2, t)
+            groups["inlet" if x1 < 1e-3 else "outlet" if x0 > 8 - 1e-3 else "sides"].append(t)
+        for k, (name, tags) in enumerate(groups.items(), start=1):
+            gmsh.model.addPhysicalGroup(2, tags, k, name=name)
+        gmsh.model.addPhysicalGroup(3, [1], 10, name="fluid")
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 2 * h_um)
+        gmsh.model.mesh.generate(3)
+        gmsh.write(str(path))
+    finally:
+        gmsh.finalize()
+
+
+def test_3d_box_msh_with_the_product_parabola_inflow(tmp_path):
+    """3D: the inflow u = 16 u_max s(1-s) t(1-t) on x = 0 (mean 4/9 u_max): its flux is the mean speed
+    times the inflow's area, to the P1 interpolation's error on this coarse mesh (Stokes solve)."""
+    import ufl
+
+    from rbc_fem._dolfinx import MPI, dolfinx
+
+    _box_msh(tmp_path / "box.msh")
+    raw = {"domain": {"kind": "mesh", "mesh": "box.msh", "walls": "sides", "inflow": "inlet", "outflow": "outlet"},
+           "flow": {"kind": "inflow", "u_mean": 1e-3, "initial": "stokes"}, "time": {"dt": 1e-7, "t_end": 1e-6}}
+    sim = Simulation(validate(raw, name="box", base=tmp_path))
+    assert sim.system.d == 3 and sim.flow.u_max == pytest.approx(1e-3 * 9 / 4)
+    dom = sim.domain
+    ds = ufl.Measure("ds", domain=dom.fine, subdomain_data=dom.facet_tags)
+    u = sim.system.to_function(sim.fluid.u)
+    n = ufl.FacetNormal(dom.fine)
+    flux = {k: dom.comm.allreduce(dolfinx.fem.assemble_scalar(dolfinx.fem.form(ufl.dot(u, n) * ds(dom.boundary_ids[k]))),
+                                  op=MPI.SUM) for k in ("inlet", "outlet")}
+    area = (2e-6) ** 2
+    assert flux["inlet"] == pytest.approx(-0.955455508 * 1e-3 * area, rel=1e-6)  # into the domain (golden: 4.5 % low)
+    assert flux["outlet"] == pytest.approx(-flux["inlet"], rel=1e-8)  # incompressible: what enters leaves
