@@ -13,6 +13,11 @@ misspelt key. Nothing is built or written before a scene validates.
 
 Units: lengths in µm (keys ending in ``_um``), everything else SI (m/s, s, kg/m³, Pa·s, Pa/m, N).
 
+``[domain]`` is a lattice (``kind`` "rectangle" or "box" of ``size_um``) or a user's gmsh file
+(``kind = "mesh"``, ``domain.mesh``: read and checked here by :func:`rbc_fem.domain.user_mesh.inspect_mesh_file`,
+which fills in ``size_um``, ``origin_um`` and, for a .msh, ``h_um``); ``domain.walls``, ``inflow``,
+``outflow`` and ``periodic`` name the conditions of a mesh's boundary groups or of a lattice's faces.
+
 Capillary numbers (§3.2, §3.5) are mapped to shear rates by :func:`capillary_time`:
 Ca = μ γ̇ R0³ / B with the bending modulus B = k_b l0 / 4 of the spring ring (l0 = 2 R0 sin(π/N)
 its spring length). With the dissertation's parameters (μ = 1.2e-3 Pa·s, R0 = 2.8 µm, k_b = 5e-10 N,
