@@ -78,8 +78,12 @@ The blow-up threshold of the real network lies at 0.57-0.62 of the model, so the
 0.5 of the model) is conservative for it by 1.5-1.6x and is kept: raising it to the network's 0.57
 would make the estimate unstable for that membrane. With §4.2.2's volume bound over 1000 steps the
 run is stopped by the volume drift (0.4 % at t ≈ 0.77 ms, at every Δt from 7.8e-7 s up): a leak of
-this coarse cell (node spacing 2.2 h) that grows with time, not a Δt limit — at Δt = 1e-6 s the
-volume falls by 0.47 % at 0.9 ms and 1.10 % at 3 ms while the area stays within 0.01 %.
+this cell on the coarse lattice (node spacing 1.8 h) that grows with time, not a Δt limit — at Δt = 1e-6 s the
+volume falls by 0.47 % at 0.9 ms and 1.10 % at 3 ms while the area stays within 0.01 %; at
+h = 5/16 µm (12.5 × 8.75 × 12.5 µm, dt = "auto" = 3.44e-7 s, spacing 2.9 h) by 0.11 % at 0.69 ms,
+faster as it goes. Under the guard's default volume bound (±0.4 %, §4.2.2) a long explicit 3D run
+on these lattices is stopped by this drift after ~1-2 ms (measured with a 3000- and a 2000-step
+loop over Simulation.step, /tmp scripts, not kept).
 """
 
 from __future__ import annotations
