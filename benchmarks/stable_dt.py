@@ -81,9 +81,9 @@ run is stopped by the volume drift (0.4 % at t ≈ 0.77 ms, at every Δt from 7.
 this cell on the coarse lattice (node spacing 1.8 h) that grows with time, not a Δt limit — at Δt = 1e-6 s the
 volume falls by 0.47 % at 0.9 ms and 1.10 % at 3 ms while the area stays within 0.01 %; at
 h = 5/16 µm (12.5 × 8.75 × 12.5 µm, dt = "auto" = 3.44e-7 s, spacing 2.9 h) by 0.11 % at 0.69 ms,
-faster as it goes. Under the guard's default volume bound (±0.4 %, §4.2.2) a long explicit 3D run
-on these lattices is stopped by this drift after ~1-2 ms (measured with a 3000- and a 2000-step
-loop over Simulation.step, /tmp scripts, not kept).
+faster as it goes (0.24 %/ms then). Under the guard's default volume bound (±0.4 %, §4.2.2) a long
+explicit 3D run is stopped by this drift: at 0.77 ms at h = 0.5 µm (measured), near 2 ms at
+h = 5/16 µm (extrapolated from that rate). (Loops of 3000 and 2000 steps over Simulation.step.)
 """
 
 from __future__ import annotations
