@@ -204,7 +204,8 @@ class Simulation:
         if c["coupling"] == "explicit":
             return ExplicitIB(self.fluid, self.membrane, self.X0, midpoint=c["midpoint"])
         return SemiImplicitIB(self.fluid, self.membrane, self.X0, rtol=c["rtol"], solve=c["implicit_solve"],
-                              margin=c["block_margin"], hessian_terms=self.membrane.stiff_terms)
+                              margin=c["block_margin"], hessian_terms=self.membrane.stiff_terms,
+                              preconditioner=c["implicit_preconditioner"])
 
     # -- time stepping ---------------------------------------------------------------------------
     @property

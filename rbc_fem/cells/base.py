@@ -34,6 +34,12 @@ COUPLING_KEYS: dict[str, tuple] = {
                        "rank with the monolithic fluid step; elsewhere it falls back to 'krylov' and "
                        "says so) or 'krylov' (GMRES on the mobility products, the lagged dense "
                        "preconditioner; see rbc_fem.ib.implicit)"),
+    "implicit_preconditioner": ((str,), "auto", lambda v: v in ("auto", "columns", "table"),
+                                "'auto' (the exact block where the direct solve can take one, else "
+                                "'columns' in 2D and 'table' in 3D), 'columns' (the exact mobility, one "
+                                "fluid solve per membrane dof) or 'table' (the tabulated lattice Green's "
+                                "function, d solves per table; rbc_fem.ib.mobility_table): the Krylov "
+                                "route's lagged preconditioner"),
     "block_margin": ((_num,), 1.0, lambda v: 0 < v <= 4,
                      "a margin in (0, 4] lattice spacings around the kernels' footprint "
                      "(cell.implicit_solve = 'direct')"),

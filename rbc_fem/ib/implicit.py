@@ -30,7 +30,7 @@ import numpy as np
 
 from ..fluid.base import FluidStep, state_array
 from .coupling import LatticeCoupling
-from .mobility import DirectMobility, KrylovMobility, Mobility
+from .mobility import INITIAL_GUESSES, DirectMobility, KrylovMobility, Mobility
 
 __all__ = ["SemiImplicitIB"]
 
@@ -72,7 +72,8 @@ class SemiImplicitIB:
                  rtol_velocity: float = 1e-3, precondition_every: int | None = None,
                  hessian_terms=("stretch", "bend", "area"), coupling: LatticeCoupling | None = None,
                  prefix: str = "rbc_implicit_", initial_guess: str = "previous", solve: str = "krylov",
-                 margin: float = 1.0, max_block: int = 6000, translate: bool = True):
+                 margin: float = 1.0, max_block: int = 6000, translate: bool = True,
+                 preconditioner: str = "auto"):
         if not isinstance(fluid, FluidStep):
             raise TypeError(f"fluid = {fluid!r}: expected a fluid step (rbc_fem.fluid.base.FluidStep: "
                             "MonolithicStokes or LieSplitting)")
@@ -80,8 +81,8 @@ class SemiImplicitIB:
             raise ValueError(f"solve = {solve!r}; accepted: 'krylov', 'direct'")
         if not 0 < margin <= 4:
             raise ValueError(f"margin = {margin!r}; accepted: a number of lattice spacings in (0, 4]")
-        if initial_guess not in ("previous", "zero"):
-            raise ValueError(f"initial_guess = {initial_guess!r}; accepted: 'previous', 'zero'")
+        if initial_guess not in INITIAL_GUESSES:
+            raise ValueError(f"initial_guess = {initial_guess!r}; accepted: {', '.join(map(repr, INITIAL_GUESSES))}")
         self.fluid, self.membrane = fluid, membrane
         self.coupling = coupling if coupling is not None else LatticeCoupling(fluid.sys)
         self.X = np.array(X0, dtype=float, copy=True)
@@ -96,7 +97,8 @@ class SemiImplicitIB:
         self.timings = {"fluid": 0.0, "membrane_solve": 0.0, "preconditioner": 0.0, "correction": 0.0}
         self._op = Mobility(fluid, self.coupling, n, d, self.timings)
         self._krylov = dict(rtol=rtol, rtol_velocity=rtol_velocity, precondition_every=precondition_every,
-                            initial_guess=initial_guess, max_block=max_block, prefix=prefix)
+                            initial_guess=initial_guess, max_block=max_block, prefix=prefix,
+                            preconditioner=preconditioner)
         self.solve = solve
         if solve == "krylov":
             self.mobility, self.solve_note = KrylovMobility(self._op, **self._krylov), "GMRES on mobility products"
@@ -141,13 +143,6 @@ class SemiImplicitIB:
         """Direct solve: steps that found their footprint in the held block translated."""
         return self._op.blocks_shifted
 
-    def costs(self) -> dict:
-        """The route and its costs, for the run summary (``cell.implicit`` in summary.json)."""
-        return {"solve": self.solve, "route": self.solve_note, "mobility_products": self.mobility_products,
-                "inverse_blocks": self.inverse_blocks, "blocks_held": self.blocks_held,
-                "blocks_extended": self.blocks_extended, "blocks_shifted": self.blocks_shifted,
-                "timings_s": dict(self.timings)}
-
     # -- one step -------------------------------------------------------------------------------
     def step(self) -> None:
         ls, dt, op = self.fluid, self.fluid.dt, self._op
@@ -186,7 +181,10 @@ class SemiImplicitIB:
 
     def costs(self) -> dict:
         """The route that ran and its costs, for the run summary (``cell.implicit``)."""
-        return {"solve": self.solve, "route": self.solve_note, "mobility_products": self.mobility_products,
+        m = self.mobility
+        pc = ({"preconditioner": m.preconditioner, "preconditioner_from": m.last_source,
+               "tables_built": m.table.builds} if isinstance(m, KrylovMobility) else {})
+        return {"solve": self.solve, "route": self.solve_note, **pc, "mobility_products": self.mobility_products,
                 "inverse_blocks": self.inverse_blocks, "blocks_held": self.blocks_held,
                 "blocks_extended": self.blocks_extended, "blocks_shifted": self.blocks_shifted,
                 "timings_s": dict(self.timings)}

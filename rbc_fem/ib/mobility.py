@@ -21,13 +21,21 @@ import numpy as np
 from .._dolfinx import MPI, PETSc
 from ..fluid.base import FluidStep, HasBatchedResponses, HasHomogeneousBlock, state_array
 from ..fluid.linalg import make_ksp
+from .mobility_table import TabulatedMobility
 
 if TYPE_CHECKING:
     from scipy.sparse import csr_matrix
 
     from .coupling import LatticeCoupling, Stencil
 
-__all__ = ["DirectMobility", "KrylovMobility", "Mobility"]
+__all__ = ["DirectMobility", "KrylovMobility", "Mobility", "PRECONDITIONERS"]
+
+#: where the Krylov route's lagged mobility comes from (:class:`KrylovMobility`)
+PRECONDITIONERS = ("auto", "columns", "table")
+#: GMRES's start: Uⁿ, zero, or the lagged preconditioner's solution P U₀
+INITIAL_GUESSES = ("previous", "zero", "preconditioned")
+#: the membrane dofs whose dense inverse costs about one fluid solve of the 64³ box (docs/semi_implicit.md)
+TABLE_SIZE_PER_SOLVE = 1500.0
 
 
 class Mobility:
@@ -207,9 +215,12 @@ class KrylovMobility:
     """GMRES on (I + Δt M K) U = U₀, one mobility product per iteration.
 
     Right-preconditioned (the stopping test reads the true residual) by the dense
-    (I + Δt M_lag K)⁻¹, M_lag the mobility at the stencil of the step it was built in: from the
-    fluid step's block on the kernels' footprint where it has one and the footprint has at most
-    ``max_block`` dofs, else column by column. Rebuilt when it has paid for itself (the GMRES
+    (I + Δt M_lag K)⁻¹, M_lag the mobility at the stencil of the step it was built in
+    (``preconditioner``): "columns", exact, column by column (d·n solves); "table", the
+    tabulated lattice Green's function (:class:`.mobility_table.TabulatedMobility`: d solves per
+    table, none per rebuild); "auto": the fluid step's exact block on the kernels' footprint
+    where it has one and the footprint has at most ``max_block`` dofs, else "columns" in 2D and
+    "table" in 3D. Rebuilt when it has paid for itself (the GMRES
     iterations spent beyond those of the first step after the rebuild add up to its cost in
     single solves) or after ``precondition_every`` steps. GMRES starts from Uⁿ
     (``initial_guess="previous"``) and stops by :meth:`_converged`. Options prefix ``prefix``.
@@ -219,8 +230,11 @@ class KrylovMobility:
     rtol: float  # stop below rtol times the start's residual ...
     rtol_velocity: float  # ... and below rtol_velocity times ‖U₀ - Ū₀‖
     precondition_every: int | None  # rebuild the preconditioner at least this often (steps)
-    initial_guess: str  # "previous" (Uⁿ) or "zero"
+    initial_guess: str  # "previous" (Uⁿ), "zero" or "preconditioned" (P U₀)
     max_block: int  # the largest footprint (dofs) the preconditioner is taken from as a block
+    preconditioner: str  # "auto", "columns" or "table": where M_lag comes from
+    table: TabulatedMobility  # the tabulated mobility ("table", "auto" in 3D)
+    last_source: str  # what the last rebuild took M_lag from: "block", "columns", "table"
     iterations: int  # GMRES iterations of the last solve
     ksp: PETSc.KSP  # GMRES on the shell matrix
     _mat: PETSc.Mat  # the shell matrix I + Δt M K (context: _Operator)
@@ -237,9 +251,15 @@ class KrylovMobility:
 
     def __init__(self, op: Mobility, *, rtol: float = 1e-2, rtol_velocity: float = 1e-3,
                  precondition_every: int | None = None, initial_guess: str = "previous",
-                 max_block: int = 6000, prefix: str = "rbc_implicit_"):
-        if initial_guess not in ("previous", "zero"):
-            raise ValueError(f"initial_guess = {initial_guess!r}; accepted: 'previous', 'zero'")
+                 max_block: int = 6000, prefix: str = "rbc_implicit_", preconditioner: str = "auto",
+                 table_stride: int = 2):
+        if initial_guess not in INITIAL_GUESSES:
+            raise ValueError(f"initial_guess = {initial_guess!r}; accepted: {', '.join(map(repr, INITIAL_GUESSES))}")
+        if preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"preconditioner = {preconditioner!r}; accepted: {', '.join(map(repr, PRECONDITIONERS))}")
+        self.preconditioner, self.last_source = preconditioner, ""
+        self.table = TabulatedMobility(op, stride=table_stride,
+                                       invariant_axes=None if op.fluid.obstacle_forces is None else np.zeros(op.d, bool))
         self.op, self.rtol_velocity, self.precondition_every = op, rtol_velocity, precondition_every
         self.initial_guess, self.max_block, self.iterations, self._ttol = initial_guess, int(max_block), 0, 0.0
         size = op.n * op.d
@@ -296,44 +316,57 @@ class KrylovMobility:
             self._record.add(x, resp)
         return x + op.fluid.dt * op.coupling.interpolate(resp, None, op.stencil).reshape(-1)
 
-    def _rebuild_preconditioner(self, chunk: int = 64) -> None:
-        """M_lag at the current stencil and the dense inverse of I + Δt M_lag K: Lᵀ A⁻¹[S, S] L from
-        the fluid step's block on the kernels' footprint S where it has one and S has at most
-        ``max_block`` dofs (3D footprints exceed it), else :meth:`Mobility.columns`."""
+    def _rebuild_preconditioner(self, Xm: np.ndarray, chunk: int = 64) -> None:
+        """M_lag at the current stencil (midpoint positions ``Xm``) and the dense inverse of
+        I + Δt M_lag K, M_lag from ``preconditioner`` (see the class)."""
         op = self.op
         t0 = time.perf_counter()
         size = op.n * op.d
-        block = None
-        if op.blocks:
+        M = None
+        if self.preconditioner == "auto" and op.blocks:
             dofs, L = op.coupling.footprint(op.stencil)
             if dofs.size <= self.max_block:
                 block = op.fluid.homogeneous_block(dofs)
-        if block is not None:  # M = Lᵀ A⁻¹[S, S] L from MUMPS's selected inverse entries
-            M = L.T @ block @ L
-            M = 0.5 * (M + M.T)
-            op.inverse_blocks += 1
-            self._rebuild_cost = op.fluid.block_cost(dofs.size)
-        else:
+                if block is not None:  # M = Lᵀ A⁻¹[S, S] L from MUMPS's selected inverse entries
+                    M = L.T @ block @ L
+                    M = 0.5 * (M + M.T)
+                    op.inverse_blocks += 1
+                    self._rebuild_cost, self.last_source = op.fluid.block_cost(dofs.size), "block"
+        if M is None and (self.preconditioner == "table" or (self.preconditioner == "auto" and op.d == 3)):
+            built = self.table.builds
+            M = self.table.matrix(Xm)
+            self._rebuild_cost = self.table_rebuild_cost(size) + op.d * (self.table.builds - built)
+            self.last_source = "table"
+        if M is None:
             M = op.columns(chunk)
-            self._rebuild_cost = op.column_cost() * size
+            self._rebuild_cost, self.last_source = op.column_cost() * size, "columns"
         self._pc.inverse = np.linalg.inv(np.eye(size) + op.fluid.dt * M @ op.K.toarray())
         self._since_rebuild = 0
         self._excess, self._fresh_iterations = 0, None
         op.timings["preconditioner"] += time.perf_counter() - t0
 
+    @staticmethod
+    def table_rebuild_cost(size: int) -> float:
+        """A table rebuild (the pair lookups and the dense inverse, ~size³) in single fluid solves:
+        one solve of the 3D shear box (64³ lattice) against the inverse's measured time
+        (``docs/semi_implicit.md``). A model, not a timing, so that runs are reproducible."""
+        return 0.5 + (size / TABLE_SIZE_PER_SOLVE) ** 3
+
     def solve(self, U0: np.ndarray, X: np.ndarray, Xm: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """U by GMRES from ``U`` (Uⁿ), the preconditioner rebuilt first when it has paid for itself
-        (``X``, ``Xm``: unused here)."""
+        """U by GMRES from ``U`` (Uⁿ), the preconditioner rebuilt first (at the midpoint ``Xm``)
+        when it has paid for itself (``X``: unused here)."""
         op = self.op
         if (self._since_rebuild is None or self._rebuild_cost is None or self._excess >= self._rebuild_cost
                 or (self.precondition_every is not None and self._since_rebuild >= self.precondition_every)):
-            self._rebuild_preconditioner()
+            self._rebuild_preconditioner(Xm)
         c1 = time.perf_counter()
         self._rhs.array[:] = U0.reshape(-1)
-        previous = self.initial_guess == "previous"
-        self.ksp.setInitialGuessNonzero(previous)
-        if previous:  # start from U^n; rtol is relative to this start's residual
+        start = self.initial_guess != "zero"
+        self.ksp.setInitialGuessNonzero(start)
+        if self.initial_guess == "previous":  # start from U^n; rtol is relative to this start's residual
             self._sol.array[:] = U.reshape(-1)
+        elif start:  # from the lagged mobility's solution (I + Δt M_lag K)⁻¹ U₀
+            self._sol.array[:] = self._pc.inverse @ U0.reshape(-1)
         self.ksp.setOperators(self._mat)
         if self._record is not None:
             self._record.start()
@@ -357,16 +390,19 @@ class KrylovMobility:
     @staticmethod
     def fresh_state() -> dict[str, np.ndarray]:
         """:meth:`state` before any solve (also that of a coupling on the direct route)."""
-        return {"pc_inverse": np.zeros((0, 0)), "pc_counters": np.array([-1, 0, -1]), "pc_cost": np.array(-1.0)}
+        return {"pc_inverse": np.zeros((0, 0)), "pc_counters": np.array([-1, 0, -1]), "pc_cost": np.array(-1.0),
+                "table_sources": np.zeros((0, 0), dtype=np.int64)}
 
     def state(self) -> dict[str, np.ndarray]:
         """``pc_inverse`` (shared, not copied: it is replaced, never written into), ``pc_counters``
         (steps since the rebuild, excess iterations, the fresh preconditioner's iterations; -1 for
-        none) and ``pc_cost``."""
+        none), ``pc_cost`` and ``table_sources`` (the tabulated mobility's source positions: a
+        restored run takes their tables again, d solves each)."""
         return {"pc_inverse": np.zeros((0, 0)) if self._pc.inverse is None else self._pc.inverse,
                 "pc_counters": np.array([-1 if self._since_rebuild is None else self._since_rebuild, self._excess,
                                          -1 if self._fresh_iterations is None else self._fresh_iterations]),
-                "pc_cost": np.array(-1.0 if self._rebuild_cost is None else self._rebuild_cost)}
+                "pc_cost": np.array(-1.0 if self._rebuild_cost is None else self._rebuild_cost),
+                "table_sources": self.table.sources()}
 
     def set_state(self, state: Mapping[str, np.ndarray]) -> None:
         """Restore :meth:`state` (copies); a state without ``pc_inverse`` resets the preconditioner."""
@@ -385,6 +421,13 @@ class KrylovMobility:
         self._excess = b
         self._fresh_iterations = None if c < 0 else c
         self._rebuild_cost = None if cost < 0 else cost
+        keys = np.asarray(state.get("table_sources", np.zeros((0, 0))), dtype=np.int64)
+        k = int((~self.table.invariant).sum())
+        if keys.size and (keys.ndim != 2 or keys.shape[1] != k):
+            raise ValueError(f"KrylovMobility: state['table_sources'] has shape {keys.shape}, expected (m, {k})")
+        for key in keys:
+            if tuple(int(v) for v in key) not in self.table.tables:
+                self.table.build(tuple(key))
 
 
 # ------------------------------------------------------------------------------------------------
