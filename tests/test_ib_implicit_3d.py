@@ -196,11 +196,13 @@ def test_semi_implicit_3d_serial_equals_two_ranks(tmp_path):
     assert d < 1e-9
 
 
-def test_semi_implicit_3d_next_to_a_dlm_ball():
+@pytest.mark.parametrize("solves", [pytest.param(("krylov",), id="krylov"),
+                                    pytest.param(("direct", "krylov"), id="both", marks=pytest.mark.heavy)])
+def test_semi_implicit_3d_next_to_a_dlm_ball(solves):
     """The sphere in shear (γ̇ = 2000 1/s, 250x the explicit estimate, 0.5 strain) one mesh size
     from a DLM ball (r = 0.8 µm, centred 2.8 µm above the sphere's centre), both solves: stable,
     volume within 0.1 %, the fluid held at the ball's points, the membrane kept out of the ball,
-    the two solves agreeing; the ball deflects the cell (it moves against the flow above it)."""
+    the two solves agreeing (heavy tier: the default run takes GMRES, the route on several ranks, with the tabulated preconditioner); the ball deflects the cell (it moves against the flow above it)."""
     from rbc_fem.fluid.dlm import PointConstraints
     from rbc_fem.fluid.obstacles import Ball
 
@@ -211,7 +213,7 @@ def test_semi_implicit_3d_next_to_a_dlm_ball():
     m = EdgeSprings.on_sphere(S, T, 0.3)
     dt = 250 * _explicit_estimate(m, S, s)
     X = {}
-    for solve in ("direct", "krylov"):
+    for solve in solves:
         fl = MonolithicStokes(s, dt, constraints=cons)
         fl.set_velocity(lambda x: np.vstack([g * x[1], 0 * x[0], 0 * x[0]]))
         ib = SemiImplicitIB(fl, m, S, solve=solve)
@@ -228,4 +230,5 @@ def test_semi_implicit_3d_next_to_a_dlm_ball():
         assert np.all(np.isfinite(ib.X)) and abs(vol) < 1e-3
         assert held < 1e-8 and gap > 0.25e-6
         assert xc[0] < -0.1e-6  # held back by the ball (pushed along -x by the flow below it)
-    assert np.abs(X["direct"] - X["krylov"]).max() < 1e-3 * R
+    if len(X) == 2:
+        assert np.abs(X["direct"] - X["krylov"]).max() < 1e-3 * R

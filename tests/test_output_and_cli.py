@@ -169,9 +169,10 @@ def test_cell_scene_runs_with_either_coupling(tmp_path):
         validate(raw, "cell")
 
 
-# SIGINT takes the same path as SIGTERM (one flag; test_bad_input checks both signals' deferral): heavy tier
+# SIGINT takes the same path as SIGTERM (one flag; test_bad_input checks both signals' deferral): heavy tier;
+# so does the 2-rank run (the 2-rank restart stays in the default run: test_run.py)
 @pytest.mark.parametrize("sig,ranks", [("SIGTERM", 1), pytest.param("SIGINT", 1, marks=pytest.mark.heavy),
-                                       pytest.param("SIGTERM", 2, marks=pytest.mark.mpi)])
+                                       pytest.param("SIGTERM", 2, marks=[pytest.mark.mpi, pytest.mark.heavy])])
 def test_a_signal_stops_the_run_with_a_checkpoint_that_restarts_bit_for_bit(tmp_path, sig, ranks):
     """SIGTERM (a batch system's time limit) or SIGINT (Ctrl-C) during the time loop: the run
     finishes its step, writes checkpoint, diagnostics and summary ("interrupted by …") and exits

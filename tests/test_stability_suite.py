@@ -373,8 +373,15 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("coupling", ["explicit", "semi-implicit"])
-@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+#: the explicit runs in the heavy tier (the costliest: 3000 steps, or a 24 µm channel); the explicit
+#: coupling at its estimate stays in the default run with the dissertation, ca90, wall and circle cases
+HEAVY_EXPLICIT = ("dlm", "dlm_gap3", "drift", "gostop", "poiseuille")
+
+
+@pytest.mark.parametrize("case,coupling", [
+    pytest.param(c, cp, id=f"{c.name}-{cp}",
+                 marks=pytest.mark.heavy if cp == "explicit" and c.name in HEAVY_EXPLICIT else ())
+    for c in CASES for cp in ("explicit", "semi-implicit")])
 def test_hard_case(case, coupling, tmp_path):
     r = run_case(case, coupling, tmp_path / "out")
     s = r.summary
