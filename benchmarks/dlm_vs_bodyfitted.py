@@ -18,6 +18,20 @@ the throat, against a body-fitted solution at ``h_ref``.
     python benchmarks/dlm_vs_bodyfitted.py                   # 2D and 3D, serial
     python benchmarks/dlm_vs_bodyfitted.py --ranks 2         # each run under mpiexec -n 2
     python benchmarks/dlm_vs_bodyfitted.py --case 2d --h 0.25 0.125 --steps 50
+
+``--case cylinder``: the steady Navier-Stokes flow past a cylinder in a channel at Re = 20
+(Schäfer & Turek 2D-1, ``benchmarks/steady_cylinder.py``) on the lattice with the cylinder as a DLM
+``Disc``, solved by :class:`rbc_fem.fluid.steady.SteadyNavierStokes` with the multipliers (no
+splitting error: the constraints hold to round-off), for each choice of Λ_h in ``CYLINDER_VARIANTS``
+(the rows of the points of ∂ω, the margin of the held nodes, the inset of the points of ∂ω) at
+D/h = 20 and 40 (the lattice needs 0.41 / (2h) and 2.2 / (2h) whole: D/h = 20 k), against the
+body-fitted steady solve at 199 k velocity unknowns (drag and lift by the residual form of
+:class:`rbc_fem.fluid.forces.BoundaryForce`): the slip max |u(x_i)| / Ū, c_D, c_L and their errors,
+and c_L with the cylinder moved to the mid-line (y = 0.205 µm: exactly 0 by symmetry; what is
+left is the discretisation's spurious lift).
+
+    python benchmarks/dlm_vs_bodyfitted.py --case cylinder                 # D/h = 20, 40, all variants
+    python benchmarks/dlm_vs_bodyfitted.py --case cylinder --d-over-h 20 --variants p1 tensor
 """
 
 from __future__ import annotations
@@ -123,6 +137,77 @@ def worker(kind: str, case: str, method: str, h: float, steps: int, dt: float) -
     return out
 
 
+#: the choices of Λ_h compared in ``--case cylinder``: PointConstraints keywords (margin and inset in h)
+CYLINDER_VARIANTS = {
+    "p1": {"boundary_weights": "p1", "margin": 0.5, "inset": 0.0},  # PointConstraints' default
+    "tensor": {"boundary_weights": "tensor", "margin": 0.5, "inset": 0.0},
+    "tensor-margin-h": {"boundary_weights": "tensor", "margin": 1.0, "inset": 0.0},
+    "hat-inset": {"boundary_weights": "tensor", "margin": 1.0, "inset": 0.5},  # PointConstraints(layout="hat-inset")
+}
+CYLINDER_BODYFITTED_SIZE = 0.0021  # µm, T_2h at the cylinder: the finest row of steady_cylinder.py
+
+
+def cylinder_worker(variant: str, d_over_h: float, yc: float) -> dict:
+    """One steady DLM solve of the cylinder channel (rank 0 returns the row)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from steady_cylinder import H_CH, L_CH, MU, R, RHO, U_BAR, U_M, XC, D as D_M
+
+    from rbc_fem._dolfinx import MPI
+    from rbc_fem.domain import rectangle
+    from rbc_fem.fluid import FlowConditions, FluidSystem, Inflow, Outflow, Wall, parabolic_profile
+    from rbc_fem.fluid.dlm import PointConstraints
+    from rbc_fem.fluid.obstacles import Disc
+    from rbc_fem.fluid.steady import SteadyNavierStokes
+    from rbc_fem.params import FluidParameters
+
+    comm = MPI.COMM_WORLD
+    v = CYLINDER_VARIANTS[variant]
+    h = 2 * R / d_over_h
+    c0 = time.process_time()
+    flow = FlowConditions(walls=[Wall(("ymin", "ymax"))],
+                          inflows=[Inflow(("xmin",), parabolic_profile(0, 1, 0.0, H_CH * UM, U_M, 2))],
+                          outflows=[Outflow(("xmax",))])
+    s = FluidSystem(rectangle(L_CH, H_CH, h, comm=comm), FluidParameters(rho=RHO, mu=MU), flow)
+    pc = PointConstraints(s, Disc((XC, yc), R), boundary_weights=v["boundary_weights"],
+                          margin=v["margin"] * h * UM, boundary_inset=v["inset"] * h * UM)
+    u, p, info = SteadyNavierStokes(s, constraints=pc, rtol=1e-9).solve()
+    F = pc.hydrodynamic(None)[0][0]
+    scale = 2.0 / (RHO * U_BAR**2 * D_M)
+    return {"variant": variant, "D_over_h": d_over_h, "yc": yc, "velocity_unknowns": s.Ru.n_reduced_global,
+            "points": pc.n_global, "newton_its": info.iterations, "c_D": F[0] * scale, "c_L": F[1] * scale,
+            "slip": pc.max_violation(u) / U_BAR, "cpu_s": comm.allreduce(time.process_time() - c0, op=MPI.MAX),
+            "peak_rss_mib": _peak_rss_mib(comm)}
+
+
+def cylinder_bodyfitted() -> dict:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from steady_cylinder import row
+
+    r = row(CYLINDER_BODYFITTED_SIZE)
+    return {"c_D": r["c_D"], "c_L": r["c_L"], "velocity_unknowns": r["velocity_unknowns"]}
+
+
+def cylinder_main(args) -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from steady_cylinder import REF
+
+    bf = _spawn(args, args.ranks, "cylinder-bodyfitted", 0, 0, 0, 0, 0)
+    print(f"# Steady cylinder channel, Re = 20: DLM on the lattice (steady Newton with the multipliers) against "
+          f"the body-fitted steady solve at {bf['velocity_unknowns']} velocity unknowns (residual-form forces: "
+          f"c_D {bf['c_D']:.5f}, c_L {bf['c_L']:.6f}; featflow reference c_D {REF['c_D']:.5f}, c_L {REF['c_L']:.6f}); "
+          f"ranks = {args.ranks}")
+    print("| Λ_h variant | D/h | velocity unknowns | points | max slip / Ū | c_D | err vs body-fitted | c_L | "
+          "err vs body-fitted | c_L on the mid-line (exact 0) | CPU s | peak RSS MiB |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for variant in args.variants:
+        for dh in args.d_over_h:
+            r = _spawn(args, args.ranks, "cylinder", variant, dh, 0.2, 0, 0)
+            m = _spawn(args, args.ranks, "cylinder", variant, dh, 0.205, 0, 0)
+            print(f"| {variant} | {dh:g} | {r['velocity_unknowns']} | {r['points']} | {r['slip']:.1e} | "
+                  f"{r['c_D']:.5f} | {r['c_D'] / bf['c_D'] - 1:+.2e} | {r['c_L']:.6f} | {r['c_L'] / bf['c_L'] - 1:+.2e} | "
+                  f"{m['c_L']:+.6f} | {r['cpu_s']:.1f} | {r['peak_rss_mib']:.0f} |", flush=True)
+
+
 def _spawn(args, ranks: int, *worker_args) -> dict:
     exe = [sys.executable, str(Path(__file__).resolve()), "--worker", *map(str, worker_args)]
     if ranks > 1:
@@ -138,7 +223,11 @@ def _spawn(args, ranks: int, *worker_args) -> dict:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--case", choices=("2d", "3d", "both"), default="both")
+    ap.add_argument("--case", choices=("2d", "3d", "both", "cylinder"), default="both")
+    ap.add_argument("--d-over-h", type=float, nargs="+", default=[20.0, 40.0],
+                    help="--case cylinder: D/h of the lattices (multiples of 20)")
+    ap.add_argument("--variants", nargs="+", default=list(CYLINDER_VARIANTS), choices=list(CYLINDER_VARIANTS),
+                    help="--case cylinder: the choices of Λ_h")
     ap.add_argument("--h", type=float, nargs="+", help="fine mesh sizes (µm); default 2D 0.25 0.125, 3D 1.25 0.625")
     ap.add_argument("--h-ref", type=float, help="mesh size of the body-fitted reference (default 2D 0.0625, 3D 0.5)")
     ap.add_argument("--steps", type=int, default=20)
@@ -149,13 +238,24 @@ def main():
     args = ap.parse_args()
     if args.steps < 1:
         ap.error(f"--steps {args.steps}: accepted: a whole number of steps >= 1")
+    for dh in args.d_over_h:
+        if dh <= 0 or abs(dh / 20 - round(dh / 20)) > 1e-9:
+            ap.error(f"--d-over-h {dh:g}: accepted are multiples of 20 (0.41 / (2h) must be whole)")
     if args.worker:
         kind, case, method, h, steps, dt = args.worker
-        out = worker(kind, case, method, float(h), int(steps), float(dt))
+        if kind == "cylinder":
+            out = cylinder_worker(case, float(method), float(h))
+        elif kind == "cylinder-bodyfitted":
+            out = cylinder_bodyfitted()
+        else:
+            out = worker(kind, case, method, float(h), int(steps), float(dt))
         from rbc_fem._dolfinx import MPI
 
         if MPI.COMM_WORLD.rank == 0:
             print(json.dumps(out), flush=True)
+        return
+    if args.case == "cylinder":
+        cylinder_main(args)
         return
     cases = ("2d", "3d") if args.case == "both" else (args.case,)
     print(f"# DLM (lattice + point multipliers, §2.3.6) vs body-fitted gmsh, constricted channel §4.5; "
