@@ -149,7 +149,16 @@ class Guard:
     def _fail(self, check: str, what: str) -> GuardStop:
         sim = self.sim
         dt = sim.dt
-        if sim.cell is not None and self.estimate is not None and dt > self.estimate:
+        drift = sim.cell is not None and (check in sim.cell_model.guard_invariants or check == "local_area")
+        if drift and self.estimate is not None and dt <= self.estimate:
+            # measured (benchmarks/stable_dt.py --3d): the 3D cell's volume drift under the explicit
+            # coupling grows with time at the same rate at every Δt below the limit
+            cause = (f"likely cause: the cell's conservation drifting with time at a stable dt = {dt:.3g} s (<= the "
+                     f"estimated stable dt {self.estimate:.3g} s), which a smaller dt does not cure")
+            suggested = dt
+            hint = ("; suggested: a finer lattice (domain.h_um) or membrane (cell.level), cell.coupling = "
+                    f"'semi-implicit', or a wider [guard] bound if the drift is acceptable (dt unchanged: {dt:.3g} s)")
+        elif sim.cell is not None and self.estimate is not None and dt > self.estimate:
             cause = (f"likely cause: the explicit immersed-boundary stiffness limit — dt = {dt:.3g} s exceeds the "
                      f"estimated stable dt = {self.estimate:.3g} s (ib.stability.explicit_dt_estimate)")
             suggested = 0.8 * self.estimate

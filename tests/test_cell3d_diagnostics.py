@@ -162,9 +162,11 @@ def test_the_3d_cell_model_records_and_summarises_the_motion_of_a_rigidly_turned
     assert r0["D_A_um"] > 7.0 > 3.0 > r0["B_um"] and r0["D_T_um"] == pytest.approx(r0["D_A_um"], rel=0.05)
     assert abs(r0["axis3_y"]) == pytest.approx(1.0, abs=1e-9)  # the short axis on the symmetry axis y
     s = model.summary(rows)
-    assert s["motion"] == "tumbling"
-    assert all(abs(x) == pytest.approx(180.0, abs=1e-6) for x in s["motion_3d"]["orientation_shifts_deg"])
-    assert all(abs(x) < 1e-6 for x in s["motion_3d"]["phase_shifts_deg"])
+    m = s["motion"]
+    assert m["kind"] == "tumbling" and m["tank_treading_periods"] == []
+    assert m["tumbling_periods"] == pytest.approx([np.pi / 100.0], rel=0.03)  # θ turns π at 1 rad per 10 ms
+    assert all(abs(x) == pytest.approx(180.0, abs=1e-6) for x in m["orientation_shifts_deg"])
+    assert all(abs(x) < 1e-6 for x in m["phase_shifts_deg"])
     assert s["max_volume_error"] < 1e-12 and s["max_local_area_error"] < 1e-12
 
 
@@ -192,8 +194,9 @@ def test_a_3d_run_writes_its_diagnostics_plots_snapshots_and_membrane_xdmf(tmp_p
     sc = validate(_doc3d(output={"every": 1, "snapshots_every": 2, "xdmf": "membrane"}), "c3d")
     s = run_scene(sc, tmp_path / "o", steps=2, progress=False, log=lambda *a: None)
     out = tmp_path / "o"
-    assert s["status"] == "completed" and s["cell"]["motion"] == "undetermined"  # 0.2 µs: no half cycle
-    assert s["cell"]["max_volume_error"] < 1e-4 and json.loads((out / "summary.json").read_text())["cell"]["motion_3d"]
+    assert s["status"] == "completed" and s["cell"]["motion"]["kind"] == "undetermined"  # 0.2 µs: no half cycle
+    assert s["cell"]["max_volume_error"] < 1e-4
+    assert json.loads((out / "summary.json").read_text())["cell"]["motion"]["half_cycles"] == 0
     rows = list(csv.DictReader(open(out / "diagnostics.csv")))
     assert {"phi_deg", "D_A_um", "D_T_um", "a1_um", "axis3_y", "max_local_area_error"} <= set(rows[0])
     assert abs(float(rows[0]["phi_deg"])) < 1.0 and abs(float(rows[0]["axis3_y"])) > 0.99  # dimple, axis on y

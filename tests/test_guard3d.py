@@ -100,6 +100,8 @@ def test_each_check_is_triggered_by_a_constructed_state(sim):
     # volume +0.6 % (area +0.4 %): a uniform scaling by 1.002
     s = _check(sim, c + 1.002 * (X0 - c))
     assert s.check == "volume" and "volume drift +0.6" in s.message and "±0.400%" in s.message
+    # at dt = 1e-7 s, below the stable estimate: a drift Δt does not cure (measured: stable_dt.py --3d)
+    assert "a smaller dt does not cure" in s.message and s.suggested_dt == sim.dt
     # area: a volume-keeping stretch diag(s, 1/√s, 1/√s) changes the area only
     st = np.array([1.06, 1.06 ** -0.5, 1.06 ** -0.5])
     s = _check(sim, c + (X0 - c) * st)

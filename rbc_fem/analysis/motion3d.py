@@ -66,8 +66,12 @@ class Motion3D:
     window: tuple[float, float] = (float("nan"), float("nan"))
 
     def as_dict(self, shear_rate: float = 0.0) -> dict:
-        """A JSON-able summary (angles in degrees; f / K when ``shear_rate`` > 0)."""
+        """A JSON-able summary (angles in degrees; f / K when ``shear_rate`` > 0), with the 2D
+        summary's ``tumbling_periods`` and ``tank_treading_periods`` (s): the times of the tumbling
+        and tank-treading half cycles (θ, resp. φ, advancing by π, as 2D's periods)."""
         d = {"kind": self.kind, "half_cycles": len(self.half_cycles),
+             "tumbling_periods": [h.t1 - h.t0 for h in self.half_cycles if h.kind == "tumbling"],
+             "tank_treading_periods": [h.t1 - h.t0 for h in self.half_cycles if h.kind == "tank-treading"],
              "orientation_shifts_deg": [float(np.degrees(h.orientation_shift)) for h in self.half_cycles],
              "phase_shifts_deg": [float(np.degrees(h.phase_shift)) for h in self.half_cycles],
              "half_cycle_times_s": [h.t1 - h.t0 for h in self.half_cycles],

@@ -175,7 +175,7 @@ class Network3DCell:
                 "final_D_A_um": last["D_A_um"], "final_D_T_um": last["D_T_um"],
                 "max_volume_error": worst("volume_error"), "max_area_error": worst("area_error"),
                 "max_local_area_error": worst("max_local_area_error"),
-                "motion": motion.kind, "motion_3d": motion.as_dict()}
+                "motion": motion.as_dict()}
 
 
 register(Network3DCell())
