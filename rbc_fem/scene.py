@@ -208,7 +208,8 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "guard": {
         "enabled": ((bool,), True, None, "true or false"),
-        "area_tolerance": ((_num,), 0.01, lambda v: v > 0, "a positive relative area drift"),
+        "area_tolerance": ((_num,), 0.01, lambda v: v > 0,
+                           "a positive relative area drift (the 2D ring; a 3D cell's is guard.surface_area_tolerance)"),
         "perimeter_tolerance": ((_num,), 0.05, lambda v: v > 0, "a positive relative perimeter drift"),
         "volume_tolerance": ((_num,), 0.004, lambda v: v > 0,
                              "a positive relative volume drift (3D cells; default ±0.4 %, §4.2.2)"),
