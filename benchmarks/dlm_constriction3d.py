@@ -117,7 +117,7 @@ def main() -> None:
     print(f"# §4.5 3D constriction, monolithic step Δt = {DT:g} s with the DLM blockage (MUMPS LU of the saddle "
           f"point), serial, address space capped at {args.cap_gib:g} GiB per run; layout {args.layout!r}")
     print("| h µm | velocity | pressure | multipliers (points: nodes + ∂ω) | factored | set-up s (CPU s) | "
-          "s/step (CPU s) | peak RSS MiB | MUMPS est. MB (INFOG 17) | used MB (INFOG 22) | max |u(x_i)|/max |u| | "
+          "s/step (CPU s) | peak RSS MiB | MUMPS est. MB (INFOG 17) | used MB (INFOG 22) | slip: max ‖u(x_i)‖ / max ‖u‖ | "
           "flux m³/s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for h in args.h:
