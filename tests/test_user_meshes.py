@@ -219,3 +219,32 @@ def test_3d_box_msh_with_the_product_parabola_inflow(tmp_path):
     area = (2e-6) ** 2
     assert flux["inlet"] == pytest.approx(-0.955455508 * 1e-3 * area, rel=1e-6)  # into the domain (golden: 4.5 % low)
     assert flux["outlet"] == pytest.approx(-flux["inlet"], rel=1e-8)  # incompressible: what enters leaves
+
+
+MPI_SCRIPT = r'''
+import json
+import numpy as np
+from rbc_fem._dolfinx import MPI
+from rbc_fem.fluid.forces import BoundaryForce, PointValues
+from rbc_fem.scene import load_scene
+from rbc_fem.simulation import Simulation
+comm = MPI.COMM_WORLD
+sim = Simulation(load_scene("cylinder_channel_2d", profile="quick"), comm=comm)
+out = list(BoundaryForce(sim.system, "cylinder").residual(sim.fluid.u, sim.initial_pressure).force)
+for _ in range(3):
+    sim.step()
+out += list(PointValues(sim.system, np.array([[150e-6, 200e-6], [250e-6, 200e-6], [1e-3, 1e-4]])).pressure(sim.fluid.p))
+out += [sim.system.kinetic_energy(sim.fluid.u), sim.max_speed()]
+if comm.rank == 0:
+    open(f"X_{comm.size}.json", "w").write(json.dumps([float(v) for v in out]))
+'''
+
+
+@pytest.mark.heavy
+def test_cylinder_channel_scene_serial_equals_two_ranks(tmp_path):
+    """The mesh scene (the .geo meshed on rank 0, distributed, refined) on 2 ranks: the steady solve's
+    force on the cylinder, the pressure at three points and the energy after 3 steps as serially."""
+    from conftest import serial_and_two_ranks
+
+    one, two = serial_and_two_ranks(MPI_SCRIPT, tmp_path)
+    assert np.allclose(one, two, rtol=1e-9, atol=0), (one, two)
