@@ -514,8 +514,8 @@ def _constricted_lattice(d, h, weights):
     return s, PointConstraints(s, ConstrictedChannel(d), boundary_weights=weights)
 
 
-@pytest.mark.parametrize("d,h", [(2, 0.5), (3, 1.25)])
-@pytest.mark.parametrize("weights", ["p1", "tensor"])
+@pytest.mark.parametrize("d,h,weights", [(2, 0.5, "p1"), (3, 1.25, "p1"), (2, 0.5, "tensor"),
+                                         pytest.param(3, 1.25, "tensor", marks=pytest.mark.heavy)])  # (18 s at load 10)
 def test_monolithic_step_holds_the_obstacle_at_large_dt(d, h, weights):
     """Backward-Euler saddle points with the multipliers (MonolithicStokes) at Δt = 1e-5 and
     1e-4 s, 10²-10⁴ times the viscous time ρh²/μ: the velocity at the points of Λ_h is zero to the
