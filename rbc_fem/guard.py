@@ -224,8 +224,8 @@ class Guard:
             return None
         flipped = inverted_triangles(X, self.sim.membrane.cells, self.neighbours)
         if flipped.size:
-            return self._fail("inverted", f"{flipped.size} inverted triangle(s) (normal against its neighbours'; "
-                                          f"first: triangle {int(flipped[0])})")
+            return self._fail("inverted", f"{flipped.size} inverted triangle(s) (the membrane folds by more than 90° "
+                                          f"against an edge neighbour; first: triangle {int(flipped[0])})")
         change = np.abs(self._areas(X) / self.areas0 - 1.0)
         i = int(np.argmax(change))
         if change[i] > self.local_area_tolerance:

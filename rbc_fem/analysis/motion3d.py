@@ -75,11 +75,18 @@ class Motion3D:
              "orientation_shifts_deg": [float(np.degrees(h.orientation_shift)) for h in self.half_cycles],
              "phase_shifts_deg": [float(np.degrees(h.phase_shift)) for h in self.half_cycles],
              "half_cycle_times_s": [h.t1 - h.t0 for h in self.half_cycles],
-             "tank_treading_frequency_hz": self.frequency,
-             "theta_swing_amplitude_deg": float(np.degrees(self.theta_amplitude)), "window_s": list(self.window)}
+             "tank_treading_frequency_hz": _finite(self.frequency),
+             "theta_swing_amplitude_deg": _finite(np.degrees(self.theta_amplitude)),
+             "window_s": [_finite(w) for w in self.window]}
         if shear_rate > 0:
-            d["tank_treading_frequency_over_K"] = self.frequency / shear_rate
+            d["tank_treading_frequency_over_K"] = _finite(self.frequency / shear_rate)
         return d
+
+
+def _finite(v) -> float | None:
+    """v as a float, None where it is not finite (strict JSON has no NaN)."""
+    v = float(v)
+    return v if np.isfinite(v) else None
 
 
 def _at(t, u, times):

@@ -87,7 +87,7 @@ def _add_membrane(pv, plotter, mesh, marked, color: str, show_edges: bool, marke
 def render_membranes(shapes, path: str | Path, *, marked=None, views="iso", titles=None,
                      grid: tuple[int, int] | None = None, panel_size: tuple[int, int] = (400, 400),
                      color: str = "#e8a09a", show_edges: bool = True,
-                     marker_radius: float | None = None, background: str = "white") -> Path:
+                     marker_radius: float | None = None, background: str = "white", zoom: float = 1.3) -> Path:
     """Render triangulated membranes to a PNG, one panel each.
 
     Args:
@@ -100,6 +100,7 @@ def render_membranes(shapes, path: str | Path, *, marked=None, views="iso", titl
         grid: (rows, cols) of panels; default one row, side by side.
         panel_size: pixels (width, height) of one panel.
         marker_radius: the glyph's radius in m (default 4 % of the shape's largest extent).
+        zoom: the camera's zoom on the shape's bounds (1: the whole bounding sphere in view).
 
     Returns the path written.
     """
@@ -131,7 +132,7 @@ def render_membranes(shapes, path: str | Path, *, marked=None, views="iso", titl
             _add_membrane(pv, plotter, mesh, mk, color, show_edges, marker_radius)
             if title:
                 plotter.add_text(str(title), font_size=10, color="black")
-            _set_view(plotter, view)
+            _set_view(plotter, view, zoom=zoom)
         plotter.screenshot(str(path))
     finally:
         plotter.close()
@@ -213,7 +214,7 @@ class MembraneSnapshots:
         tmp = path.with_name(f".{path.stem}.partial.png")
         titles = [f"t = {t * 1e3:.4g} ms ({v})" for v in self.views]
         render_membranes([(X, self.triangles)] * len(self.views), tmp, marked=self.marked, views=list(self.views),
-                         titles=titles)
+                         titles=titles, zoom=1.0)  # an elongated cell stays whole in the picture
         tmp.replace(path)
         self.written.append(path)
         return path
