@@ -109,8 +109,12 @@ def count_unknowns(scene: Scene, ranks: int = 1, ranks_on_node: int = 1) -> Unkn
 
     d = scene["domain"]
     h = d["h_um"]
-    # (a user's mesh: counted as the lattice of its bounding box at h, an upper bound)
-    coarse = cells_per_axis(d["size_um"], h) if d["kind"] != "mesh" else [max(int(L / (2 * h)), 1) for L in d["size_um"]]
+    if d["kind"] == "mesh":  # a user's mesh: as a lattice with as many cells
+        from .domain.user_mesh import lattice_equivalent
+
+        coarse = lattice_equivalent(d)
+    else:
+        coarse = cells_per_axis(d["size_um"], h)
     dim = len(coarse)
     fine = [2 * m for m in coarse]
 

@@ -54,6 +54,9 @@ def test_cylinder_channel_scene_steady_drag_lift_and_pressure_difference():
     info = sim.initial_solve
     assert info is not None and info.method == "newton" and info.converged
     assert sim.system.Ru.n_reduced_global == 2500
+    from rbc_fem.resources import count_unknowns  # the memory estimate's count: a lattice as fine as the mesh
+
+    assert count_unknowns(scene).velocity == pytest.approx(2500, rel=0.1)
     c_D, c_L, dp = _coefficients(sim)
     assert (c_D, c_L, dp) == pytest.approx((5.526199, 0.011760, 0.118579), rel=2e-5)  # golden
     assert abs(c_D / REF["c_D"] - 1) < 0.015 and abs(c_L / REF["c_L"] - 1) < 0.15 and abs(dp / REF["dp"] - 1) < 0.015

@@ -28,7 +28,7 @@ import numpy as np
 from .._dolfinx import MPI, dolfinx
 from .core import UM, Domain
 
-__all__ = ["MeshGroup", "MeshFileInfo", "UNITS", "inspect_mesh_file", "mesh_file_domain"]
+__all__ = ["MeshGroup", "MeshFileInfo", "UNITS", "inspect_mesh_file", "mesh_file_domain", "lattice_equivalent"]
 
 #: the length units a gmsh file's coordinates may be in (metres per unit)
 UNITS = {"um": UM, "m": 1.0}
@@ -276,3 +276,17 @@ def mesh_file_domain(path, *, h_um: float | None = None, unit: str = "um",
                          f"the file names {sorted(domain.boundary_ids)}: every boundary needs a group")
     return domain
 
+
+
+def lattice_equivalent(domain_values: dict) -> list[int]:
+    """Coarse cells per axis of a lattice with as many cells as the mesh of a validated
+    ``[domain]`` of kind "mesh" (2 triangles per square, 6 tetrahedra per cube, the bounding box's
+    proportions): what :func:`rbc_fem.resources.count_unknowns` counts a lattice's unknowns from."""
+    d = domain_values
+    h = None if d["mesh"].endswith(".msh") else d["h_um"] * UM / UNITS[d["unit"]]
+    info = inspect_mesh_file(d["mesh"], h)
+    L = np.asarray(d["size_um"], dtype=float)
+    per_box = {2: 2, 3: 6}[len(L)]
+    m = L / (2.0 * d["h_um"])
+    m *= (info.cells / (per_box * np.prod(m))) ** (1.0 / len(L))
+    return [max(int(round(v)), 1) for v in m]
