@@ -67,8 +67,8 @@ class PointConstraints:
     layout:
         ``"dissertation"`` (default: P1 rows, margin h/2, no inset) or ``"hat-inset"`` (uniform
         lattices: ``boundary_weights="tensor"``, margin h, inset h/2; the steady cylinder's drag
-        within 0.8 % of the body-fitted answer at D/h = 20 and 40 and the lift of the right sign,
-        against +4.5 % / +1.8 % and the wrong sign; but it over-corrects thin passages: the 2D
+        within 0.8 % of the body-fitted answer at D/h = 20 and 40 and the lift of the right sign at
+        D/h = 40, against +4.5 % / +1.8 % and the wrong sign; but it over-corrects thin passages: the 2D
         constriction's flux +4.7 % against -4.3 % at h = 0.25 µm: ``docs/dlm.md``). Explicit ``margin``,
         ``boundary_weights``, ``boundary_inset`` override its values.
     boundary_weights:
