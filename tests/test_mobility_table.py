@@ -68,27 +68,25 @@ def _ring_mobility(dt=1e-5, stride=1):
     return op, X, TabulatedMobility(op, stride=stride)
 
 
-def test_the_table_is_exact_at_its_source_and_close_to_the_mobility_elsewhere():
-    """A point on a source node: M̃ = M to round-off (d solves). An ellipse of 24 points in the
-    8 µm channel (h = 1/2 µm, Δt = 1e-5 s): M̃ symmetric, within 3 % of M (Frobenius; measured
-    1.7 %), its diagonal within 5 % (the self-mobility's variation with the point's place in the
-    lattice cell, which the table at the nodes cannot see: measured 3.6 %), at 2 solves per
-    source height against 48 for M's columns."""
+def test_the_table_is_exact_for_near_pairs_and_close_for_far_ones():
+    """An ellipse of 24 points in the 8 µm channel (h = 1/2 µm, Δt = 1e-5 s): M̃ symmetric; every
+    pair whose stencil bases are within ``near`` nodes (the diagonal blocks included) equal to
+    M's to round-off (the near field is summed from the source classes' raw responses: parity
+    along x, index along y); the far pairs within 1 % (Frobenius, measured 0.26 %); 2 solves per
+    source class, fewer in all than M's 48 columns."""
     op, X, tab = _ring_mobility()
     M = op.columns()
     Mt = tab.matrix(X)
     assert np.array_equal(Mt, Mt.T)
     err = np.linalg.norm(Mt - M) / np.linalg.norm(M)
-    diag = np.abs(np.diag(Mt) / np.diag(M) - 1).max()
-    print(f"table: {tab.builds} sources, Frobenius error {err:.3e}, diagonal {diag:.3e}")
-    assert err < 0.03 and diag < 0.05
+    base = np.floor((X - op.coupling.origin) / op.coupling.h).astype(int)
+    near = np.all(np.abs(base[:, None, :] - base[None, :, :]) <= tab.near, axis=2)
+    near2 = np.repeat(np.repeat(near, 2, axis=0), 2, axis=1)
+    near_err = np.abs(Mt - M)[near2].max() / np.abs(M).max()
+    print(f"table: {tab.builds} source classes, {near.sum()} near pairs, error {near_err:.1e}; "
+          f"Frobenius error {err:.3e}")
+    assert near_err < 1e-12 and err < 0.01
     assert tab.builds * 2 < M.shape[0]
-    key = next(iter(tab.tables))
-    x0 = (op.coupling.origin + tab._source_node(key) * op.coupling.h)[None, :]
-    op.n, op.stencil = 1, op.coupling.stencil(x0)
-    M1 = op.columns()
-    M1t = tab.matrix(x0)
-    assert np.abs(M1t - M1).max() < 1e-12 * np.abs(M1).max()
 
 
 def test_the_table_preconditions_the_krylov_route_and_is_restored_from_a_checkpoint():

@@ -36,6 +36,8 @@ PRECONDITIONERS = ("auto", "columns", "table")
 INITIAL_GUESSES = ("previous", "zero", "preconditioned")
 #: the membrane dofs whose dense inverse costs about one fluid solve of the 64³ box (docs/semi_implicit.md)
 TABLE_SIZE_PER_SOLVE = 1500.0
+#: the tabulated mobility's near-field window terms that cost about one such solve
+TABLE_TERMS_PER_SOLVE = 1.5e6
 
 
 class Mobility:
@@ -335,7 +337,7 @@ class KrylovMobility:
         if M is None and (self.preconditioner == "table" or (self.preconditioner == "auto" and op.d == 3)):
             built = self.table.builds
             M = self.table.matrix(Xm)
-            self._rebuild_cost = self.table_rebuild_cost(size) + op.d * (self.table.builds - built)
+            self._rebuild_cost = self.table_rebuild_cost(size, self.table.terms) + op.d * (self.table.builds - built)
             self.last_source = "table"
         if M is None:
             M = op.columns(chunk)
@@ -346,11 +348,11 @@ class KrylovMobility:
         op.timings["preconditioner"] += time.perf_counter() - t0
 
     @staticmethod
-    def table_rebuild_cost(size: int) -> float:
-        """A table rebuild (the pair lookups and the dense inverse, ~size³) in single fluid solves:
-        one solve of the 3D shear box (64³ lattice) against the inverse's measured time
+    def table_rebuild_cost(size: int, terms: int) -> float:
+        """A table rebuild in single fluid solves of the 3D shear box (64³ lattice): the near
+        pairs' window ``terms`` and the dense inverse (~size³), against their measured times
         (``docs/semi_implicit.md``). A model, not a timing, so that runs are reproducible."""
-        return 0.5 + (size / TABLE_SIZE_PER_SOLVE) ** 3
+        return 0.5 + terms / TABLE_TERMS_PER_SOLVE + (size / TABLE_SIZE_PER_SOLVE) ** 3
 
     def solve(self, U0: np.ndarray, X: np.ndarray, Xm: np.ndarray, U: np.ndarray) -> np.ndarray:
         """U by GMRES from ``U`` (Uⁿ), the preconditioner rebuilt first (at the midpoint ``Xm``)
@@ -421,13 +423,11 @@ class KrylovMobility:
         self._excess = b
         self._fresh_iterations = None if c < 0 else c
         self._rebuild_cost = None if cost < 0 else cost
-        keys = np.asarray(state.get("table_sources", np.zeros((0, 0))), dtype=np.int64)
-        k = int((~self.table.invariant).sum())
-        if keys.size and (keys.ndim != 2 or keys.shape[1] != k):
-            raise ValueError(f"KrylovMobility: state['table_sources'] has shape {keys.shape}, expected (m, {k})")
-        for key in keys:
-            if tuple(int(v) for v in key) not in self.table.tables:
-                self.table.build(tuple(key))
+        rows = np.asarray(state.get("table_sources", np.zeros((0, 0))), dtype=np.int64)
+        if rows.size and (rows.ndim != 2 or rows.shape[1] != self.op.d + 1):
+            raise ValueError(f"KrylovMobility: state['table_sources'] has shape {rows.shape}, "
+                             f"expected (m, {self.op.d + 1})")
+        self.table.restore(rows)
 
 
 # ------------------------------------------------------------------------------------------------

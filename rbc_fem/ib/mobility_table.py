@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._dolfinx import MPI
+from .delta import peskin4
 
 __all__ = ["TabulatedMobility", "half_lattice_filter", "node_filter"]
 
@@ -33,6 +34,13 @@ _S2 = np.sqrt(2.0)
 #: φ of (2.68) at the integer offsets -1, 0, 1 and at the half offsets -3/2, -1/2, 1/2, 3/2
 _PHI_NODE = np.array([0.25, 0.5, 0.25])
 _PHI_HALF = np.array([2.0 - _S2, 2.0 + _S2, 2.0 + _S2, 2.0 - _S2]) / 8.0
+#: the correlation of the node weights (¼, ½, ¼) with themselves: two points on nodes
+_PAIR_NODE = np.array([1.0, 4.0, 6.0, 4.0, 1.0]) / 16.0
+#: the diagonal sums of a 4 × 4 outer product, k = i - j + 3 (the 1D stencil correlation)
+_DIAGONALS = np.zeros((16, 7))
+for _i in range(4):
+    for _j in range(4):
+        _DIAGONALS[_i * 4 + _j, _i - _j + 3] = 1.0
 
 
 def _taps(f: np.ndarray, weights: np.ndarray, offsets, periodic: bool, count: int) -> np.ndarray:
@@ -87,99 +95,110 @@ def _multilinear(table: np.ndarray, q: np.ndarray, periodic: np.ndarray) -> np.n
 
 
 class TabulatedMobility:
-    """M̃ ≈ J A⁻¹ Jᵀ from tabulated responses to unit forces at lattice nodes.
+    """M̃ ≈ J A⁻¹ Jᵀ from tabulated responses G to unit loads at single lattice nodes.
 
-    ``matrix(X)`` is M̃ on the d·n membrane dofs (symmetrised); the source positions it needs are
-    taken (d solves each) on first use and kept. ``invariant``: the axes along which A⁻¹ is
-    translation invariant (periodic axes without obstacles); along the others the sources lie
-    every ``stride`` nodes. ``near``: the half-lattice table's reach, in lattice spacings."""
+    A source class is a node's parity along the translation-invariant axes (the pressure lattice
+    T_2h repeats every two nodes) and its index along the others (``invariant`` false: walls, and
+    every axis with obstacles). Near pairs (stencil bases at most ``near`` nodes apart) are summed
+    exactly, Σ_{p ∈ S_a, q ∈ S_b} w_a(p) w_b(q) G_class(q)(p - q), from the raw responses of the
+    classes of S_b's nodes; far pairs from the node-to-node table of the sources every ``stride``
+    nodes along the non-invariant axes, multilinear in the separation and in the source position.
+    Tables are taken (d solves each) on first use and kept. ``matrix(X)``: M̃ (symmetrised)."""
 
     op: object  # the shared Mobility (fluid step, coupling, product count)
-    stride: int  # source grid spacing (nodes) along the axes without translation invariance
-    near: int  # reach of the half-lattice table (lattice spacings)
+    stride: int  # far-field source spacing (nodes) along the axes without translation invariance
+    near: int  # pairs whose stencil bases are at most this many nodes apart are summed exactly
     invariant: np.ndarray  # (d,) axes along which A⁻¹ is translation invariant
-    tables: dict  # source key -> (far table (d·d, *grid), near table (d·d, (4 near + 1)^d))
+    tables: dict  # class key (d,) -> raw window of G, (d·d, (2 near + 7)^d)
+    far_tables: dict  # class key (d,) -> node-to-node table, (d·d, *grid)
+    terms: int  # window terms summed by the last matrix() (its cost: see KrylovMobility)
     __slots__ = tuple(__annotations__)
 
-    def __init__(self, op, invariant_axes: np.ndarray | None = None, stride: int = 2, near: int = 6):
-        if stride < 1 or near < 2:
-            raise ValueError(f"stride = {stride!r}, near = {near!r}; accepted: stride >= 1, near >= 2 (lattice spacings)")
+    def __init__(self, op, invariant_axes: np.ndarray | None = None, stride: int = 2, near: int = 4):
+        if stride < 1 or near < 1:
+            raise ValueError(f"stride = {stride!r}, near = {near!r}; accepted: stride >= 1, near >= 1 (lattice spacings)")
         self.op, self.stride, self.near = op, int(stride), int(near)
         cp = op.coupling
         self.invariant = (np.asarray(cp.periodic, dtype=bool).copy() if invariant_axes is None
                           else np.asarray(invariant_axes, dtype=bool))
-        self.tables = {}
+        self.tables, self.far_tables, self.terms = {}, {}, 0
 
     @property
     def builds(self) -> int:
-        """Source positions taken (d fluid solves each)."""
+        """Source classes taken (d fluid solves each)."""
         return len(self.tables)
 
     def sources(self) -> np.ndarray:
-        """The keys of the tables held, (builds, number of non-invariant axes): for checkpoints."""
-        k = int((~self.invariant).sum())
-        return np.array(sorted(self.tables), dtype=np.int64).reshape(-1, k)
+        """The class keys held, (builds, d), far ones flagged by a last column of 1: for checkpoints."""
+        rows = [(*k, int(k in self.far_tables)) for k in sorted(self.tables)]
+        return np.array(rows, dtype=np.int64).reshape(-1, self.op.coupling.d + 1)
+
+    def restore(self, rows: np.ndarray) -> None:
+        """Take again the tables of :meth:`sources` (d solves each)."""
+        for row in np.asarray(rows, dtype=np.int64).reshape(-1, self.op.coupling.d + 1):
+            key = tuple(int(v) for v in row[:-1])
+            if key not in self.tables or (row[-1] and key not in self.far_tables):
+                self.build(key, far=bool(row[-1]))
 
     # -- the tables ------------------------------------------------------------------------------
-    def _source_node(self, key: tuple[int, ...]) -> np.ndarray:
-        cp = self.op.coupling
-        node = np.zeros(cp.d, dtype=np.int64)
-        node[~self.invariant] = key
-        return node
-
-    def build(self, key: tuple[int, ...]) -> None:
-        """The d homogeneous responses to unit forces at the source node of ``key`` (its indices
-        along the non-invariant axes), interpolated at the lattice and half-lattice offsets."""
+    def build(self, key: tuple[int, ...], far: bool = False) -> None:
+        """The d homogeneous responses G to unit loads at the source node ``key`` (a lattice index:
+        along the invariant axes 0 or 1, the parity): kept raw within ``near`` + 3 nodes and, with
+        ``far``, filtered by the kernels' node-to-node correlation (1, 4, 6, 4, 1)/16 per axis (the
+        mobility of two points on nodes) on the whole lattice."""
         op, cp, d = self.op, self.op.coupling, self.op.coupling.d
-        src = self._source_node(key)
-        x0 = (cp.origin + src * cp.h)[None, :]
+        src = np.asarray(key, dtype=np.int64)
         flat = np.empty(cp.n_local_nodes, dtype=np.int64)
         have = cp.lookup >= 0
         flat[cp.lookup[have]] = np.nonzero(have)[0]
+        node = int(cp.lookup[np.ravel_multi_index(src, cp.grid)])  # -1 where another rank owns it
         load, resp = op.fluid.sys.new_velocity(), op.fluid.sys.new_velocity()
-        R = self.near
-        far = np.empty((d, d, *cp.grid))
-        near = np.empty((d, d, *([4 * R + 1] * d)))
+        W = self.near + 3
+        table = np.empty((d, d, *cp.grid)) if far else None
+        raw = np.empty((d, d, *([2 * W + 1] * d)))
         for e in range(d):
             load.zeroEntries()
-            cp.spread(np.eye(d)[e][None, :], x0, load)
+            if node >= 0:
+                load.array[node * d + e] = 1.0
             op.fluid.homogeneous_response(load, resp)
             op.products += 1
             local = np.zeros((int(np.prod(cp.grid)), d))
             local[flat] = resp.getArray(readonly=True).reshape(-1, d)
             full = np.empty_like(local)
             cp.comm.Allreduce(local, full, op=MPI.SUM)
-            u = np.moveaxis(full.reshape(*cp.grid, d), -1, 0)  # (d_target, *grid)
-            f, fh = u, u
+            G = np.moveaxis(full.reshape(*cp.grid, d), -1, 0)  # (d_target, *grid)
+            if far:
+                f = G
+                for a in range(d):
+                    f = np.moveaxis(_taps(np.moveaxis(f, a + 1, 0), _PAIR_NODE, (-2, -1, 0, 1, 2),
+                                          bool(cp.periodic[a]), f.shape[a + 1]), 0, a + 1)
+                table[:, e] = f
+            win = G  # the offsets -W..W of the source (wrapped along periodic axes, zero beyond walls)
             for a in range(d):
-                f = node_filter(f, a + 1, bool(cp.periodic[a]))
-                fh = half_lattice_filter(fh, a + 1, bool(cp.periodic[a]))
-            far[:, e] = f
-            # the half-lattice window 2·src ± 2R (wrapped along periodic axes, zero beyond walls)
-            win = fh
-            for a in range(d):
-                idx = 2 * src[a] + np.arange(-2 * R, 2 * R + 1)
-                n2 = win.shape[a + 1]
+                idx = src[a] + np.arange(-W, W + 1)
+                n = win.shape[a + 1]
                 if cp.periodic[a]:
-                    win = np.take(win, idx % n2, axis=a + 1)
+                    win = np.take(win, idx % n, axis=a + 1)
                 else:
-                    inside = (idx >= 0) & (idx < n2)
-                    win = np.take(win, np.clip(idx, 0, n2 - 1), axis=a + 1)
-                    mask = inside.reshape([-1 if b == a + 1 else 1 for b in range(d + 1)])
-                    win = np.where(mask, win, 0.0)
-            near[:, e] = win
-        self.tables[tuple(int(k) for k in key)] = (far.reshape(d * d, *cp.grid), near.reshape(d * d, *near.shape[2:]))
+                    mask = ((idx >= 0) & (idx < n)).reshape([-1 if b == a + 1 else 1 for b in range(d + 1)])
+                    win = np.where(mask, np.take(win, np.clip(idx, 0, n - 1), axis=a + 1), 0.0)
+            raw[:, e] = win
+        self.tables[tuple(int(k) for k in key)] = raw.reshape(d * d, -1)
+        if far:
+            self.far_tables[tuple(int(k) for k in key)] = table.reshape(d * d, *cp.grid)
 
     # -- the matrix ------------------------------------------------------------------------------
-    def _corners(self, sb: np.ndarray):
-        """For source positions sb (p, d) in lattice spacings: the source keys and weights of the
-        multilinear interpolation over the source grid (clipped to 2 nodes inside the walls)."""
+    def _far_corners(self, sb: np.ndarray):
+        """For source positions sb (p, d) in lattice coordinates: the far tables' class keys and
+        the weights of the multilinear interpolation over the sources every ``stride`` nodes
+        along the non-invariant axes (clipped to 2 nodes inside the walls)."""
         cp = self.op.coupling
         axes = np.nonzero(~self.invariant)[0]
+        key0 = np.zeros(cp.d, dtype=np.int64)
         if axes.size == 0:
-            return [((), np.ones(sb.shape[0]))]
-        lo = np.array([2 if not cp.periodic[a] else 0 for a in axes])
-        hi = np.array([cp.grid[a] - 3 if not cp.periodic[a] else cp.grid[a] for a in axes])
+            return [(tuple(key0), np.ones(sb.shape[0]))]
+        lo = np.array([0 if cp.periodic[a] else 2 for a in axes])
+        hi = np.array([cp.grid[a] if cp.periodic[a] else cp.grid[a] - 3 for a in axes])
         sig = np.clip(sb[:, axes], lo, hi) / self.stride
         base = np.floor(sig).astype(np.int64)
         t = sig - base
@@ -189,43 +208,101 @@ class TabulatedMobility:
             for j, a in enumerate(axes):
                 k[:, j] = k[:, j] % cp.grid[a] if cp.periodic[a] else np.clip(k[:, j], lo[j], hi[j])
             w = np.prod(np.where(np.array(corner) == 1, t, 1.0 - t), axis=1)
-            for key in np.unique(k, axis=0):
-                sel = np.all(k == key, axis=1)
-                kk = tuple(int(v) for v in key)
-                acc = out.setdefault(kk, np.zeros(sb.shape[0]))
+            for kv in np.unique(k, axis=0):
+                sel = np.all(k == kv, axis=1)
+                key = key0.copy()
+                key[axes] = kv
+                acc = out.setdefault(tuple(int(v) for v in key), np.zeros(sb.shape[0]))
                 acc[sel] += w[sel]
         return list(out.items())
 
-    def matrix(self, X: np.ndarray, chunk: int = 400_000) -> np.ndarray:
-        """M̃ (d·n)², M̃[a·d + c, b·d + e] ≈ g(X_a - X_b; σ(X_b))[c, e], symmetrised."""
+    def _near(self, sa: np.ndarray, sb: np.ndarray, shift: np.ndarray) -> np.ndarray:
+        """Σ_{p ∈ S_a, q ∈ S_b} w_a(p) w_b(q) G_class(q)(p - q) for point pairs (lattice coordinates
+        sa, sb (m, d)) whose stencil bases are ``shift`` nodes apart (min image). Per axis, the
+        correlation c_v(k) = Σ_{i - j = k, class(q_j) = v} φ_a(i) φ_b(j), k = -3..3, split by the
+        class v of the source node q_j (2 parities along invariant axes, 4 indices along the
+        others); then 7^d window terms per pair and class combination."""
+        cp, d = self.op.coupling, sa.shape[1]
+        W = self.near + 3
+        m = sa.shape[0]
+        offs = np.arange(-1, 3)
+        corr, cls = [], []  # per axis: (m, n_class, 7) and the classes' node indices (m, n_class)
+        for ax in range(d):
+            ba, bb = np.floor(sa[:, ax]).astype(np.int64), np.floor(sb[:, ax]).astype(np.int64)
+            pa = peskin4(sa[:, ax, None] - (ba[:, None] + offs))  # (m, 4)
+            pb = peskin4(sb[:, ax, None] - (bb[:, None] + offs))
+            q = bb[:, None] + offs  # the source nodes along this axis
+            if not cp.periodic[ax]:
+                pb = np.where((q >= 0) & (q < cp.grid[ax]), pb, 0.0)
+            outer = pa[:, :, None] * pb[:, None, :]  # (m, i, j)
+            if self.invariant[ax]:
+                par = q % 2  # (m, 4)
+                c = np.stack([(outer * (par == v)[:, None, :]).reshape(m, 16) @ _DIAGONALS for v in (0, 1)], 1)
+                corr.append(c)
+                cls.append(np.broadcast_to(np.array([0, 1]), (m, 2)))
+            else:
+                c = np.stack([(outer * (np.arange(4) == j)[None, None, :]).reshape(m, 16) @ _DIAGONALS
+                              for j in range(4)], 1)
+                corr.append(c)
+                cls.append(np.clip(q % cp.grid[ax] if cp.periodic[ax] else q, 0, cp.grid[ax] - 1))
+        k = np.stack(np.meshgrid(*([np.arange(-3, 4)] * d), indexing="ij"), -1).reshape(-1, d)
+        flat = np.ravel_multi_index(np.moveaxis(shift[:, None, :] + k[None, :, :] + W, -1, 0), [2 * W + 1] * d)
+        out = np.zeros((m, d * d))
+        self.terms += m * int(np.prod([c.shape[1] for c in corr])) * k.shape[0]
+        for combo in np.ndindex(*[c.shape[1] for c in corr]):
+            weights = corr[0][:, combo[0]]
+            for ax in range(1, d):
+                weights = (weights[:, :, None] * corr[ax][:, combo[ax]][:, None, :]).reshape(m, -1)
+            keys = np.stack([cls[ax][:, combo[ax]] for ax in range(d)], 1)
+            live = np.flatnonzero(np.abs(weights).max(axis=1) > 0)
+            uniq, group = np.unique(keys[live], axis=0, return_inverse=True)
+            order = np.argsort(group, kind="stable")
+            bounds = np.searchsorted(group[order], np.arange(uniq.shape[0] + 1))
+            for g, key in enumerate(uniq):
+                sel = live[order[bounds[g]:bounds[g + 1]]]
+                kt = tuple(int(v) for v in key)
+                if kt not in self.tables:
+                    self.build(kt, far=self._is_far_key(kt))
+                out[sel] += np.einsum("mk,cmk->mc", weights[sel], self.tables[kt][:, flat[sel]])
+        return out
+
+    def _is_far_key(self, key: tuple[int, ...]) -> bool:
+        k = np.asarray(key)
+        return bool(np.all(k[self.invariant] == 0) and np.all(k[~self.invariant] % self.stride == 0))
+
+    def matrix(self, X: np.ndarray, chunk: int = 50_000) -> np.ndarray:
+        """M̃ (d·n)², M̃[a·d + c, b·d + e] ≈ M_ab[c, e] for a unit force at X_b: near pairs summed
+        exactly (:meth:`_near`), the others from the far tables; symmetrised."""
         cp, d = self.op.coupling, self.op.coupling.d
         n = X.shape[0]
         h = np.broadcast_to(np.asarray(cp.h, dtype=float), (d,))
         s = (X - cp.origin) / h  # lattice coordinates
-        R = self.near
+        base = np.floor(s).astype(np.int64)
         out = np.zeros((n * n, d * d))
+        near_pairs, near_shift, self.terms = [], [], 0
         for c0 in range(0, n * n, chunk):
             pairs = np.arange(c0, min(c0 + chunk, n * n))
             a, b = np.divmod(pairs, n)
-            r = s[a] - s[b]
+            r, shift = s[a] - s[b], base[a] - base[b]
             for ax in range(d):
                 if cp.periodic[ax]:
-                    r[:, ax] -= cp.grid[ax] * np.rint(r[:, ax] / cp.grid[ax])
-            close = np.all(np.abs(r) <= R - 0.5, axis=1)
-            for key, w in self._corners(s[b]):
-                use = w > 0
-                if not use.any():
-                    continue
-                if key not in self.tables:
-                    self.build(key)
-                far, near = self.tables[key]
-                src = self._source_node(key)
-                vals = np.zeros((pairs.size, d * d))
-                m_near, m_far = use & close, use & ~close
-                if m_near.any():
-                    vals[m_near] = _multilinear(near, 2 * R + 2 * r[m_near], np.zeros(d, bool))
-                if m_far.any():
-                    vals[m_far] = _multilinear(far, src + r[m_far], cp.periodic)
-                out[pairs] += w[:, None] * vals
+                    wrap = np.rint(shift[:, ax] / cp.grid[ax]).astype(np.int64) * cp.grid[ax]
+                    r[:, ax] -= wrap
+                    shift[:, ax] -= wrap
+            close = np.all(np.abs(shift) <= self.near, axis=1)
+            near_pairs.append(pairs[close])
+            near_shift.append(shift[close])
+            far = ~close
+            if far.any():
+                for key, w in self._far_corners(s[b[far]]):
+                    if key not in self.far_tables:
+                        self.build(key, far=True)
+                    src = np.asarray(key, dtype=float)
+                    out[pairs[far]] += w[:, None] * _multilinear(self.far_tables[key], src + r[far], cp.periodic)
+        pairs, shift = np.concatenate(near_pairs), np.concatenate(near_shift)
+        for c0 in range(0, pairs.size, 4 * chunk):  # (the 7^d window terms of each near pair)
+            p, sh = pairs[c0:c0 + 4 * chunk], shift[c0:c0 + 4 * chunk]
+            a, b = np.divmod(p, n)
+            out[p] = self._near(s[a], s[b], sh)
         M = out.reshape(n, n, d, d).transpose(0, 2, 1, 3).reshape(n * d, n * d)
         return 0.5 * (M + M.T)
