@@ -12,6 +12,7 @@ process, so a row's peak includes the rows before it). ``--box 4.2.2`` takes the
 
     python benchmarks/cell3d_step.py                          # level 2, both couplings
     python benchmarks/cell3d_step.py --level 3 --dt 1e-5 --no-explicit
+    python benchmarks/cell3d_step.py --no-explicit --fft-workers 2   # serial, transforms on 2 threads
     mpiexec -n 2 python benchmarks/cell3d_step.py --no-explicit
 """
 
@@ -29,7 +30,8 @@ from rbc_fem.scene import validate
 from rbc_fem.simulation import Simulation
 
 
-def scene(level: int, coupling: str, dt: float, box: str, ca: float, preconditioner: str, solve: str) -> dict:
+def scene(level: int, coupling: str, dt: float, box: str, ca: float, preconditioner: str, solve: str,
+          fft_workers: int = 1) -> dict:
     if box == "20um":
         size, h = [20.0, 20.0, 20.0], 5 / 16
     else:  # §4.2.2: 6.4a x 5a x 5a, a = 2.8 um, h = 1/4 um
@@ -40,7 +42,7 @@ def scene(level: int, coupling: str, dt: float, box: str, ca: float, preconditio
         cell.update(implicit_solve=solve, implicit_preconditioner=preconditioner)
     return {"domain": {"kind": "box", "size_um": size, "h_um": h},
             "flow": {"kind": "shear", "capillary_number": ca},
-            "cell": cell, "time": {"dt": dt, "t_end": 1.0},
+            "cell": cell, "time": {"dt": dt, "t_end": 1.0}, "numerics": {"fft_workers": fft_workers},
             "output": {"every": 1000000, "plots": False, "xdmf": False}}
 
 
@@ -84,17 +86,19 @@ def main():
     ap.add_argument("--ca", type=float, default=1.1)
     ap.add_argument("--preconditioner", default="auto")
     ap.add_argument("--solve", default="direct")
+    ap.add_argument("--fft-workers", type=int, default=1, help="threads for the lattice transforms (serial runs)")
     a = ap.parse_args()
     comm = MPI.COMM_WORLD
     rows = []
     if not a.no_explicit:
-        rows.append(run_row(scene(a.level, "explicit", a.explicit_dt, a.box, a.ca, a.preconditioner, a.solve),
-                            a.steps, a.warm, comm))
+        rows.append(run_row(scene(a.level, "explicit", a.explicit_dt, a.box, a.ca, a.preconditioner, a.solve,
+                                  a.fft_workers), a.steps, a.warm, comm))
     for dt in a.dt:
-        rows.append(run_row(scene(a.level, "semi-implicit", dt, a.box, a.ca, a.preconditioner, a.solve),
-                            a.steps, a.warm, comm))
+        rows.append(run_row(scene(a.level, "semi-implicit", dt, a.box, a.ca, a.preconditioner, a.solve,
+                                  a.fft_workers), a.steps, a.warm, comm))
     if comm.rank == 0:
-        print(f"level {a.level}, box {a.box}, Ca = {a.ca}, {comm.size} rank(s), {a.steps} timed steps after {a.warm}")
+        print(f"level {a.level}, box {a.box}, Ca = {a.ca}, {comm.size} rank(s) x {a.fft_workers} FFT thread(s), "
+              f"{a.steps} timed steps after {a.warm}")
         print("| coupling | Δt (s) | set-up (s) | ms/step | fluid solves/step | GMRES its/step | M_lag from "
               "| volume error | peak RSS (MiB) |")
         print("|---|---|---|---|---|---|---|---|---|")

@@ -205,6 +205,10 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
                                                          "stable dt when time.dt = 'auto'"),
         "shear_strain_per_step": ((_num,), 0.01, lambda v: 0 < v <= 1,
                                   "γ̇·dt in (0, 1] for the semi-implicit coupling when time.dt = 'auto'"),
+        "fft_workers": ((int,), 1, lambda v: 1 <= v <= 256,
+                        "a number of threads in 1..256 for the lattice Fourier solvers' transforms "
+                        "(scipy.fft workers; 1: one thread per process, the right choice under MPI; "
+                        "the number of cores for a serial 3D run)"),
     },
     "guard": {
         "enabled": ((bool,), True, None, "true or false"),

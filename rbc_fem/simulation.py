@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.fft as sfft
 
 from ._dolfinx import MPI
 from .cells import cell_model
@@ -217,7 +218,9 @@ class Simulation:
         return self.fluid.n
 
     def step(self) -> None:
-        (self.cell or self.fluid).step()
+        """One Δt of the cell and the fluid (the lattice transforms on ``numerics.fft_workers`` threads)."""
+        with sfft.set_workers(self.scene["numerics"]["fft_workers"]):
+            (self.cell or self.fluid).step()
 
     # -- state -----------------------------------------------------------------------------------
     def components(self) -> list:

@@ -104,3 +104,43 @@ def test_a_3d_run_restarts_bit_for_bit(tmp_path, rest_box):
     for k in a.files:
         assert np.array_equal(a[k], b[k]), k
     assert int(b["r0/n"]) == 4 and np.abs(a["r0/X"] - sim0.X0).max() > 1e-4 * UM  # it moved
+
+
+SCRIPT = r'''
+import json, sys, warnings
+import numpy as np
+warnings.simplefilter("ignore")
+from rbc_fem._dolfinx import MPI
+from rbc_fem.scene import validate
+from rbc_fem.simulation import Simulation
+doc = {"domain": {"kind": "box", "size_um": [12.0, 10.0, 12.0], "h_um": 0.5},
+       "flow": {"kind": "shear", "capillary_number": 0.5},
+       "cell": {"model": "network3d", "level": 2, "center_um": [6.2, 5.1, 5.9], "axis": [0.0, 1.0, 0.0],
+                "implicit_solve": "krylov", "rtol": 1e-8},
+       "time": {"dt": 1e-4, "t_end": 1.0}, "output": {"every": 1000, "plots": False, "xdmf": False}}
+sim = Simulation(validate(doc, "mpi3d"))
+for _ in range(4):
+    sim.step()
+if MPI.COMM_WORLD.rank == 0:
+    json.dump({"X": sim.cell.X.tolist(), "X0": sim.X0.tolist(), "tables": sim.cell.mobility.table.builds},
+              open(f"X_{MPI.COMM_WORLD.size}.json", "w"))
+'''
+
+
+@pytest.mark.mpi
+@pytest.mark.heavy  # two 3D set-ups and runs; the 3D test membrane's serial = 2 ranks is heavy too
+def test_a_3d_cell_in_shear_on_two_ranks_equals_the_serial_run(tmp_path):
+    """The Krylov route with the tabulated mobility over PETSc's distributed solves (the monolithic
+    step on 2 ranks: MUMPS): node positions after 4 steps of 1e-4 s at GMRES rtol 1e-8 equal the
+    serial run's (to 1e-9 of the cell's radius), with the same tables taken."""
+    import json
+
+    from conftest import run_script
+
+    run_script(SCRIPT, tmp_path, ranks=1)
+    run_script(SCRIPT, tmp_path, ranks=2)
+    a, b = (json.loads((tmp_path / f"X_{n}.json").read_text()) for n in (1, 2))
+    X1, X2, X0 = np.array(a["X"]), np.array(b["X"]), np.array(a["X0"])
+    d = np.abs(X1 - X2).max() / (4 * UM)
+    print(f"serial vs 2 ranks: {d:.1e} of 4 µm; moved {np.abs(X1 - X0).max() / UM:.3f} µm; tables {a['tables']}")
+    assert a["tables"] == b["tables"] > 0 and d < 1e-9 and np.abs(X1 - X0).max() > 1e-3 * UM
