@@ -8,7 +8,7 @@ after ``--warm`` untimed ones and prints a row per configuration: set-up time, m
 solves per step (the explicit step's plus the mobility's), GMRES iterations per step, the
 preconditioner's source and the peak resident memory (max over ranks; rows run in turn in one
 process, so a row's peak includes the rows before it). ``--box 4.2.2`` takes the §4.2.2 box
-6.4a × 5a × 5a at h = 1/4 µm instead (a = 2.8 µm). ::
+6.4a × 5a × 5a at h = 1/4 µm instead (a = 2.8 µm; 18 × 14 × 14 µm: T_2h needs whole cells of 2h). ::
 
     python benchmarks/cell3d_step.py                          # level 2, both couplings
     python benchmarks/cell3d_step.py --level 3 --dt 1e-5 --no-explicit
@@ -34,8 +34,8 @@ def scene(level: int, coupling: str, dt: float, box: str, ca: float, preconditio
           fft_workers: int = 1) -> dict:
     if box == "20um":
         size, h = [20.0, 20.0, 20.0], 5 / 16
-    else:  # §4.2.2: 6.4a x 5a x 5a, a = 2.8 um, h = 1/4 um
-        size, h = [6.4 * 2.8, 5 * 2.8, 5 * 2.8], 0.25
+    else:  # §4.2.2: 6.4a x 5a x 5a, a = 2.8 um, h = 1/4 um (17.92 rounded to 18: whole coarse cells of 2h)
+        size, h = [18.0, 5 * 2.8, 5 * 2.8], 0.25
     cell = {"model": "network3d", "level": level, "center_um": [0.5 * s for s in size],
             "coupling": coupling, "axis": [0.0, 0.0, 1.0]}
     if coupling == "semi-implicit":

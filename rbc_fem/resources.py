@@ -70,6 +70,7 @@ class UnknownCounts:
     saddle_factor: bool      # the monolithic step factors its saddle point (obstacles, direct solve, ranks > 1)
     ranks: int = 1           # MPI ranks sharing the unknowns
     ranks_on_node: int = 1   # of them on rank 0's node (whose memory is the limit)
+    table_entries: int = 0   # the 3D tabulated mobility's far tables (entries, every rank)
 
 
 @dataclass(frozen=True)
@@ -140,21 +141,27 @@ def count_unknowns(scene: Scene, ranks: int = 1, ranks_on_node: int = 1) -> Unkn
             points += (math.pi * r**2 + 2 * math.pi * r) * fine[2 if axis is None else axis]
         else:  # a blockage such as the constriction (4.4): taken as half the domain's nodes
             points += 0.5 * math.prod(m + 1 for m in fine)
-    membrane = footprint = 0
+    membrane = footprint = tables = 0
     direct = False
     c = scene["cell"]
     if c is not None:
-        n_nodes = int(c.get("n_particles", 0))
+        from .cells import cell_model
+
+        n_nodes, radius = cell_model(c["model"]).size(c)
         membrane = dim * n_nodes
-        direct = c.get("coupling") == "semi-implicit" and c.get("implicit_solve") == "direct"
+        direct = c.get("coupling") == "semi-implicit" and c.get("implicit_solve") == "direct" and dim == 2
         if direct:
             # the footprint: a band of KERNEL_WIDTH + 2 margins around the membrane (a ring of R0)
-            R0 = float(c.get("radius_um", 0.0)) / h
+            R0 = radius / h
             width = KERNEL_WIDTH + 2.0 * float(c.get("block_margin", 1.0))
-            footprint = int(min(dim * (2 * math.pi * R0 * width if dim == 2 else 4 * math.pi * R0**2 * width), 1e18))
+            footprint = int(min(dim * 2 * math.pi * R0 * width, 1e18))
+        elif dim == 3 and c.get("coupling") == "semi-implicit":
+            # the tabulated mobility's far tables: d² fields, sources every 2 nodes across the cell
+            # along each wall axis (rbc_fem.ib.mobility_table)
+            tables = int(min(dim * dim * nodes(fine) * (radius / h + 2) ** len(walled), 1e18))
     factor = step == "monolithic" and (bool(scene["obstacles"]) or direct or ranks > 1)
     return UnknownCounts(dim, dim * nodes(fine), nodes(coarse), step, int(min(points, 1e18)), membrane, footprint,
-                         factor, ranks, ranks_on_node)
+                         factor, ranks, ranks_on_node, tables)
 
 
 def estimate_memory(counts: UnknownCounts) -> MemoryEstimate:
@@ -178,8 +185,12 @@ def estimate_memory(counts: UnknownCounts) -> MemoryEstimate:
     else:
         factor = 0.0
     block = 2 * 8.0 * counts.footprint_dofs**2 / 2**20
+    # the Krylov route's dense matrices on the membrane dofs (M_lag, M_lag K, the inverse; every rank)
+    dense = 3 * 8.0 * counts.membrane_dofs**2 / 2**20 if counts.dim == 3 or counts.footprint_dofs == 0 else 0.0
+    tables = 8.0 * counts.table_entries / 2**20
     parts = {"interpreter": BASE_MIB * counts.ranks_on_node, "fluid": MARGIN * share * fluid,
-             "factorisations": MARGIN * share * factor, "membrane": MARGIN * share * block}
+             "factorisations": MARGIN * share * factor,
+             "membrane": MARGIN * (share * block + counts.ranks_on_node * (dense + tables))}
     return MemoryEstimate(counts, parts)
 
 

@@ -75,6 +75,10 @@ class CellModel(Protocol):
     def capillary_time(self, cell: dict, mu: float) -> float:
         """Ca / γ̇ = μ R³ / B of this cell (s)."""
 
+    def size(self, cell: dict) -> tuple[int, float]:
+        """The membrane's node count and the cell's radius (µm), from the keys alone (the memory
+        estimate, before anything is built)."""
+
     def effects(self, cell: dict) -> list:
         """The cell's effects (:class:`rbc_fem.effects.Effect`): the membrane and its optional terms."""
 

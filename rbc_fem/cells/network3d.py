@@ -95,6 +95,12 @@ class Network3DCell:
                              f"crosses a wall (y = {lo[1]:g} or {hi[1]:g} µm)")
         return warn
 
+    def size(self, c: dict) -> tuple[int, float]:
+        """The level's node count (§4.1) and the reference sphere's radius."""
+        from ..membrane.sphere import mesh_counts
+
+        return int(mesh_counts(c["level"])[0]), math.sqrt(c["sphere_area_um2"] / (4 * math.pi))
+
     def capillary_time(self, c: dict, mu: float) -> float:
         """Ca / K = μ a / G_s with G_s = (√3/4) k_l (§4.2.2)."""
         return mu * c["capillary_radius_um"] * UM / (math.sqrt(3.0) / 4.0 * c["k_l"])

@@ -77,6 +77,9 @@ class Ring2DCell:
                         "fluid may leak through the membrane; raise cell.n_particles or refine domain.h_um")
         return warn
 
+    def size(self, c: dict) -> tuple[int, float]:
+        return int(c["n_particles"]), float(c["radius_um"])
+
     def capillary_time(self, c: dict, mu: float) -> float:
         """Ca / γ̇ = μ R0³ / B with B = k_b l0 / 4, l0 = 2 R0 sin(π/N) (see :mod:`rbc_fem.scene`)."""
         from ..scene import capillary_time
