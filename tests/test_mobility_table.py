@@ -113,7 +113,7 @@ def test_the_table_preconditions_the_krylov_route_and_is_restored_from_a_checkpo
     a = out["table"]
     assert a.costs()["preconditioner_from"] == "table"
     state = {k: np.array(v, copy=True) for k, v in {**a.state(), **a.fluid.state()}.items()}
-    assert state["table_sources"].shape[0] == a.mobility.table.builds > 0
+    assert state["table_sources"].shape[0] == a.mobility.table.builds + 1 > 1  # (a first row: near_stride)
     fl = MonolithicStokes(s, 1e-5)
     fl.set_state(state)
     b = SemiImplicitIB(fl, m, X0, solve="krylov", preconditioner="table", rtol=1e-6, rtol_velocity=1e-6)
@@ -131,3 +131,19 @@ def test_a_bad_preconditioner_is_refused():
         KrylovMobility(op, preconditioner="lu")
     with pytest.raises(ValueError, match="stride = 0"):
         TabulatedMobility(op, stride=0)
+
+
+def test_the_near_field_classes_stay_within_their_budget():
+    """A level-2-sized cell (8 µm across at h = 5/16 µm: 26 nodes): between walls in y only it gets
+    one class per node (exact: 4 parities x 34 indices <= 160); in a duct (walls in x and y) the
+    classes are taken every few nodes so that their count stays within max_classes."""
+    s = FluidSystem(box((4.0, 4.0, 4.0), 0.5), FluidParameters(),
+                    FlowConditions(periodic=(0, 2), walls=[Wall(("ymin", "ymax"))]))
+    op = Mobility(MonolithicStokes(s, 1e-5), LatticeCoupling(s), 1, 3, {"preconditioner": 0.0, "membrane_solve": 0.0})
+    pts = np.random.default_rng(3).uniform(0, 25.6, (194, 3))  # lattice coordinates
+    channel = TabulatedMobility(op)
+    assert channel.choose_near_stride(pts) == 1
+    duct = TabulatedMobility(op, invariant_axes=np.array([False, False, True]))
+    ns = duct.choose_near_stride(pts)
+    ext = np.ptp(pts, axis=0)[:2] + 8
+    assert ns > 1 and 2 * np.prod(np.ceil(ext / ns)) <= duct.max_classes < 2 * np.prod(np.ceil(ext / (ns - 1)))

@@ -112,12 +112,17 @@ class TabulatedMobility:
     tables: dict  # class key (d,) -> raw window of G, (d·d, (2 near + 7)^d)
     far_tables: dict  # class key (d,) -> node-to-node table, (d·d, *grid)
     terms: int  # window terms summed by the last matrix() (its cost: see KrylovMobility)
+    max_classes: int  # the most near-field source classes one membrane may need (sets near_stride)
+    near_stride: int  # near-field classes along the non-invariant axes every this many nodes (1: exact)
     __slots__ = tuple(__annotations__)
 
-    def __init__(self, op, invariant_axes: np.ndarray | None = None, stride: int = 2, near: int = 4):
-        if stride < 1 or near < 1:
-            raise ValueError(f"stride = {stride!r}, near = {near!r}; accepted: stride >= 1, near >= 1 (lattice spacings)")
-        self.op, self.stride, self.near = op, int(stride), int(near)
+    def __init__(self, op, invariant_axes: np.ndarray | None = None, stride: int = 2, near: int = 4,
+                 max_classes: int = 160):
+        if stride < 1 or near < 1 or max_classes < 1:
+            raise ValueError(f"stride = {stride!r}, near = {near!r}, max_classes = {max_classes!r}; accepted: "
+                             "stride >= 1, near >= 1 (lattice spacings), max_classes >= 1")
+        self.op, self.stride, self.near, self.max_classes = op, int(stride), int(near), int(max_classes)
+        self.near_stride = 0  # set by the first matrix(): the membrane's extent against max_classes
         cp = op.coupling
         self.invariant = (np.asarray(cp.periodic, dtype=bool).copy() if invariant_axes is None
                           else np.asarray(invariant_axes, dtype=bool))
@@ -129,13 +134,18 @@ class TabulatedMobility:
         return len(self.tables)
 
     def sources(self) -> np.ndarray:
-        """The class keys held, (builds, d), far ones flagged by a last column of 1: for checkpoints."""
-        rows = [(*k, int(k in self.far_tables)) for k in sorted(self.tables)]
-        return np.array(rows, dtype=np.int64).reshape(-1, self.op.coupling.d + 1)
+        """The class keys held, (builds, d), far ones flagged by a last column of 1, after a first
+        row holding ``near_stride``: for checkpoints."""
+        d = self.op.coupling.d
+        rows = [(self.near_stride, *([-1] * d))] + [(*k, int(k in self.far_tables)) for k in sorted(self.tables)]
+        return np.array(rows, dtype=np.int64).reshape(-1, d + 1)
 
     def restore(self, rows: np.ndarray) -> None:
         """Take again the tables of :meth:`sources` (d solves each)."""
-        for row in np.asarray(rows, dtype=np.int64).reshape(-1, self.op.coupling.d + 1):
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1, self.op.coupling.d + 1)
+        if rows.shape[0]:
+            self.near_stride = int(rows[0, 0])
+        for row in rows[1:]:
             key = tuple(int(v) for v in row[:-1])
             if key not in self.tables or (row[-1] and key not in self.far_tables):
                 self.build(key, far=bool(row[-1]))
@@ -244,7 +254,9 @@ class TabulatedMobility:
                 c = np.stack([(outer * (np.arange(4) == j)[None, None, :]).reshape(m, 16) @ _DIAGONALS
                               for j in range(4)], 1)
                 corr.append(c)
-                cls.append(np.clip(q % cp.grid[ax] if cp.periodic[ax] else q, 0, cp.grid[ax] - 1))
+                ns = self.near_stride
+                qc = ns * np.rint(q / ns).astype(np.int64)  # the class: the nearest node of the near grid
+                cls.append(qc % cp.grid[ax] if cp.periodic[ax] else np.clip(qc, 0, ns * ((cp.grid[ax] - 1) // ns)))
         k = np.stack(np.meshgrid(*([np.arange(-3, 4)] * d), indexing="ij"), -1).reshape(-1, d)
         flat = np.ravel_multi_index(np.moveaxis(shift[:, None, :] + k[None, :, :] + W, -1, 0), [2 * W + 1] * d)
         out = np.zeros((m, d * d))
@@ -266,6 +278,19 @@ class TabulatedMobility:
                 out[sel] += np.einsum("mk,cmk->mc", weights[sel], self.tables[kt][:, flat[sel]])
         return out
 
+    def choose_near_stride(self, s: np.ndarray) -> int:
+        """The smallest near-field class spacing along the non-invariant axes at which the membrane
+        (lattice coordinates s), widened by its stencils and a margin of 4 nodes for its motion,
+        needs at most ``max_classes`` classes (1 along one wall axis for a level-2 to 4 cell in the
+        20 µm box: exact; coarser in a duct, and with obstacles, where every axis counts)."""
+        axes = ~self.invariant
+        extent = np.ptp(s, axis=0)[axes] + 8.0
+        parities = 2 ** int(self.invariant.sum())
+        ns = 1
+        while parities * np.prod(np.ceil(extent / ns)) > self.max_classes and ns < 64:
+            ns += 1
+        return ns
+
     def _is_far_key(self, key: tuple[int, ...]) -> bool:
         k = np.asarray(key)
         return bool(np.all(k[self.invariant] == 0) and np.all(k[~self.invariant] % self.stride == 0))
@@ -277,6 +302,8 @@ class TabulatedMobility:
         n = X.shape[0]
         h = np.broadcast_to(np.asarray(cp.h, dtype=float), (d,))
         s = (X - cp.origin) / h  # lattice coordinates
+        if not self.near_stride:
+            self.near_stride = self.choose_near_stride(s)
         base = np.floor(s).astype(np.int64)
         out = np.zeros((n * n, d * d))
         near_pairs, near_shift, self.terms = [], [], 0
