@@ -38,10 +38,10 @@ CASES = {
     "s3.2_b_alpha0.05": ("ch3_2_motions", {
         "domain": {"size_um": [80.0, 10.0], **GRID}, "flow": {"shear_rate": 500.0},
         "cell": {"alpha": 0.05, **SEMI}, "time": {"dt": 2e-5, "t_end": 2.2 * 0.04}, "output": OUT}, 0.2 * 0.088),
-    # §3.2 (b): α = 0.1, quick span 2.6 × 40 ms
+    # §3.2 (b): α = 0.1, quick span 2.6 × 40 ms, at Δt = 2e-5 s (quick: 40.69 ms at 2e-5 s, 40.19 at 1e-5 s)
     "s3.2_b_alpha0.1": ("ch3_2_motions", {
         "domain": {"size_um": [80.0, 10.0], **GRID}, "flow": {"shear_rate": 500.0},
-        "cell": {"alpha": 0.1, **SEMI}, "time": {"dt": 1e-5, "t_end": 2.6 * 0.04}, "output": OUT}, 0.2 * 0.104),
+        "cell": {"alpha": 0.1, **SEMI}, "time": {"dt": 2e-5, "t_end": 2.6 * 0.04}, "output": OUT}, 0.2 * 0.104),
     # §3.2 (a): α = 1, Ca = 9.093 in the wide channel (SW with TT), quick span 1.3 × 40 ms × 500/1e4
     "s3.2_a_Ca9.093": ("ch3_2_motions", {
         "domain": {"size_um": [80.0, 20.0], **GRID}, "flow": {"shear_rate": 1e4},
