@@ -201,6 +201,10 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
         "uzawa_eps": ((_num,), 1e-16, lambda v: 0 < v < 1, "a tolerance in (0, 1) ((2.59))"),
         "diffusion_rtol": ((_num,), 1e-8, lambda v: 0 < v < 1, "a KSP tolerance in (0, 1)"),
         "dlm_route": ((str,), "saddle", lambda v: v in ("saddle", "uzawa"), "'saddle' or 'uzawa'"),
+        "dlm_layout": ((str,), "dissertation", lambda v: v in ("dissertation", "hat-inset"),
+                       "'dissertation' (lattice nodes deeper than h/2 and the points of ∂ω with P1 rows) or "
+                       "'hat-inset' (bilinear/trilinear rows, nodes deeper than h, ∂ω moved h/2 inside: the "
+                       "cylinder's drag within 1 % at D/h = 40, over-corrects thin passages; docs/dlm.md)"),
         "dt_safety": ((_num,), 0.5, lambda v: 0 < v <= 1, "a factor in (0, 1] applied to the estimated "
                                                          "stable dt when time.dt = 'auto'"),
         "shear_strain_per_step": ((_num,), 0.01, lambda v: 0 < v <= 1,

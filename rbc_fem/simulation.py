@@ -112,7 +112,7 @@ class Simulation:
         if obstacles:
             from .fluid.dlm import PointConstraints
 
-            self.constraints = PointConstraints(self.system, obstacles, route=num["dlm_route"])
+            self.constraints = PointConstraints(self.system, obstacles, route=num["dlm_route"], layout=num["dlm_layout"])
         self.dt, self.dt_reason = self._time_step()
         self.fluid = self._fluid_step()
         self.initial_pressure = None  # the steady solve's pressure (reduced), where flow.initial made one

@@ -623,3 +623,19 @@ def test_hat_inset_layout_disc_drag_within_one_percent_and_no_spurious_lift():
               f"slip {out[layout][2]:.1e}")
     assert abs(out["hat-inset"][0]) < 0.01 and out["hat-inset"][1] < 3e-3 and out["hat-inset"][2] < 1e-11
     assert out["dissertation"][0] > 0.02 and out["dissertation"][1] > 1e-2  # what the layout fixes
+
+
+def test_a_scene_chooses_the_dlm_layout():
+    """``numerics.dlm_layout`` reaches PointConstraints: the hat-inset layout holds fewer lattice
+    nodes (only those deeper than h) than the dissertation's for the same disc."""
+    from rbc_fem.scene import validate
+    from rbc_fem.simulation import Simulation
+
+    def points(layout):
+        doc = {"domain": {"size_um": [8.0, 4.0], "h_um": 0.25}, "flow": {"kind": "poiseuille", "u_max": 1e-3},
+               "obstacles": [{"kind": "disc", "center_um": [4.0, 2.0], "radius_um": 1.0}],
+               "numerics": {"dlm_layout": layout}, "time": {"dt": 1e-6, "t_end": 1e-5}}
+        sim = Simulation(validate(doc, "layout"))
+        return sim.constraints.layout, sim.constraints.n_nodes_global
+    (a, na), (b, nb) = points("dissertation"), points("hat-inset")
+    assert (a, b) == ("dissertation", "hat-inset") and nb < na
