@@ -74,6 +74,7 @@ if args.profile == "dissertation":
 else:
     CAS, LEVELS, STRAIN, STRAIN_PER_STEP = (0.6, 1.1, 2.8), (2,), 10.0, 0.02
 DT_MAX = 2e-5             # s: the stiff volume penalty's bound (both profiles)
+HIGH_CA = 2.0             # above it, a quarter of the strain per step (the stretched cell's folds)
 STEADY_FROM = 0.3          # fraction of the span after which f/K, L, W are averaged
 steps = 3 if args.smoke else None
 #: §4.2.2's conservation bounds at Ca = 2.8: level -> (volume, global area, local area)
@@ -96,6 +97,13 @@ CASES = [(L, ca) for L in LEVELS for ca in CAS]
 # trip round the membrane, and f_ψ = |dψ/dt|/2π from a least-squares line over the window.
 
 # +
+def strain_per_step(ca):
+    """KΔt of a case: STRAIN_PER_STEP, a quarter of it above Ca = 2 (measured, quick profile: at
+    Ca = 2.8 and KΔt = 0.02 the guard stopped the run at Kt = 5.5 on two inverted triangles of the
+    stretched level-2 cell, L = 13.5 µm; it suggested Δt / 4)."""
+    return STRAIN_PER_STEP * (0.25 if ca > HIGH_CA else 1.0)
+
+
 def body_phase(rows):
     """The marked particle's unwrapped phase ψ (rad) in the cell's frame, one per row."""
     xb = np.array([q["marked_body_x_um"] / (0.5 * q["L_um"]) for q in rows])
@@ -113,7 +121,7 @@ def run_one(case, sub):
     cpu0, wall0 = time.process_time(), time.perf_counter()
     r = run_case(SCENE, out / tag, profile=args.profile, steps=steps, comm=sub,
                  overrides={"flow": {"capillary_number": ca}, "cell": {"level": level},
-                            "time": {"t_end": t_end, "dt": min(STRAIN_PER_STEP / K, DT_MAX)},
+                            "time": {"t_end": t_end, "dt": min(strain_per_step(ca) / K, DT_MAX)},
                             "output": {"every": 2 if steps else 5, "xdmf": "membrane", "plots": False}})
     rows = r.rows
     t = np.array([q["t_s"] for q in rows])
@@ -200,7 +208,7 @@ rows = [[a["level"], a["ca"], round(a["K"]), f"{a['re']:.3g}", f"{a['kind']} ({a
 cfg = (f"Profile `{args.profile}`{' (smoke: %d steps per case, no physics asserted)' % steps if steps else ''}: "
        f"box {' × '.join(f'{s:g}' for s in base['domain']['size_um'])} µm, h = {base['domain']['h_um']:.4g} µm, "
        f"α = 0, semi-implicit coupling (monolithic step, Krylov route), a = {A_UM} µm, "
-       f"{STRAIN:g} strain units per case at KΔt = {STRAIN_PER_STEP} (Δt ≤ {DT_MAX:g} s), averages over Kt ≥ {STEADY_FROM * STRAIN:g}. "
+       f"{STRAIN:g} strain units per case at KΔt = {STRAIN_PER_STEP} (KΔt / 4 above Ca = {HIGH_CA:g}; Δt ≤ {DT_MAX:g} s), averages over Kt ≥ {STEADY_FROM * STRAIN:g}. "
        f"Wall and CPU times: of each case on the rank that ran it (the machine shared, under load); the demo's "
        f"wall time {farm_wall:.0f} s on {comm.size} rank(s).")
 
