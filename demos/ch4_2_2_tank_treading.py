@@ -100,7 +100,9 @@ CASES = [(L, ca) for L in LEVELS for ca in CAS]
 def strain_per_step(ca):
     """KΔt of a case: STRAIN_PER_STEP, a quarter of it above Ca = 2 (measured, quick profile: at
     Ca = 2.8 and KΔt = 0.02 the guard stopped the run at Kt = 5.5 on two inverted triangles of the
-    stretched level-2 cell, L = 13.5 µm; it suggested Δt / 4)."""
+    stretched level-2 cell, L = 13.5 µm; it suggested Δt / 4). It did not help: at KΔt = 0.005 the same
+    triangle inverted at the same Kt = 5.6 (a fold of the coarse membrane at the stretched tip, not a
+    step size); kept so that the recorded table is this code's."""
     return STRAIN_PER_STEP * (0.25 if ca > HIGH_CA else 1.0)
 
 
