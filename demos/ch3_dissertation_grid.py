@@ -58,11 +58,12 @@ CASES = {
         "domain": {"size_um": [100.0, 14.0], **GRID}, "cell": {"swelling_ratio": 0.9},
         "time": {"t_end": 0.02}, "numerics": {"shear_strain_per_step": 0.0025},
         "output": {"every": 20}}, 0.012),
-    # §3.5: α = 0, Ca = 9.093 (Table 3.1), 80 × 10 µm, Δt = 1e-5 s (the quick profile's), 130 ms
+    # §3.5: α = 0, Ca = 9.093 (Table 3.1), 80 × 10 µm, 130 ms (the quick span), Δt = 5e-6 s: the quick
+    # profile's 1e-5 s moves the cell (2.5 cm/s) by 2 cells of h = 1/8 µm, beyond the membrane CFL bound
     "s3.5_alpha0_Ca9.093": ("ch3_5_poiseuille", {
         "domain": {"size_um": [80.0, 10.0], **GRID}, "flow": {"capillary_number": 9.093},
         "cell": {"alpha": 0.0, "center_um": [40.0, 5.5], "implicit_solve": "direct"},
-        "time": {"dt": 1e-5, "t_end": 0.13}, "output": {"every": 20, "xdmf": False}}, 0.065),
+        "time": {"dt": 5e-6, "t_end": 0.13}, "output": {"every": 40, "xdmf": False}}, 0.065),
 }
 # -
 
