@@ -295,7 +295,7 @@ class TabulatedMobility:
         k = np.asarray(key)
         return bool(np.all(k[self.invariant] == 0) and np.all(k[~self.invariant] % self.stride == 0))
 
-    def matrix(self, X: np.ndarray, chunk: int = 50_000) -> np.ndarray:
+    def matrix(self, X: np.ndarray, chunk: int = 50_000, near_chunk: int = 4_000) -> np.ndarray:
         """M̃ (d·n)², M̃[a·d + c, b·d + e] ≈ M_ab[c, e] for a unit force at X_b: near pairs summed
         exactly (:meth:`_near`), the others from the far tables; symmetrised."""
         cp, d = self.op.coupling, self.op.coupling.d
@@ -327,8 +327,8 @@ class TabulatedMobility:
                     src = np.asarray(key, dtype=float)
                     out[pairs[far]] += w[:, None] * _multilinear(self.far_tables[key], src + r[far], cp.periodic)
         pairs, shift = np.concatenate(near_pairs), np.concatenate(near_shift)
-        for c0 in range(0, pairs.size, 4 * chunk):  # (the 7^d window terms of each near pair)
-            p, sh = pairs[c0:c0 + 4 * chunk], shift[c0:c0 + 4 * chunk]
+        for c0 in range(0, pairs.size, near_chunk):  # (the 7^d window terms of each near pair: ~25 kB)
+            p, sh = pairs[c0:c0 + near_chunk], shift[c0:c0 + near_chunk]
             a, b = np.divmod(p, n)
             out[p] = self._near(s[a], s[b], sh)
         M = out.reshape(n, n, d, d).transpose(0, 2, 1, 3).reshape(n * d, n * d)
