@@ -502,7 +502,7 @@ def test_state_round_trip_continues_bit_for_bit(solve):
     for _ in range(6):
         ib.step()
     fluid_state, cell_state = fl.state(), ib.state()
-    keys = {"X", "U", "F", "pc_inverse", "pc_counters", "pc_cost"}
+    keys = {"X", "U", "F", "pc_inverse", "pc_counters", "pc_cost", "table_sources"}
     if solve == "direct":
         keys |= {"held_dofs", "held_block", "held_shift", "held_centroid"}
         assert cell_state["held_block"] is ib.mobility.held_block  # shared (the guard snapshots every step)
