@@ -106,6 +106,16 @@ def _histories(t, *angles, names=("theta", "phi")):
     return out
 
 
+def _after_transient(t, theta, phi, transient: float):
+    """The checked histories without their first ``transient`` seconds (at least 2 samples left)."""
+    t, theta, phi = _histories(t, theta, phi)
+    keep = t >= t[0] + transient
+    if keep.sum() < 2:
+        raise ValueError(f"transient = {transient!r} s leaves fewer than 2 samples of the "
+                         f"history [{t[0]:.6g}, {t[-1]:.6g}] s")
+    return t[keep], theta[keep], phi[keep]
+
+
 def rotation_events(t, angle, period: float = np.pi) -> np.ndarray:
     """Times at which the angle (wrapped or not, rad) jumps: its unwrapped value, taken in its
     direction of net drift, passes a new level (k + ½)·period (the wrapped value jumps between
@@ -229,12 +239,7 @@ def classify_motion(t, theta, phi, transient: float = 0.0, *, min_events: int = 
     wrapped as recorded or unwrapped), §3.2-§3.4; see the module docstring for the criteria and
     thresholds. The first ``transient`` seconds (from t[0]) are left out. The samples must be
     close enough that neither angle moves by π/2 between two."""
-    t, theta, phi = _histories(t, theta, phi)
-    keep = t >= t[0] + transient
-    if keep.sum() < 2:
-        raise ValueError(f"transient = {transient!r} s leaves fewer than 2 samples of the "
-                         f"history [{t[0]:.6g}, {t[-1]:.6g}] s")
-    t, theta, phi = t[keep], theta[keep], phi[keep]
+    t, theta, phi = _after_transient(t, theta, phi, transient)
     window = (float(t[0]), float(t[-1]))
     t_tb = rotation_events(t, theta, np.pi)
     t_tt = rotation_events(t, phi, np.pi)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .motion import _histories, rotation_events
+from .motion import _after_transient, _histories, rotation_events
 
 __all__ = ["HalfCycle", "Motion3D", "MIN_HALF_CYCLES", "half_cycles", "tank_treading_frequency",
            "classify_motion_3d", "classify_records_3d"]
@@ -130,12 +130,7 @@ def classify_motion_3d(t, theta, phi, transient: float = 0.0, *,
                        min_half_cycles: int = MIN_HALF_CYCLES) -> Motion3D:
     """Classify a 3D cell's motion from t (s), θ(t), φ(t) (rad) after the first ``transient``
     seconds, by the §4.3 half-cycle shifts (module docstring)."""
-    t, theta, phi = _histories(t, theta, phi)
-    keep = t >= t[0] + transient
-    if keep.sum() < 2:
-        raise ValueError(f"transient = {transient!r} s leaves fewer than 2 samples of the "
-                         f"history [{t[0]:.6g}, {t[-1]:.6g}] s")
-    t, theta, phi = t[keep], theta[keep], phi[keep]
+    t, theta, phi = _after_transient(t, theta, phi, transient)
     cycles = half_cycles(t, theta, phi)
     kinds = {h.kind for h in cycles}
     n = {k: sum(h.kind == k for h in cycles) for k in ("tumbling", "tank-treading")}
