@@ -9,20 +9,28 @@
 # is out of reach here: the §3.2 span at γ̇ = 500 1/s (0.05 s) is 5e6 explicit steps, ≈ 14 h at the
 # 10 ms per step of the bare fluid step on this grid, ≈ 2 days at the 33 ms with advection.
 #
+# §3.1.2's go-and-stop cases run in two legs, as demos/ch3_1_go_and_stop.py runs them (the shear
+# up to t_stop, then the walls at rest, continued from the go leg's state), with that demo's quick
+# t_stop, relaxation and Δt per leg, and report what it reports (the marked particle's phase angle
+# and membrane shift at the stop and at the end, the time it takes to come back, the energy).
+#
 # `python demos/ch3_dissertation_grid.py CASE [--out DIR]` (one case, serial; `--list` names them;
-# `--steps N` for a timed start). Results: docs/results/ch3_dissertation_grid.md.
+# `--steps N` for a timed start, N steps per leg). Results: docs/results/ch3_dissertation_grid.md.
 
 # +
 import argparse
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from rbc_fem._dolfinx import MPI
+from rbc_fem.analysis import center_of_mass, inclination_angle
 from rbc_fem.analysis.angles import unwrap_axis_angle
-from rbc_fem.analysis.motion import classify_records
+from rbc_fem.analysis.motion import classify_records, rotation_events
+from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import run_case
 
 GRID = {"h_um": 0.125}
@@ -30,8 +38,33 @@ SEMI = {"coupling": "semi-implicit", "implicit_solve": "direct"}
 OUT = {"every": 10, "xdmf": False, "plots": False}
 CA_PER_SHEAR = 9.0934e-4   # s: the dissertation's Ca / γ̇ (demos/ch3_4_intermittency.py)
 
-# name: (scene, overrides on the dissertation profile, transient (s) left out of the classification,
-#        the quick profile's result as recorded in docs/results/ (for the table))
+
+@dataclass(frozen=True)
+class GoAndStop:
+    """A §3.1.2 case in two legs (demos/ch3_1_go_and_stop.py's `Case`, with its quick t_stop,
+    relaxation leg and Δt): shear at Ca up to t_stop, then the walls at rest for ``relax`` s."""
+    alpha: float
+    ca: float
+    width_um: float
+    t_stop: float
+    relax: float
+    dt_go: float | str
+    dt_rest: float
+
+    def legs(self) -> tuple[dict, dict]:
+        """The overrides of the go leg and of the rest leg on the scene's dissertation profile."""
+        common = {"domain": {"size_um": [80.0, self.width_um], **GRID},
+                  "cell": {"alpha": self.alpha, "implicit_solve": "direct"},
+                  "output": {"xdmf": "membrane", "plots": False}}
+        go = {**common, "flow": {"capillary_number": self.ca, "t_stop": self.t_stop},
+              "time": {"dt": self.dt_go, "t_end": self.t_stop}}
+        rest = {**common, "flow": {"capillary_number": 0.0, "t_stop": self.t_stop},
+                "time": {"dt": self.dt_rest, "t_end": self.t_stop + self.relax}}
+        return go, rest
+
+
+# name: (scene, overrides on the dissertation profile (a GoAndStop for the two-leg cases),
+#        transient (s) left out of the classification (None for the two-leg cases))
 CASES = {
     # §3.2 (b): Ca = 0.455 in the narrow channel, α = 0.05; quick span 2.2 × 40 ms, at Δt = 2e-5 s
     # (the quick profile's scene file records its TT period at 2e-5 s too: 34.23 ms, 33.80 at 1e-5 s)
@@ -64,6 +97,21 @@ CASES = {
         "domain": {"size_um": [80.0, 10.0], **GRID}, "flow": {"capillary_number": 9.093},
         "cell": {"alpha": 0.0, "center_um": [40.0, 5.5], "implicit_solve": "direct"},
         "time": {"dt": 5e-6, "t_end": 0.13}, "output": {"every": 40, "xdmf": False}}, 0.065),
+    # §3.2 (a): α = 1, Ca = 0.455 (TB) and 90.934 (TT) in the wide channel: the quick spans
+    # 1.25 and 1.4 × 40 ms × 500/γ̇, Δt = min(1e-5 s, 0.02/γ̇) (demos/ch3_2_motions.py)
+    "s3.2_a_Ca0.455": ("ch3_2_motions", {
+        "domain": {"size_um": [80.0, 20.0], **GRID}, "flow": {"shear_rate": 500.0},
+        "cell": {"alpha": 1.0, **SEMI}, "time": {"dt": 1e-5, "t_end": 1.25 * 0.04},
+        "numerics": {"advection": "auto"}, "output": OUT}, 0.2 * 0.05),
+    "s3.2_a_Ca90.93": ("ch3_2_motions", {
+        "domain": {"size_um": [80.0, 20.0], **GRID}, "flow": {"shear_rate": 1e5},
+        "cell": {"alpha": 1.0, **SEMI}, "time": {"dt": 2e-7, "t_end": 1.4 * 0.04 * 500 / 1e5},
+        "numerics": {"advection": "auto"}, "output": OUT}, 0.2 * 0.00028),
+    # §3.1.2 go-and-stop, the quick legs of demos/ch3_1_go_and_stop.py: A (α = 1) 2 ms of shear
+    # at γ̇Δt = 0.01, 6 ms at rest; C (α = 0) 40 + 15 ms; B (α = 0.05) 50 + 80 ms
+    "s3.1.2_A_alpha1": ("ch3_1_go_and_stop", GoAndStop(1.0, 6.365, 20.0, 2.0e-3, 6e-3, "auto", 1e-5), None),
+    "s3.1.2_C_alpha0": ("ch3_1_go_and_stop", GoAndStop(0.0, 0.091, 20.0, 40e-3, 15e-3, 2.5e-5, 2.5e-5), None),
+    "s3.1.2_B_alpha0.05": ("ch3_1_go_and_stop", GoAndStop(0.05, 0.182, 10.0, 50e-3, 80e-3, 1e-5, 1e-5), None),
 }
 # -
 
@@ -98,6 +146,53 @@ def measure(rows, transient, poiseuille=False):
     return out
 
 
+def membrane_shift(X, marked):
+    """Δi of demos/ch3_1_go_and_stop.py: the particles between the marked one and the one at the
+    centre of the dimple on its side, modulo N/2, in [−N/4, N/4] (0 in the dimple, ±N/4 at the rim)."""
+    d = X - center_of_mass(X)
+    th = inclination_angle(X)
+    short, long_ = np.array([-np.sin(th), np.cos(th)]), np.array([np.cos(th), np.sin(th)])
+    same_side = np.flatnonzero(np.sign(d @ short) == np.sign(d[marked] @ short))
+    at_dimple = same_side[np.argmin(np.abs(d[same_side] @ long_))]
+    half = X.shape[0] // 2
+    di = (marked - at_dimple) % half
+    return int(di - half if di > half // 2 else di)
+
+
+def run_go_and_stop(case: GoAndStop, out: Path, steps):
+    """Both legs of a §3.1.2 case and the numbers demos/ch3_1_go_and_stop.py reports for it."""
+    o_go, o_rest = case.legs()
+    go = run_case("ch3_1_go_and_stop", out / "go", profile="dissertation", overrides=o_go, steps=steps,
+                  comm=MPI.COMM_SELF)
+    rest = run_case("ch3_1_go_and_stop", out / "rest", profile="dissertation", overrides=o_rest, steps=steps,
+                    continue_from=go, comm=MPI.COMM_SELF)
+    rows = go.rows + rest.rows[1:]
+    t, phi, E = (np.array([r[k] for r in rows]) for k in ("t_s", "phi_deg", "E_total"))
+    t_go_end = go.rows[-1]["t_s"]
+    after = t > t_go_end
+    E_rest, E_peak = rows[0]["E_total"], E.max()
+    back = np.flatnonzero(after & (np.abs(phi) < 5.0))
+    tail = t >= t[-1] - 0.5 * (t[-1] - t_go_end)
+    marked = go.summary["cell"]["marked_particle"]
+    shift = [membrane_shift(read_membrane(r.out / "membrane.xdmf").X[-1], marked) for r in (go, rest)]
+    return rest, {
+        "t_stop_ms": 1e3 * t_go_end, "t_end_ms": 1e3 * t[-1],
+        "phi_stop_deg": float(phi[~after][-1]), "phi_end_deg": float(phi[-1]),
+        "rim_passages": int(len(rotation_events(t[~after], np.radians(phi[~after])))) if (~after).sum() > 1 else 0,
+        "shift_stop": shift[0], "shift_end": shift[1], "n_quarter": go.initial_X.shape[0] // 4,
+        "phi_drift_tail_deg": float(np.degrees(np.ptp(np.unwrap(np.radians(phi[tail]), period=np.pi)))),
+        "E_rest": E_rest, "E_peak": E_peak, "E_end": float(E[-1]),
+        "E_excess_end": float((E[-1] - E_rest) / (E_peak - E_rest)) if E_peak > E_rest else float("nan"),
+        "t_back_ms": 1e3 * float(t[back[0]] - t_go_end) if back.size else float("nan"),
+        "max_area_error": max(abs(r["area_error"]) for r in rows),
+        "max_perimeter_error": max(abs(r["perimeter_error"]) for r in rows),
+        "steps": go.summary["steps"] + rest.summary["steps"], "dt_go_s": go.summary["dt_s"],
+        "dt_rest_s": rest.summary["dt_s"], "ms_per_step_go": go.summary["ms_per_step"],
+        "ms_per_step_rest": rest.summary["ms_per_step"], "status": [go.summary["status"], rest.summary["status"]],
+        "domain": go.summary["domain"], "capillary_number": go.summary["flow"]["capillary_number"],
+        "shear_rate_1_per_s": go.summary["flow"]["shear_rate_1_per_s"]}
+
+
 def main():
     ap = argparse.ArgumentParser(description="one Chapter 3 case on the dissertation's grid")
     ap.add_argument("case", nargs="?", choices=sorted(CASES))
@@ -111,6 +206,12 @@ def main():
     scene, overrides, transient = CASES[a.case]
     out = Path(a.out or f"output/ch3_dissertation_grid/{a.case}")
     c0, w0 = time.process_time(), time.perf_counter()
+    if isinstance(overrides, GoAndStop):
+        r, m = run_go_and_stop(overrides, out, a.steps)
+        m.update(case=a.case, scene=scene, wall_s=time.perf_counter() - w0, cpu_s=time.process_time() - c0)
+        (out / "grid_measures.json").write_text(json.dumps(m, indent=1, default=float) + "\n")
+        print(json.dumps(m, default=float))
+        return
     r = run_case(scene, out, profile="dissertation", overrides=overrides, steps=a.steps, comm=MPI.COMM_SELF)
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     m = measure(r.rows, transient if a.steps is None else 0.0, poiseuille=scene == "ch3_5_poiseuille")
