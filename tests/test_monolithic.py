@@ -444,7 +444,7 @@ for solve in ("direct", "krylov"):
     runs[solve] = (ib.solve, ib.solve_note, ib.X.copy())
 if MPI.COMM_WORLD.rank == 0:
     print("ROUTE", runs["direct"][0], "|", runs["direct"][1], "|", float(np.abs(runs["direct"][2] - runs["krylov"][2]).max()),
-          "|", fl.stokes.fast is None and fl.stokes._factored())
+          "|", type(fl.stokes.fast).__name__)
 '''
 
 
@@ -457,10 +457,10 @@ def test_direct_solve_falls_back_to_krylov_on_two_ranks(tmp_path):
     shutil.copy(Path(__file__).parent / "conftest.py", tmp_path / "conftest.py")
     out = run_script(TWO_RANKS_DIRECT, tmp_path, ranks=2).stdout
     line = next(x for x in out.splitlines() if x.startswith("ROUTE"))
-    route, note, diff, mumps = (p.strip() for p in line[len("ROUTE"):].split("|"))
+    route, note, diff, fast = (p.strip() for p in line[len("ROUTE"):].split("|"))
     # the same route: equal up to parallel MUMPS's run-to-run round-off (see test_scenes' restart test)
     assert route == "krylov" and "one rank" in note and float(diff) < 1e-12 * R0, line
-    assert mumps == "True", line  # the serial lattice solver declines the distributed matrix
+    assert fast == "DistributedStokesSchur", line  # the saddle solves: the lattice transforms in slabs
 
 
 @pytest.mark.parametrize("solve", ["direct", "krylov"])

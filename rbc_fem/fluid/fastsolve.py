@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.fft as sfft
 
-from .._dolfinx import PETSc
+from .._dolfinx import MPI, PETSc
 
 __all__ = ["LatticeHelmholtz", "lattice_helmholtz", "LatticeSchur", "lattice_schur", "LatticeStokesSchur",
            "lattice_stokes_schur", "LatticeSaddle", "lattice_saddle"]
@@ -169,7 +169,10 @@ def _reproduces(solver, A: PETSc.Mat, pin: int | None = None, parts=(slice(None)
     if pin is not None:
         ba[pin] = xa[pin]
     err = np.abs(solver.solve_array(ba) - xa)
-    return all(err[q].max() <= tol * max(1.0, np.abs(xa[q]).max()) for q, tol in zip(parts, rtol, strict=True))
+    ok = all(err[q].max(initial=0.0) <= tol * max(1.0, np.abs(xa[q]).max(initial=0.0))
+             for q, tol in zip(parts, rtol, strict=True))
+    comm = A.getComm()
+    return comm.tompi4py().allreduce(ok, op=MPI.LAND) if comm.getSize() > 1 else ok
 
 
 def _entries_of_rows(A: PETSc.Mat, rows: np.ndarray):
@@ -249,22 +252,23 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     return solver if solver is not None and _reproduces(solver, S, pin=pin) else None
 
 
-def _schur(system, entries_of_rows, beta: float, pin: int, max_bytes: float = 2.0**28):
+def _schur(system, entries_of_rows, beta: float, pin: int, max_bytes: float = 2.0**28, coordinates=None):
     """The :class:`LatticeSchur` of a shift-invariant pressure matrix S given by
     ``entries_of_rows(rows) -> (row, column, value)`` and the mean of its diagonal ``beta``,
     unchecked.
 
     None unless the domain is a lattice with at least one periodic axis and no outflow (p has the
     constants as null space), the run is serial, every pressure dof sits on a node of T_2h and the
-    per-wavenumber blocks take at most ``max_bytes``.
+    per-wavenumber blocks take at most ``max_bytes``. On several ranks, with the ``coordinates`` of
+    every pressure dof (global order), the solver of the whole gathered vector (any rank's copy).
     """
     s = system
     dom = s.domain
     periodic = tuple(s.flow.periodic)
-    if dom.kind != "lattice" or s.comm.size > 1 or not periodic or not s.pressure_has_nullspace:
+    if dom.kind != "lattice" or (s.comm.size > 1 and coordinates is None) or not periodic or not s.pressure_has_nullspace:
         return None
     d, lat = dom.gdim, dom.lattice
-    fidx = lat.index_of(s.node_coordinates("pressure"))
+    fidx = lat.index_of(s.node_coordinates("pressure") if coordinates is None else coordinates)
     if (fidx % 2).any():  # not every pressure dof on a node of T_2h
         return None
     idx = fidx // 2
@@ -366,7 +370,11 @@ def lattice_stokes_schur(stokes):
     import scipy.sparse as sp
 
     s = stokes.sys
-    if (s.domain.kind != "lattice" or s.comm.size > 1 or not s.flow.periodic or not s.pressure_has_nullspace
+    if s.comm.size > 1:  # the transforms in slabs (:mod:`.lattice_mpi`)
+        from .lattice_mpi import distributed_stokes_schur
+
+        return distributed_stokes_schur(stokes)
+    if (s.domain.kind != "lattice" or not s.flow.periodic or not s.pressure_has_nullspace
             or stokes.constraints is not None or not stokes.alpha or s.M is not None or stokes.pin is None):
         return None
     d = s.d

@@ -1,0 +1,88 @@
+"""The lattice Fourier solvers on several ranks (:mod:`rbc_fem.fluid.lattice_mpi`): the transforms in
+slabs against the serial solver, and the monolithic step on 2 ranks against one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import serial_and_two_ranks
+from rbc_fem._dolfinx import MPI
+
+
+@pytest.mark.parametrize("shape, dirichlet", [((8, 7, 6), (False, True, False)), ((6, 9), (False, True)),
+                                              ((8, 5, 7), (False, True, True)), ((5, 6), (False, False))])
+def test_slab_transforms_solve_the_lattice_diffusion_operator(shape, dirichlet):
+    """(α h^d + μ h^{d-2} L) x = b with the 5/7-point Laplacian L applied by finite differences
+    (periodic wrap; identity rows on the walls, whose columns the interior rows do not see): the
+    slab solve on one rank inverts it to round-off."""
+    from rbc_fem.fluid.lattice_mpi import SlabTransforms
+
+    h, alpha, mu = 0.3, 2.0, 0.7
+    d = len(shape)
+    t = SlabTransforms(MPI.COMM_SELF, shape, dirichlet, h, alpha, mu)
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal(shape + (2,))
+    inner = tuple(slice(1, -1) if w else slice(None) for w in dirichlet)
+    xz = np.zeros_like(x)  # the interior rows do not see the walls (their columns are eliminated)
+    xz[inner] = x[inner]
+    lap = sum(2 * xz - np.roll(xz, 1, a) - np.roll(xz, -1, a) for a in range(d))
+    Ax = x.copy()  # the walls' identity rows
+    Ax[inner] = (alpha * h**d * xz + mu * h ** (d - 2) * lap)[inner]
+    got = t.solve(Ax.copy())
+    assert np.abs(got - x).max() < 1e-12 * np.abs(x).max()
+
+
+STEP = r'''
+import json, sys
+import numpy as np
+from rbc_fem._dolfinx import MPI
+from rbc_fem.domain import box, rectangle
+from rbc_fem.fluid import FlowConditions, FluidSystem, Wall
+from rbc_fem.fluid.monolithic import MonolithicStokes
+from rbc_fem.params import FluidParameters
+case = sys.argv[1]
+comm = MPI.COMM_WORLD
+if case == "2d":
+    dom, periodic = rectangle(8, 4, 1 / 4), (0,)
+elif case == "3d":
+    dom, periodic = box((4, 4, 3), 1 / 4), (0, 2)
+else:  # the duct: periodic along z only
+    dom, periodic = box((4, 3, 4), 1 / 4), (2,)
+d = dom.gdim
+if case == "duct":
+    flow = FlowConditions(periodic=periodic, walls=[Wall(("xmin", "xmax", "ymin", "ymax"), [0.0] * d)])
+else:
+    flow = FlowConditions(periodic=periodic, walls=[Wall(("ymax",), [1e-3] + [0.0] * (d - 1)),
+                                                   Wall(("ymin",), [-1e-3] + [0.0] * (d - 1))])
+s = FluidSystem(dom, FluidParameters(), flow)
+st = MonolithicStokes(s, 1e-5)
+X = s.node_coordinates()
+for a in periodic:  # the periodic image a rank holds may be either end
+    X[:, a] = np.round(X[:, a] - dom.lower[a], 12) % np.round(dom.lengths[a], 12)
+load = s.new_velocity()
+f = load.array.reshape(-1, d)
+f[:] = 0.0
+f[:, 0] = 1e-12 * np.sin(2 * np.pi * X[:, 1] / dom.upper[1]) * np.cos(2 * np.pi * X[:, d - 1] / dom.upper[d - 1])
+for _ in range(3):
+    st.step(load)
+u = np.vstack(comm.allgather(st.u.getArray(readonly=True).reshape(-1, d)))
+Xa = np.vstack(comm.allgather(X))
+order = np.lexsort(np.round(Xa, 12).T[::-1])
+if comm.rank == 0:
+    json.dump({"solver": type(st.stokes.fast).__name__, "u": u[order].tolist()}, open(f"X_{comm.size}.json", "w"))
+'''
+
+
+@pytest.mark.parametrize("case", ["2d", "3d", "duct"])
+def test_monolithic_step_on_two_ranks_equals_one(case, tmp_path):
+    """Three steps of the monolithic Stokes step (moving walls, a load): on 2 ranks by the slab
+    transforms (DistributedStokesSchur), serially by LatticeStokesSchur; the same velocity to
+    round-off."""
+    import json
+
+    serial_and_two_ranks(STEP, tmp_path, args=(case,))
+    one, two = (json.loads((tmp_path / f"X_{n}.json").read_text()) for n in (1, 2))
+    assert one["solver"] == "LatticeStokesSchur" and two["solver"] == "DistributedStokesSchur"
+    u1, u2 = np.array(one["u"]), np.array(two["u"])
+    assert np.abs(u2 - u1).max() < 1e-13 * np.abs(u1).max()
