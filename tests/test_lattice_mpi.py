@@ -39,9 +39,10 @@ import numpy as np
 from rbc_fem._dolfinx import MPI
 from rbc_fem.domain import box, rectangle
 from rbc_fem.fluid import FlowConditions, FluidSystem, Wall
+from rbc_fem.fluid import LieSplitting
 from rbc_fem.fluid.monolithic import MonolithicStokes
 from rbc_fem.params import FluidParameters
-case = sys.argv[1]
+case, scheme = sys.argv[1], sys.argv[2]
 comm = MPI.COMM_WORLD
 if case == "2d":
     dom, periodic = rectangle(8, 4, 1 / 4), (0,)
@@ -56,7 +57,8 @@ else:
     flow = FlowConditions(periodic=periodic, walls=[Wall(("ymax",), [1e-3] + [0.0] * (d - 1)),
                                                    Wall(("ymin",), [-1e-3] + [0.0] * (d - 1))])
 s = FluidSystem(dom, FluidParameters(), flow)
-st = MonolithicStokes(s, 1e-5)
+st = MonolithicStokes(s, 1e-5) if scheme == "monolithic" else LieSplitting(s, 1e-7)
+solvers = [st.stokes.fast] if scheme == "monolithic" else [st.diffusion.fast, st.projection.fast]
 X = s.node_coordinates()
 for a in periodic:  # the periodic image a rank holds may be either end
     X[:, a] = np.round(X[:, a] - dom.lower[a], 12) % np.round(dom.lengths[a], 12)
@@ -70,19 +72,22 @@ u = np.vstack(comm.allgather(st.u.getArray(readonly=True).reshape(-1, d)))
 Xa = np.vstack(comm.allgather(X))
 order = np.lexsort(np.round(Xa, 12).T[::-1])
 if comm.rank == 0:
-    json.dump({"solver": type(st.stokes.fast).__name__, "u": u[order].tolist()}, open(f"X_{comm.size}.json", "w"))
+    json.dump({"solver": " ".join(type(q).__name__ for q in solvers), "u": u[order].tolist()}, open(f"X_{comm.size}.json", "w"))
 '''
 
 
+@pytest.mark.parametrize("scheme, serial, distributed", [
+    ("monolithic", "LatticeStokesSchur", "DistributedStokesSchur"),
+    ("lie", "LatticeHelmholtz LatticeSchur", "DistributedHelmholtz GatheredSolver")])
 @pytest.mark.parametrize("case", ["2d", "3d", "duct"])
-def test_monolithic_step_on_two_ranks_equals_one(case, tmp_path):
-    """Three steps of the monolithic Stokes step (moving walls, a load): on 2 ranks by the slab
-    transforms (DistributedStokesSchur), serially by LatticeStokesSchur; the same velocity to
-    round-off."""
+def test_fluid_step_on_two_ranks_equals_one(case, scheme, serial, distributed, tmp_path):
+    """Three fluid steps (moving walls, a load): on 2 ranks by the slab transforms, serially by the
+    serial lattice solvers; the same velocity to round-off (the monolithic step: one saddle solve;
+    the Lie step: its diffusion and its projection's pressure solve)."""
     import json
 
-    serial_and_two_ranks(STEP, tmp_path, args=(case,))
+    serial_and_two_ranks(STEP, tmp_path, args=(case, scheme))
     one, two = (json.loads((tmp_path / f"X_{n}.json").read_text()) for n in (1, 2))
-    assert one["solver"] == "LatticeStokesSchur" and two["solver"] == "DistributedStokesSchur"
+    assert one["solver"] == serial and two["solver"] == distributed
     u1, u2 = np.array(one["u"]), np.array(two["u"])
     assert np.abs(u2 - u1).max() < 1e-13 * np.abs(u1).max()

@@ -62,8 +62,8 @@ def test_serial_equals_two_ranks(tmp_path, case, route):
     run_script(SCRIPT, tmp_path, ranks=2, args=(case, route))
     a = json.loads((tmp_path / "out_1.json").read_text())
     b = json.loads((tmp_path / "out_2.json").read_text())
-    # the lattice solvers (serial only) run in the serial periodic cases and decline the distributed ones
-    assert a["fast"] == [route == "schur" and case != "channel2d", case != "channel2d"] and b["fast"] == [False, False]
+    # the lattice solvers run in the periodic cases, on 2 ranks in slabs (rbc_fem.fluid.lattice_mpi)
+    assert a["fast"] == [route == "schur" and case != "channel2d", case != "channel2d"] and b["fast"] == a["fast"]
     for key in ("u", "p"):
         x, y = np.array(a[key]), np.array(b[key])
         rel = np.abs(x - y).max() / np.abs(x).max()

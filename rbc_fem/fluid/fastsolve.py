@@ -115,7 +115,12 @@ class LatticeHelmholtz(_PythonPC):
 
 
 def lattice_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.ndarray):
-    """A verified :class:`LatticeHelmholtz` for the scalar diffusion matrix ``As``, or None."""
+    """A verified :class:`LatticeHelmholtz` for the scalar diffusion matrix ``As``, or None (several
+    ranks: :func:`.lattice_mpi.distributed_helmholtz`)."""
+    if system.comm.size > 1:
+        from .lattice_mpi import distributed_helmholtz
+
+        return distributed_helmholtz(system, As, alpha, dirichlet_scalar)
     solver = _helmholtz(system, alpha, dirichlet_scalar)
     return solver if solver is not None and _reproduces(solver, As) else None
 
@@ -246,7 +251,11 @@ class LatticeSchur(_PinnedLatticeSolver):
 
 def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     """A verified :class:`LatticeSchur` for the pressure matrix ``S`` (before its row ``pin`` is
-    pinned), or None (see :func:`_schur`)."""
+    pinned), or None (see :func:`_schur`; several ranks: :func:`.lattice_mpi.distributed_schur`)."""
+    if system.comm.size > 1:
+        from .lattice_mpi import distributed_schur
+
+        return distributed_schur(system, S, pin)
     beta = float(np.mean(S.getDiagonal().getArray(readonly=True)))
     solver = _schur(system, lambda rows: _entries_of_rows(S, rows), beta, pin, max_bytes)
     return solver if solver is not None and _reproduces(solver, S, pin=pin) else None

@@ -22,7 +22,8 @@ import scipy.fft as sfft
 from .._dolfinx import MPI, PETSc
 from .fastsolve import LatticeStokesSchur, _schur
 
-__all__ = ["SlabTransforms", "SlabHelmholtz", "DistributedStokesSchur", "distributed_stokes_schur"]
+__all__ = ["SlabTransforms", "SlabHelmholtz", "DistributedStokesSchur", "distributed_stokes_schur", "DistributedHelmholtz",
+           "distributed_helmholtz", "GatheredSolver", "distributed_schur"]
 
 
 def _split(n: int, size: int) -> np.ndarray:
@@ -305,24 +306,13 @@ def _slab_order(periodic, d: int) -> list[int]:
     return [periodic[0]] + [a for a in range(d) if a != periodic[0]]
 
 
-def distributed_stokes_schur(stokes):
-    """A verified :class:`DistributedStokesSchur` for a :class:`.stokes.StokesSolver` on several ranks
-    (the cases of :func:`.fastsolve.lattice_stokes_schur`: unsteady, no obstacles, lumped mass, a
-    lattice with a periodic axis, walls holding every component), or None."""
-    from .fastsolve import _reproduces
-
-    s = stokes.sys
-    comm = s.comm
-    if (s.domain.kind != "lattice" or not s.flow.periodic or not s.pressure_has_nullspace or stokes.constraints is not None
-            or not stokes.alpha or s.M is not None):
-        return None
-    d, lat = s.d, s.domain.lattice
+def _velocity_slabs(s, scalar: np.ndarray, alpha: float):
+    """The :class:`SlabTransforms` of α m + μ K on the velocity nodes and each local node's index in
+    the slab layout, or None (on every rank) unless the walls ``scalar`` (local scalar node indices)
+    are exactly the faces of the non-periodic axes and the nodes fill the lattice once."""
+    comm, d, lat = s.comm, s.d, s.domain.lattice
     periodic = tuple(s.flow.periodic)
     order = _slab_order(periodic, d)
-    dl = s.dirichlet_local
-    scalar = dl[dl % d == 0] // d
-    ok = np.array_equal(np.sort(dl), np.sort((scalar[:, None] * d + np.arange(d)).reshape(-1)))
-    # the velocity nodes in the slab layout; the walls must be exactly the Dirichlet axes' faces
     idx = lat.index_of(s.node_coordinates())
     shape = []
     is_dir = np.zeros(idx.shape[0], dtype=bool)
@@ -336,15 +326,35 @@ def distributed_stokes_schur(stokes):
         else:
             shape.append(n + 1)
             on_faces |= (idx[:, a] == 0) | (idx[:, a] == n)
-    ok = ok and np.array_equal(on_faces, is_dir)
     shape_s = [shape[a] for a in order]
-    lin = np.ravel_multi_index(idx[:, order].T, shape_s)
-    transforms = SlabTransforms(comm, shape_s, [a not in periodic for a in order], lat.spacing, stokes.alpha, s.fluid.mu)
-    # every lattice node once, and each rank's nodes... anywhere (the scatter moves them)
-    n_nodes = comm.allreduce(idx.shape[0])
-    ok = ok and n_nodes == int(np.prod(shape_s))
+    ok = np.array_equal(on_faces, is_dir) and comm.allreduce(idx.shape[0]) == int(np.prod(shape_s))
     if not comm.allreduce(bool(ok), op=MPI.LAND):
         return None
+    lin = np.ravel_multi_index(idx[:, order].T, shape_s)
+    return SlabTransforms(comm, shape_s, [a not in periodic for a in order], lat.spacing, alpha, s.fluid.mu), lin
+
+
+def distributed_stokes_schur(stokes):
+    """A verified :class:`DistributedStokesSchur` for a :class:`.stokes.StokesSolver` on several ranks
+    (the cases of :func:`.fastsolve.lattice_stokes_schur`: unsteady, no obstacles, lumped mass, a
+    lattice with a periodic axis, walls holding every component), or None."""
+    from .fastsolve import _reproduces
+
+    s = stokes.sys
+    comm = s.comm
+    if (s.domain.kind != "lattice" or not s.flow.periodic or not s.pressure_has_nullspace or stokes.constraints is not None
+            or not stokes.alpha or s.M is not None):
+        return None
+    d = s.d
+    dl = s.dirichlet_local
+    scalar = dl[dl % d == 0] // d
+    every = np.array_equal(np.sort(dl), np.sort((scalar[:, None] * d + np.arange(d)).reshape(-1)))
+    if not comm.allreduce(bool(every), op=MPI.LAND):
+        return None  # a wall node with some components free
+    slabs = _velocity_slabs(s, scalar, stokes.alpha)
+    if slabs is None:
+        return None
+    transforms, lin = slabs
     helmholtz = SlabHelmholtz(s.new_velocity(), lin, d, transforms)
     wall = np.zeros(s.new_velocity().getLocalSize(), dtype=bool)
     wall[dl] = True
@@ -372,3 +382,88 @@ def distributed_stokes_schur(stokes):
         return None
     solver.schur = schur
     return solver if _reproduces(solver, stokes.K, parts=(iu, ip), rtol=(1e-10, 1e-6)) else None
+
+
+class DistributedHelmholtz:
+    """:class:`.fastsolve.LatticeHelmholtz` on several ranks (the Lie step's diffusion, (2.40)):
+    a whole velocity (n nodes, d components interleaved) or scalar columns by
+    :class:`SlabHelmholtz`; PETSc python-PC context on the scalar block."""
+
+    def __init__(self, velocity: SlabHelmholtz, scalar: SlabHelmholtz, d: int):
+        self.velocity, self.scalar, self.d = velocity, scalar, d
+
+    def solve_array(self, b: np.ndarray) -> np.ndarray:
+        """x with A x = b per component: ``b`` (n, d) a local velocity's nodes, or (n,) / (n, c) scalars."""
+        b = np.asarray(b, dtype=float)
+        if b.ndim == 2 and b.shape[1] == self.d and b.size == self.velocity.vec.getLocalSize():
+            return self.velocity.solve_array(b.reshape(-1)).reshape(b.shape)
+        return self.scalar.solve_array(b)
+
+    def apply(self, pc, x: PETSc.Vec, y: PETSc.Vec) -> None:
+        y.array[:] = self.solve_array(x.getArray(readonly=True))
+
+
+def distributed_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar: np.ndarray):
+    """A verified :class:`DistributedHelmholtz` for the scalar diffusion matrix ``As`` on several ranks, or None."""
+    from .fastsolve import _reproduces
+
+    s = system
+    if s.domain.kind != "lattice" or not s.flow.periodic or s.M is not None:
+        return None
+    slabs = _velocity_slabs(s, dirichlet_scalar, alpha)
+    if slabs is None:
+        return None
+    transforms, lin = slabs
+    solver = DistributedHelmholtz(SlabHelmholtz(s.new_velocity(), lin, s.d, transforms),
+                                  SlabHelmholtz(As.createVecRight(), lin, 1, transforms), s.d)
+    return solver if _reproduces(solver, As) else None
+
+
+class GatheredSolver:
+    """A serial lattice solver of a whole (small) vector — the projection's pressure matrix
+    S = B D Bᵀ, :class:`.fastsolve.LatticeSchur` — applied on every rank to the all-gathered
+    right-hand side; PETSc python-PC context."""
+
+    def __init__(self, solver, vec: PETSc.Vec):
+        self.solver = solver
+        self._v = vec.duplicate()
+        self._to_all, self._all = PETSc.Scatter.toAll(self._v)
+        self.lo, self.hi = vec.getOwnershipRange()
+
+    def solve_array(self, b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, dtype=float)
+        cols = b.reshape(b.shape[0], -1)
+        x = np.empty_like(cols)
+        for j in range(cols.shape[1]):
+            self._v.array[:] = cols[:, j]
+            self._to_all.scatter(self._v, self._all, PETSc.InsertMode.INSERT_VALUES, PETSc.ScatterMode.FORWARD)
+            x[:, j] = self.solver.solve_array(self._all.getArray(readonly=True))[self.lo:self.hi]
+        return x.reshape(b.shape)
+
+    def apply(self, pc, x: PETSc.Vec, y: PETSc.Vec) -> None:
+        y.array[:] = self.solve_array(x.getArray(readonly=True))
+
+
+def distributed_schur(system, S: PETSc.Mat, pin: int):
+    """A verified :class:`GatheredSolver` of :class:`.fastsolve.LatticeSchur` for the projection's
+    pressure matrix ``S`` (before its row ``pin`` (global, rank 0's first) is pinned) on several ranks, or None."""
+    from .fastsolve import _entries_of_rows, _reproduces
+
+    s = system
+    comm = s.comm
+    lo, hi = S.getOwnershipRange()
+    diag = S.getDiagonal()
+    beta = diag.sum() / diag.getSize()
+
+    def entries_of_rows(rows):  # every rank's share of the reference slab's rows, gathered
+        mine = rows[(rows >= lo) & (rows < hi)]
+        parts = comm.allgather(_entries_of_rows(S, mine) if mine.size else
+                               (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)))
+        return tuple(np.concatenate([q[i] for q in parts]) for i in range(3))
+
+    xp = np.vstack(comm.allgather(s.node_coordinates("pressure")))
+    schur = _schur(s, entries_of_rows, beta, pin, coordinates=xp)
+    if not comm.allreduce(schur is not None, op=MPI.LAND):
+        return None
+    solver = GatheredSolver(schur, S.createVecLeft())
+    return solver if _reproduces(solver, S, pin=pin - lo if lo <= pin < hi else None) else None
