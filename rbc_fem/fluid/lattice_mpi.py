@@ -301,18 +301,12 @@ class DistributedStokesSchur(LatticeStokesSchur):
         return out.reshape(b.shape)
 
 
-def _slab_order(periodic, d: int) -> list[int]:
-    """The axes in slab order: the first periodic axis, then the others in order."""
-    return [periodic[0]] + [a for a in range(d) if a != periodic[0]]
-
-
 def _velocity_slabs(s, scalar: np.ndarray, alpha: float):
     """The :class:`SlabTransforms` of α m + μ K on the velocity nodes and each local node's index in
     the slab layout, or None (on every rank) unless the walls ``scalar`` (local scalar node indices)
     are exactly the faces of the non-periodic axes and the nodes fill the lattice once."""
     comm, d, lat = s.comm, s.d, s.domain.lattice
     periodic = tuple(s.flow.periodic)
-    order = _slab_order(periodic, d)
     idx = lat.index_of(s.node_coordinates())
     shape = []
     is_dir = np.zeros(idx.shape[0], dtype=bool)
@@ -326,10 +320,25 @@ def _velocity_slabs(s, scalar: np.ndarray, alpha: float):
         else:
             shape.append(n + 1)
             on_faces |= (idx[:, a] == 0) | (idx[:, a] == n)
-    shape_s = [shape[a] for a in order]
-    ok = np.array_equal(on_faces, is_dir) and comm.allreduce(idx.shape[0]) == int(np.prod(shape_s))
+    ok = np.array_equal(on_faces, is_dir) and comm.allreduce(idx.shape[0]) == int(np.prod(shape))
     if not comm.allreduce(bool(ok), op=MPI.LAND):
         return None
+    # the slab axis and its direction that leave most nodes on their own rank (the mesh partition
+    # is not in slabs; a periodic axis may be reflected, i -> -i mod n: the operator is symmetric)
+    best = None
+    for a in periodic:
+        planes = _split(shape[a], comm.size)
+        lo = int(planes[: comm.rank].sum())
+        for flip in (False, True):
+            i = (-idx[:, a]) % shape[a] if flip else idx[:, a]
+            own = comm.allreduce(int(((i >= lo) & (i < lo + planes[comm.rank])).sum()))
+            if best is None or own > best[0]:
+                best = (own, a, flip)
+    _, a0, flip = best
+    if flip:
+        idx[:, a0] = (-idx[:, a0]) % shape[a0]
+    order = [a0] + [a for a in range(d) if a != a0]
+    shape_s = [shape[a] for a in order]
     lin = np.ravel_multi_index(idx[:, order].T, shape_s)
     return SlabTransforms(comm, shape_s, [a not in periodic for a in order], lat.spacing, alpha, s.fluid.mu), lin
 
