@@ -134,6 +134,8 @@ def measure(rows, transient, poiseuille=False):
            "theta_mean_deg": float(np.degrees(m.theta_mean)), "theta_amplitude_deg": float(np.degrees(m.theta_amplitude)),
            "theta_window_mean_deg": float(th[w].mean()), "theta_window_amplitude_deg": float(0.5 * np.ptp(th[w])),
            "event_times_ms": [1e3 * float(x) for x in m.event_times]}
+    phi = np.array([r["phi_deg"] for r in rows])[t >= m.window[0]]
+    out["phi_window_range_deg"] = None if "T" in m.events else [float(phi.min()), float(phi.max())]  # as ch3_2_motions
     if poiseuille:
         eta = np.unwrap(np.radians([r["eta_deg"] for r in rows]))
         psi = eta - unwrap_axis_angle(np.radians(th))
