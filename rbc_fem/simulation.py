@@ -15,7 +15,7 @@ import numpy as np
 import scipy.fft as sfft
 
 from ._dolfinx import MPI
-from .cells import cell_model
+from .cells import COUPLING_KEYS, cell_model
 from .domain import box, rectangle
 from .effects import ImposedFlow, describe_flow, format_effects, imposed_flow, plan_effects
 from .fluid import FlowConditions, FluidSystem, GoAndStop, LieSplitting
@@ -176,7 +176,12 @@ class Simulation:
                                  f"has no projection or convection sub-step, but "
                                  f"{', '.join(f'numerics.{k} = {v!r}' for k, v in lie_only.items())} is set; "
                                  "accepted: numerics.fluid_step = 'lie', or those keys at their defaults")
-            return MonolithicStokes(self.system, self.dt, constraints=self.constraints)
+            step = MonolithicStokes(self.system, self.dt, constraints=self.constraints)
+            c = self.scene["cell"]
+            if c is not None and c["implicit_max_block"] != COUPLING_KEYS["implicit_max_block"][1]:
+                # cell.implicit_max_block set: the saddle's dense blocks up to max_block² entries
+                step.stokes.block_entries = max(step.stokes.block_entries, float(c["implicit_max_block"]) ** 2)
+            return step
         return LieSplitting(self.system, self.dt, projection=num["projection"], advection=adv.on,
                             uzawa_eps=num["uzawa_eps"], diffusion_rtol=num["diffusion_rtol"],
                             constraints=self.constraints, pressure=num["pressure_scheme"],
@@ -209,7 +214,8 @@ class Simulation:
         if c["coupling"] == "explicit":
             return ExplicitIB(self.fluid, self.membrane, self.X0, midpoint=c["midpoint"], coupling=cpl)
         return SemiImplicitIB(self.fluid, self.membrane, self.X0, coupling=cpl, rtol=c["rtol"], solve=c["implicit_solve"],
-                              margin=c["block_margin"], hessian_terms=self.membrane.stiff_terms,
+                              margin=c["block_margin"], max_block=c["implicit_max_block"],
+                              hessian_terms=self.membrane.stiff_terms,
                               preconditioner=c["implicit_preconditioner"],
                               initial_guess="lagged" if c["implicit_start"] == "auto" else c["implicit_start"])
 

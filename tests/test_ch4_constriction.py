@@ -54,6 +54,25 @@ def test_constriction_scene_effects_and_the_u_max_map():
     assert relaxed == pytest.approx(0.01 * G, rel=1e-12)
 
 
+def test_implicit_max_block_key_default_and_pass_through():
+    """cell.implicit_max_block: by default 6000 dofs and the saddle's dense-block cap stays
+    selected_inverse's 2.5e7 entries (every existing scene bit for bit); set, it reaches the
+    coupling (the Krylov route's block preconditioner) and the cap becomes max_block²; 0 is refused
+    naming the key."""
+    from rbc_fem.scene import SceneError, load_scene
+    from rbc_fem.simulation import Simulation
+
+    coarse = {"domain": {"h_um": 1.25}, "cell": {"implicit_solve": "krylov"}}
+    sim = Simulation(load_scene(SCENE, overrides=coarse))
+    assert sim.scene["cell"]["implicit_max_block"] == 6000
+    assert sim.fluid.stokes.block_entries == 2.5e7 and sim.cell.mobility.max_block == 6000
+    sim = Simulation(load_scene(SCENE, overrides={**coarse, "cell": {"implicit_solve": "krylov",
+                                                                     "implicit_max_block": 9000}}))
+    assert sim.fluid.stokes.block_entries == 8.1e7 and sim.cell.mobility.max_block == 9000
+    with pytest.raises(SceneError, match="implicit_max_block"):
+        load_scene(SCENE, overrides={"cell": {"implicit_max_block": 0}})
+
+
 def test_constriction_blockage_points_follow_eq_4_4():
     """Λ_h of the scene's obstacle on the h = 1.25 µm lattice (dissertation layout): every node
     point lies in ω at least h/2 deep (|y| ≥ |Y1(z)| + h/2), every point of ∂ω on the interface

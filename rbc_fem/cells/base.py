@@ -49,6 +49,10 @@ COUPLING_KEYS: dict[str, tuple] = {
     "block_margin": ((_num,), 1.0, lambda v: 0 < v <= 4,
                      "a margin in (0, 4] lattice spacings around the kernels' footprint "
                      "(cell.implicit_solve = 'direct')"),
+    "implicit_max_block": ((int,), 6000, lambda v: v >= 1,
+                           "a positive number of velocity dofs: the largest kernels' footprint whose exact "
+                           "block of the saddle inverse the semi-implicit coupling takes (the direct solve, "
+                           "and the Krylov route's 'auto' preconditioner; beyond it 'table' in 3D)"),
 }
 
 

@@ -129,6 +129,9 @@ class StokesSolver:
         self.ksp = make_ksp(s.comm, K, prefix, opts, setup=self.fast is None)
         self._factor_ok, self.factor_note = None, ""
         self.block_note = ""  # why homogeneous_block returned None
+        #: the largest dense block (entries) homogeneous_block takes (selected_inverse's cap; the
+        #: scene's cell.implicit_max_block raises it to max_block² where that is larger)
+        self.block_entries = 2.5e7
         self.x, self.b, self.xg = K.createVecRight(), K.createVecLeft(), K.createVecRight()
         self._lo = self.x.getOwnershipRange()[0]
         self._iu = self.isu.getIndices() - self._lo  # local positions of the velocity block
@@ -236,7 +239,8 @@ class StokesSolver:
         dofs = np.asarray(dofs, dtype=np.int64)
         cols = dofs if cols is None else np.asarray(cols, dtype=np.int64)
         idx = self.isu.getIndices()
-        block = selected_inverse(self.ksp, idx[dofs], None if cols is dofs else idx[cols])
+        block = selected_inverse(self.ksp, idx[dofs], None if cols is dofs else idx[cols],
+                                 max_entries=self.block_entries)
         if block is None:
             self.block_note = "MUMPS's selected inverse entries are not available (mumps_inverse.selected_inverse)"
             return None
