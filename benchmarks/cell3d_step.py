@@ -19,12 +19,13 @@ process, so a row's peak includes the rows before it). ``--box 4.2.2`` takes the
 from __future__ import annotations
 
 import argparse
+import gc
 import resource
 import time
 
 import numpy as np
 
-from rbc_fem._dolfinx import MPI
+from rbc_fem._dolfinx import MPI, PETSc
 from rbc_fem.ib.implicit import SemiImplicitIB
 from rbc_fem.scene import validate
 from rbc_fem.simulation import Simulation
@@ -73,6 +74,8 @@ def run_row(doc: dict, steps: int, warm: int, comm) -> dict:
            "route": costs.get("preconditioner_from", "-") or costs.get("solve", "-"),
            "peak_mib": peak_rss_mib(comm), "volume_error": float(sim.record().get("volume_error", np.nan))}
     del sim, cell
+    gc.collect()
+    PETSc.garbage_cleanup(comm)  # (parallel PETSc objects are freed only here: the next row's peak)
     return row
 
 

@@ -13,6 +13,7 @@ import resource
 import numpy as np
 
 from ._dolfinx import MPI
+from .fluid.base import NamesItsSolvers
 
 __all__ = ["run_summary", "cell_summary", "jsonable"]
 
@@ -68,6 +69,8 @@ def run_summary(sim, out, n_steps: int, loop: float, wall: float) -> dict:
         "kinetic_energy": system.kinetic_energy(sim.fluid.u), "output": str(out),
         "substeps_s": dict(sim.fluid.timings),
     }
+    if isinstance(sim.fluid, NamesItsSolvers):
+        s["fluid_solvers"] = sim.fluid.linear_solvers()
     ref = _reference(sim)
     if ref is not None:
         from .fluid.spaces import owned_dof_coordinates

@@ -58,7 +58,6 @@ else:
                                                    Wall(("ymin",), [-1e-3] + [0.0] * (d - 1))])
 s = FluidSystem(dom, FluidParameters(), flow)
 st = MonolithicStokes(s, 1e-5) if scheme == "monolithic" else LieSplitting(s, 1e-7)
-solvers = [st.stokes.fast] if scheme == "monolithic" else [st.diffusion.fast, st.projection.fast]
 X = s.node_coordinates()
 for a in periodic:  # the periodic image a rank holds may be either end
     X[:, a] = np.round(X[:, a] - dom.lower[a], 12) % np.round(dom.lengths[a], 12)
@@ -72,7 +71,7 @@ u = np.vstack(comm.allgather(st.u.getArray(readonly=True).reshape(-1, d)))
 Xa = np.vstack(comm.allgather(X))
 order = np.lexsort(np.round(Xa, 12).T[::-1])
 if comm.rank == 0:
-    json.dump({"solver": " ".join(type(q).__name__ for q in solvers), "u": u[order].tolist()}, open(f"X_{comm.size}.json", "w"))
+    json.dump({"solver": " ".join(st.linear_solvers().values()), "u": u[order].tolist()}, open(f"X_{comm.size}.json", "w"))
 '''
 
 
@@ -83,7 +82,8 @@ if comm.rank == 0:
 def test_fluid_step_on_two_ranks_equals_one(case, scheme, serial, distributed, tmp_path):
     """Three fluid steps (moving walls, a load): on 2 ranks by the slab transforms, serially by the
     serial lattice solvers; the same velocity to round-off (the monolithic step: one saddle solve;
-    the Lie step: its diffusion and its projection's pressure solve)."""
+    the Lie step: its diffusion and its projection's pressure solve), as the step's
+    ``linear_solvers`` (the run summary's ``fluid_solvers``) says."""
     import json
 
     serial_and_two_ranks(STEP, tmp_path, args=(case, scheme))

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from .dlm import ObstacleForceHistory
     from .system import FluidSystem
 
-__all__ = ["FluidStep", "HasBatchedResponses", "HasHomogeneousBlock", "state_array"]
+__all__ = ["FluidStep", "HasBatchedResponses", "HasHomogeneousBlock", "NamesItsSolvers", "state_array"]
 
 
 @runtime_checkable
@@ -109,6 +109,15 @@ class HasHomogeneousBlock(Protocol):
 
     def block_cost(self, n_dofs: int) -> float:
         """Cost of :meth:`homogeneous_block` on ``n_dofs`` dofs, in single solves."""
+        ...
+
+
+@runtime_checkable
+class NamesItsSolvers(Protocol):
+    """A fluid step that says which linear solvers its sub-steps run (the run summary's record)."""
+
+    def linear_solvers(self) -> dict[str, str]:
+        """Sub-step -> solver (:func:`.linalg.solver_name`), e.g. {"saddle": "DistributedStokesSchur"}."""
         ...
 
 

@@ -6,7 +6,8 @@ import numpy as np
 
 from .._dolfinx import MPI, PETSc
 
-__all__ = ["matrix_from_triplets", "make_ksp", "set_default_options", "clear_options", "solver_chosen_by_user"]
+__all__ = ["matrix_from_triplets", "make_ksp", "set_default_options", "clear_options", "solver_chosen_by_user",
+           "solver_name"]
 
 
 def matrix_from_triplets(comm: MPI.Comm, rows, cols, vals, local_sizes, global_sizes) -> PETSc.Mat:
@@ -88,3 +89,15 @@ def make_ksp(comm: MPI.Comm, A: PETSc.Mat, prefix: str, defaults: dict[str, obje
     finally:
         clear_options(inserted)
     return ksp
+
+
+def solver_name(fast, ksp: PETSc.KSP | None) -> str:
+    """What solves a fluid sub-step's system: the lattice Fourier solver's class (``fast``), else the
+    KSP's type and PC (with the factorisation package), for run summaries."""
+    if fast is not None:
+        return type(fast).__name__
+    if ksp is None:
+        return "none"
+    pc = ksp.getPC()
+    name = f"{ksp.getType()}/{pc.getType()}"
+    return name + f" ({pc.getFactorSolverType()})" if pc.getType() in ("lu", "cholesky") else name

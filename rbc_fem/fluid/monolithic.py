@@ -39,14 +39,15 @@ from typing import Mapping
 import numpy as np
 
 from .._dolfinx import PETSc
-from .base import FluidStep, HasBatchedResponses, HasHomogeneousBlock, state_array
+from .base import FluidStep, HasBatchedResponses, HasHomogeneousBlock, NamesItsSolvers, state_array
+from .linalg import solver_name
 from .stokes import StokesSolver
 from .system import FluidSystem
 
 __all__ = ["MonolithicStokes"]
 
 
-class MonolithicStokes(FluidStep, HasBatchedResponses, HasHomogeneousBlock):
+class MonolithicStokes(FluidStep, HasBatchedResponses, HasHomogeneousBlock, NamesItsSolvers):
     """Time stepper of the fluid by one saddle-point solve per Δt (no splitting)."""
 
     scheme = "monolithic"
@@ -166,6 +167,10 @@ class MonolithicStokes(FluidStep, HasBatchedResponses, HasHomogeneousBlock):
 
     def end_step(self, t1: float) -> None:
         self.t, self.n = t1, self.n + 1
+
+    def linear_solvers(self) -> dict[str, str]:
+        """{"saddle": the saddle point's solver} (the lattice transforms, in slabs on several ranks, or MUMPS)."""
+        return {"saddle": solver_name(self.stokes.fast, self.stokes.ksp)}
 
     # -- state --------------------------------------------------------------------------------
     def state(self) -> dict[str, np.ndarray]:

@@ -45,8 +45,9 @@ import numpy as np
 
 from .._dolfinx import PETSc
 from .advection import AdvectionStep
-from .base import FluidStep, HasBatchedResponses, state_array
+from .base import FluidStep, HasBatchedResponses, NamesItsSolvers, state_array
 from .diffusion import DiffusionStep
+from .linalg import solver_name
 from .projection import PRESSURE_SCHEMES, ProjectionStep
 from .system import FluidSystem
 
@@ -56,7 +57,7 @@ __all__ = ["LieSplitting", "CONVECTION_SCHEMES"]
 CONVECTION_SCHEMES = ("wave", "semi-implicit")
 
 
-class LieSplitting(FluidStep, HasBatchedResponses):
+class LieSplitting(FluidStep, HasBatchedResponses, NamesItsSolvers):
     """Time stepper of the fluid: ``step()`` advances (u, p) by one Δt."""
 
     scheme = "lie"
@@ -206,6 +207,14 @@ class LieSplitting(FluidStep, HasBatchedResponses):
 
     def end_step(self, t1: float) -> None:
         self.t, self.n = t1, self.n + 1
+
+    def linear_solvers(self) -> dict[str, str]:
+        """{"diffusion": ..., "projection": ...}: the solvers of (2.40) and of (2.41)-(2.42) (the Uzawa
+        route names its L_p solve; obstacles name the DLM solve of the diffusion)."""
+        diff, proj = self.diffusion, self.projection
+        d = type(diff.dlm).__name__ if diff.dlm is not None else solver_name(diff.fast, diff.ksp)
+        p = solver_name(proj.fast, proj.ksp)
+        return {"diffusion": d, "projection": p if proj.route == "schur" else f"uzawa, L_p by {p}"}
 
     # -- state --------------------------------------------------------------------------------
     def state(self) -> dict[str, np.ndarray]:
