@@ -41,7 +41,7 @@ CALIBRATION: dict[tuple[int, str], tuple[float, float]] = {
 #: 103 k velocity unknowns, in 3D +324 MiB at 101 k (exponent 4/3: nested dissection's fill in 3D)
 DLM_LIE: dict[int, tuple[float, float]] = {2: (140.0, 1.0), 3: (1232.0, 4.0 / 3.0)}
 #: the monolithic step's sparse (MUMPS) factorisation of the saddle point, taken instead of or beside
-#: the Fourier solver with obstacles, the direct semi-implicit solve, or several ranks:
+#: the Fourier solver with obstacles, the direct semi-implicit solve, or several ranks off the lattice solvers domain:
 #: dim -> (a MiB, p) on n_u / 1e5; measured in 2D +58 to +81 MiB at 26 k, +206 to +238 MiB at 103 k,
 #: in 3D +3390 MiB at 101 k (a ball in the 8 µm box; exponent 4/3 assumed)
 SADDLE_FACTOR: dict[int, tuple[float, float]] = {2: (230.0, 1.0), 3: (3330.0, 4.0 / 3.0)}
@@ -67,7 +67,7 @@ class UnknownCounts:
     dlm_points: int          # the obstacles' constraint points (nodes inside, points on the surface)
     membrane_dofs: int       # the membrane's unknowns (nodes × dim)
     footprint_dofs: int      # velocity unknowns under the membrane's kernels (the direct solve's block)
-    saddle_factor: bool      # the monolithic step factors its saddle point (obstacles, direct solve, ranks > 1)
+    saddle_factor: bool      # the monolithic step factors its saddle point (obstacles, direct solve, ranks > 1 off lattices)
     ranks: int = 1           # MPI ranks sharing the unknowns
     ranks_on_node: int = 1   # of them on rank 0's node (whose memory is the limit)
     table_entries: int = 0   # the 3D tabulated mobility's far tables (entries, every rank)
@@ -159,7 +159,10 @@ def count_unknowns(scene: Scene, ranks: int = 1, ranks_on_node: int = 1) -> Unkn
             # the tabulated mobility's far tables: d² fields, sources every 2 nodes across the cell
             # along each wall axis (rbc_fem.ib.mobility_table)
             tables = int(min(dim * dim * nodes(fine) * (radius / h + 2) ** len(walled), 1e18))
-    factor = step == "monolithic" and (bool(scene["obstacles"]) or direct or ranks > 1)
+    # several ranks: the lattice transforms in slabs (rbc_fem.fluid.lattice_mpi) where the serial
+    # solvers apply (a lattice, periodic, lumped mass, no obstacles); elsewhere MUMPS factors
+    lattice = d["kind"] != "mesh" and scene["flow"]["kind"] != "inflow" and scene["numerics"]["mass"] == "lumped"
+    factor = step == "monolithic" and (bool(scene["obstacles"]) or direct or (ranks > 1 and not lattice))
     return UnknownCounts(dim, dim * nodes(fine), nodes(coarse), step, int(min(points, 1e18)), membrane, footprint,
                          factor, ranks, ranks_on_node, tables)
 
