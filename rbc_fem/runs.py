@@ -71,10 +71,11 @@ def run_cases(run_one, cases, comm=MPI.COMM_WORLD) -> list:
     r + 2P, ... (P = comm.size), each on ``MPI.COMM_SELF``, and every rank receives all results
     in the order of ``cases``. ``run_one(case, comm)`` must return a picklable value.
 
-    A 2D case is too small to gain from domain decomposition (the membrane's dense implicit solve
-    is replicated on every rank and each GMRES iteration is a collective fluid solve: one case ran
-    3x slower per step on 2 ranks than on 1 on this 2-core machine), so the demos with several
-    cases use the ranks this way: ``mpiexec -n 2`` halves their wall time with the same numbers.
+    A 2D case is too small to gain from domain decomposition (serially it takes the direct
+    mobility solve, on several ranks GMRES with a collective fluid solve per iteration:
+    ``cell_tumbling_2d`` ran 2.9x slower per step on 2 ranks than on 1 on this 2-core machine), so
+    the demos with several cases use the ranks this way: ``mpiexec -n 2`` halves their wall time
+    with the same numbers. (A 3D cell gains from the ranks: 1.4-2.1x on the 64³ box.)
     (The distributed single-scene path is tested in ``tests/test_scenes.py``.) An exception in
     any case is re-raised on every rank, after all ranks have finished their share, so that no
     rank hangs in the gather.

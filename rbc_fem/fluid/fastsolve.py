@@ -32,8 +32,9 @@ solves it by its pressure Schur complement B A⁻¹ Bᵀ — the velocity block 
 diffusion step's transforms, the Schur complement (dense, shift invariant) by one dense Hermitian
 inverse per wavenumber, built from its columns at one slab — and :class:`LatticeSaddle`, where that
 route declines (steady Stokes, consistent mass), by one sparse system per wavenumber, factored
-once by SuperLU. The pinned solvers decline outflows (no null space to pin), several ranks and
-non-lattice meshes; the saddle solvers also obstacles (their multipliers are not shift invariant;
+once by SuperLU. The pinned solvers decline outflows (no null space to pin) and non-lattice
+meshes; on several ranks the diffusion, projection and Schur-route solvers run in slabs
+(:mod:`.lattice_mpi`), the slab route declines; the saddle solvers also obstacles (their multipliers are not shift invariant;
 the projection's S does not see them), the Schur route also steady Stokes, consistent mass and
 wall nodes with free components.
 """

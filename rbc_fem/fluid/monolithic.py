@@ -7,10 +7,10 @@ solved together ((2.33)-(2.34) with the time derivative of (2.40)):
     ⎣      -B         0  ⎦ ⎣pⁿ⁺¹⎦ = ⎣                0                  ⎦ ,    uⁿ⁺¹ = g(tⁿ⁺¹) on Γ_D,
 
 factored once (MUMPS, :class:`.stokes.StokesSolver`), one pair of triangular solves per step —
-or, on one rank on a periodic lattice without obstacles, one application of an exact Fourier
-solver, :class:`.fastsolve.LatticeStokesSchur` (the pressure Schur complement, one dense block per
-wavenumber; several times faster than MUMPS's solves: ``docs/measurements.md``), else
-:class:`.fastsolve.LatticeSaddle`.
+or, on a periodic lattice without obstacles, one application of an exact Fourier solver,
+:class:`.fastsolve.LatticeStokesSchur` (the pressure Schur complement, one dense block per
+wavenumber; several times faster than MUMPS's solves: ``docs/measurements.md``; on several ranks
+in slabs, :class:`.lattice_mpi.DistributedStokesSchur`), else :class:`.fastsolve.LatticeSaddle`.
 
 Why: the Lie scheme (2.37)-(2.40) projects, then diffuses. Its splitting error is small only for
 Δt ≲ ρh²/μ (1.6e-8 s on the 2D dissertation grid); at the Δt that a semi-implicit membrane

@@ -6,9 +6,9 @@
 (2.33)-(2.34) with backward Euler (α = ρ/Δt) or steady (α = 0). Used to verify the spaces against
 manufactured solutions (no splitting error) and as the monolithic black box of a semi-implicit
 membrane coupling. One MUMPS factorisation (options prefix ``rbc_stokes_``), then one pair of
-triangular solves per call; on one rank on a periodic lattice without obstacles the calls use an
-exact Fourier solver instead (:func:`.fastsolve.lattice_saddle`: the pressure Schur complement
-route :class:`.fastsolve.LatticeStokesSchur`, else :class:`.fastsolve.LatticeSaddle`; the
+triangular solves per call; on a periodic lattice without obstacles the calls use an exact
+Fourier solver instead (:func:`.fastsolve.lattice_saddle`: the pressure Schur complement route
+:class:`.fastsolve.LatticeStokesSchur`, in slabs on several ranks, else :class:`.fastsolve.LatticeSaddle`; the
 factorisation stays for the selected inverse entries and the many-right-hand-side solves).
 
 Obstacles (§2.3.6, (2.79)-(2.82)): with ``constraints`` (a :class:`.dlm.PointConstraints`) the
@@ -117,9 +117,9 @@ class StokesSolver:
         # the multipliers' zero block and the weakly regularised pressures in ω need pivoting:
         # MUMPS's default workspace estimate is then too small (INFOG(1) = -9 was seen)
         opts = DIRECT if constraints is None else {**DIRECT, "mat_mumps_icntl_14": 200}
-        # serial periodic lattices without obstacles: an exact Fourier solver for the solves
+        # periodic lattices without obstacles: an exact Fourier solver for the solves
         # (:func:`.fastsolve.lattice_saddle`, 17 ms against MUMPS's 71-90 ms triangular solves on
-        # the 2D dissertation grid); MUMPS then factors only when its selected inverse entries or its
+        # the 2D dissertation grid; in slabs on several ranks); MUMPS then factors only when its selected inverse entries or its
         # many-right-hand-side solves are asked for (:meth:`_factored`) — in 3D it may not fit
         self.fast = None
         if fast and not solver_chosen_by_user(prefix):
