@@ -181,13 +181,14 @@ def _write(study: Study, rows: list[dict], out: Path) -> None:
     _plot(study, rows, out / "pareto.png", what)
 
 
-def _plot(study: Study, rows: list[dict], path: Path, what: str) -> None:
+def _plot(study: Study, rows: list[dict], path: Path, what: str, cost_key: str = "wall_s") -> None:
+    """The Pareto plot: error against ``cost_key`` ("wall_s", or "cpu_s" on a shared machine)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    cost = np.array([r["wall_s"] for r in rows])
+    cost = np.array([r[cost_key] for r in rows])
     err = np.array([r["error"] for r in rows], dtype=float)
     fig, ax = plt.subplots(figsize=(7, 5))
     knobs = list(dict.fromkeys(r["knob"] for r in rows))
@@ -204,7 +205,7 @@ def _plot(study: Study, rows: list[dict], path: Path, what: str) -> None:
     ax.set_xscale("log")
     if np.any(np.isfinite(err) & (err > 0)):
         ax.set_yscale("log")
-    ax.set_xlabel("wall time of the run (s)")
+    ax.set_xlabel("wall time of the run (s)" if cost_key == "wall_s" else "CPU time of the run (s, rank 0)")
     ax.set_ylabel(f"{study.metric}: {what}")
     ax.set_title(f"{study.name}: accuracy versus time")
     ax.grid(True, which="both", alpha=0.3)
