@@ -30,18 +30,20 @@ def test_constriction_scene_effects_and_the_u_max_map():
     multipliers, the body force, the monolithic step, no moving walls, no memory term at α = 0 and
     one at α = 0.3; u_max = 1 mm/s maps to the gradient whose centre speed in the 10 µm square duct
     without the blockage is 1 mm/s (G = 1.629e5 Pa/m by the series, to 1e-4), and 1 % of u_max to
-    1 % of G; quick h = 5/8, dissertation 5/16 µm."""
+    1 % of G; quick h = 5/6 µm with the cell at z = 8 µm, dissertation h = 5/8 µm (5/16 does not
+    factor on this machine) at z = 5 µm; the Krylov route with blocks up to 9000 dofs."""
     from rbc_fem.effects import imposed_flow, plan_effects
     from rbc_fem.scene import load_scene
 
     sc = load_scene(SCENE)
-    assert sc.profile == "quick" and sc["domain"]["h_um"] == 0.625
-    assert load_scene(SCENE, profile="dissertation")["domain"]["h_um"] == 0.3125
+    assert sc.profile == "quick" and sc["domain"]["h_um"] == pytest.approx(5 / 6, abs=1e-15)
+    diss = load_scene(SCENE, profile="dissertation")
+    assert diss["domain"]["h_um"] == 0.625 and diss["cell"]["center_um"] == [0.0, 0.0, 5.0]
     d = sc["domain"]
     assert d["geometry"] == "duct" and d["size_um"] == [10.0, 10.0, 50.0] and d["origin_um"] == [-5.0, -5.0, 0.0]
     assert [o["kind"] for o in sc["obstacles"]] == ["constriction"]
     c = sc["cell"]
-    assert c["level"] == 2 and c["center_um"] == [0.0, 0.0, 5.0] and c["axis"] == [0.0, 0.0, 1.0]
+    assert c["level"] == 2 and c["center_um"] == [0.0, 0.0, 8.0] and c["axis"] == [0.0, 0.0, 1.0]
     assert c["coupling"] == "semi-implicit" and c["marked"] == "dimple"
     on = {k: e.on for k, e in plan_effects(sc).items()}
     assert on["dlm"] and on["body_force"] and on["monolithic"] and on["coupling"]
@@ -62,12 +64,13 @@ def test_implicit_max_block_key_default_and_pass_through():
     from rbc_fem.scene import SceneError, load_scene
     from rbc_fem.simulation import Simulation
 
-    coarse = {"domain": {"h_um": 1.25}, "cell": {"implicit_solve": "krylov"}}
-    sim = Simulation(load_scene(SCENE, overrides=coarse))
-    assert sim.scene["cell"]["implicit_max_block"] == 6000
+    from rbc_fem.cells import COUPLING_KEYS
+
+    assert COUPLING_KEYS["implicit_max_block"][1] == 6000
+    coarse = {"domain": {"h_um": 1.25}}
+    sim = Simulation(load_scene(SCENE, overrides={**coarse, "cell": {"implicit_max_block": 6000}}))
     assert sim.fluid.stokes.block_entries == 2.5e7 and sim.cell.mobility.max_block == 6000
-    sim = Simulation(load_scene(SCENE, overrides={**coarse, "cell": {"implicit_solve": "krylov",
-                                                                     "implicit_max_block": 9000}}))
+    sim = Simulation(load_scene(SCENE, overrides=coarse))  # the scene's 9000
     assert sim.fluid.stokes.block_entries == 8.1e7 and sim.cell.mobility.max_block == 9000
     with pytest.raises(SceneError, match="implicit_max_block"):
         load_scene(SCENE, overrides={"cell": {"implicit_max_block": 0}})
@@ -140,7 +143,7 @@ def test_constriction_demo_classifier_and_the_narrow_part():
 def test_ch4_5_constriction_smoke(tmp_path):
     """demos/ch4_5_constriction.py --smoke (serial, h = 1.25 µm, 3 steps per leg): the results table
     with both α, the steady flow's wide-part and throat speeds (the throat faster), the pictures,
-    each leg's membrane XDMF; after 3 steps the cell is the rest disc at z = 5 µm, not yet in the
+    each leg's membrane XDMF; after 3 steps the cell is the rest disc at z = 8 µm, not yet in the
     narrow part."""
     run_script(DEMO.read_text(), tmp_path, timeout=1500, args=("--smoke", "--out", "smoke"))
     out = tmp_path / "smoke"
@@ -152,6 +155,6 @@ def test_ch4_5_constriction_smoke(tmp_path):
     for tag in ("alpha0", "alpha0.3"):
         a = got[tag]
         assert (out / f"{tag}_pass0" / "membrane.xdmf").is_file()
-        assert a["class_end"] == "disc" and a["z_end"] == pytest.approx(5.0, abs=0.05)
+        assert a["class_end"] == "disc" and a["z_end"] == pytest.approx(8.0, abs=0.05)
         assert not math.isfinite(a["t_in_ms"]) and a["volume"] < 1e-3
     assert (out / "stages_alpha0.png").stat().st_size > 0 and (out / "movie_alpha0.gif").stat().st_size > 0
