@@ -59,3 +59,19 @@ def test_3d_estimate_is_stable_and_twice_it_is_not():
         out[factor] = bool(np.all(np.abs(ib.X) < 4e-6) and abs(vol) < 1e-3)
         print(f"3D estimate {est:.3g} s, {factor}x: {n + 1} steps, volume {vol:.1e}, stable {out[factor]}")
     assert out[1.0] and not out[2.0]
+
+
+def test_membrane_stiffness_is_the_same_at_every_call():
+    """The largest Hessian eigenvalue (hence ``dt = "auto"``) is the same number at every call in a
+    process and matches a dense eigensolver: a restart recomputes it and compares Δt to 1e-15."""
+    import scipy.sparse as sp
+    from spring_sphere import RADIUS as R, EdgeSprings, icosphere
+
+    S, T = icosphere(2, R)
+    model = EdgeSprings.on_sphere(S, T, 0.3)
+    X0 = S * np.array([1.05, 1 / 1.05, 1.0])
+    values = [membrane_stiffness(model, X0) for _ in range(4)]
+    assert len(set(values)) == 1, values
+    H = model.hessian(X0, terms=model.terms, psd=False)
+    exact = np.linalg.eigvalsh(H.toarray() if sp.issparse(H) else H)[-1]
+    assert abs(values[0] - exact) < 1e-10 * abs(exact)

@@ -27,9 +27,12 @@ SEMI_IMPLICIT_FACTOR = 400.0  # cap of the semi-implicit auto Δt, in explicit e
 
 
 def membrane_stiffness(model, X: np.ndarray) -> float:
-    """Largest eigenvalue of the membrane's energy Hessian at X (all terms, exact)."""
+    """Largest eigenvalue of the membrane's energy Hessian at X (all terms, exact). Lanczos starts
+    from a fixed vector: ARPACK's own random start changes between calls in one process, and with
+    it the last digits of ``dt = "auto"`` (a restart was refused for a Δt 1.5e-15 apart)."""
     H = model.hessian(X, terms=model.terms, psd=False)
-    return float(sla.eigsh(H, k=1, which="LA", return_eigenvectors=False)[0])
+    v0 = np.random.default_rng(0).standard_normal(H.shape[0])
+    return float(sla.eigsh(H, k=1, which="LA", v0=v0, return_eigenvectors=False)[0])
 
 
 #: the measured largest stable Δt over the model's, per dimension (see the module docstring). In 3D
