@@ -226,12 +226,14 @@ class TabulatedMobility:
                 acc[sel] += w[sel]
         return list(out.items())
 
-    def _near(self, sa: np.ndarray, sb: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    def _near(self, sa: np.ndarray, sb: np.ndarray, shift: np.ndarray, keys_only: bool = False):
         """Σ_{p ∈ S_a, q ∈ S_b} w_a(p) w_b(q) G_class(q)(p - q) for point pairs (lattice coordinates
         sa, sb (m, d)) whose stencil bases are ``shift`` nodes apart (min image). Per axis, the
         correlation c_v(k) = Σ_{i - j = k, class(q_j) = v} φ_a(i) φ_b(j), k = -3..3, split by the
         class v of the source node q_j (2 parities along invariant axes, 4 indices along the
-        others); then 7^d window terms per pair and class combination."""
+        others); then 7^d window terms per pair and class combination. ``keys_only``: the set of
+        source classes the sum needs, nothing summed (the kernel weights are non-negative, so a
+        combination's weights vanish exactly where one axis's correlation does)."""
         cp, d = self.op.coupling, sa.shape[1]
         W = self.near + 3
         m = sa.shape[0]
@@ -257,6 +259,14 @@ class TabulatedMobility:
                 ns = self.near_stride
                 qc = ns * np.rint(q / ns).astype(np.int64)  # the class: the nearest node of the near grid
                 cls.append(qc % cp.grid[ax] if cp.periodic[ax] else np.clip(qc, 0, ns * ((cp.grid[ax] - 1) // ns)))
+        nonzero = [np.abs(c).max(axis=2) > 0 for c in corr]  # (m, n_class) per axis
+        if keys_only:
+            need = set()
+            for combo in np.ndindex(*[c.shape[1] for c in corr]):
+                live = np.logical_and.reduce([nonzero[ax][:, combo[ax]] for ax in range(d)])
+                keys = np.stack([cls[ax][live, combo[ax]] for ax in range(d)], 1)
+                need.update(tuple(int(v) for v in key) for key in np.unique(keys, axis=0))
+            return need
         k = np.stack(np.meshgrid(*([np.arange(-3, 4)] * d), indexing="ij"), -1).reshape(-1, d)
         flat = np.ravel_multi_index(np.moveaxis(shift[:, None, :] + k[None, :, :] + W, -1, 0), [2 * W + 1] * d)
         out = np.zeros((m, d * d))
@@ -266,7 +276,7 @@ class TabulatedMobility:
             for ax in range(1, d):
                 weights = (weights[:, :, None] * corr[ax][:, combo[ax]][:, None, :]).reshape(m, -1)
             keys = np.stack([cls[ax][:, combo[ax]] for ax in range(d)], 1)
-            live = np.flatnonzero(np.abs(weights).max(axis=1) > 0)
+            live = np.flatnonzero(np.logical_and.reduce([nonzero[ax][:, combo[ax]] for ax in range(d)]))
             uniq, group = np.unique(keys[live], axis=0, return_inverse=True)
             order = np.argsort(group, kind="stable")
             bounds = np.searchsorted(group[order], np.arange(uniq.shape[0] + 1))
@@ -327,10 +337,29 @@ class TabulatedMobility:
                     src = np.asarray(key, dtype=float)
                     out[pairs[far]] += w[:, None] * _multilinear(self.far_tables[key], src + r[far], cp.periodic)
         pairs, shift = np.concatenate(near_pairs), np.concatenate(near_shift)
-        for c0 in range(0, pairs.size, near_chunk):  # (the 7^d window terms of each near pair: ~25 kB)
+        chunks = list(range(0, pairs.size, near_chunk))  # (the 7^d window terms of each near pair: ~25 kB)
+        comm = cp.comm
+        if comm.size > 1:  # the ranks share the near sums: their tables first, taken together
+            need = set()
+            for c0 in chunks:
+                a, b = np.divmod(pairs[c0:c0 + near_chunk], n)
+                need |= self._near(s[a], s[b], shift[c0:c0 + near_chunk], keys_only=True)
+            for kt in sorted(need - set(self.tables)):
+                self.build(kt, far=self._is_far_key(kt))
+            chunks = chunks[comm.rank::comm.size]
+            near = np.zeros((pairs.size, d * d))
+        for c0 in chunks:
             p, sh = pairs[c0:c0 + near_chunk], shift[c0:c0 + near_chunk]
             a, b = np.divmod(p, n)
-            out[p] = self._near(s[a], s[b], sh)
+            values = self._near(s[a], s[b], sh)
+            if comm.size > 1:
+                near[c0:c0 + p.size] = values
+            else:
+                out[p] = values
+        if comm.size > 1:  # each pair summed on one rank, zero on the others: the sum is exact
+            comm.Allreduce(MPI.IN_PLACE, near, op=MPI.SUM)
+            out[pairs] = near
+            self.terms = comm.allreduce(self.terms)
         M = out.reshape(n, n, d, d).transpose(0, 2, 1, 3).reshape(n * d, n * d)
         del out
         np.add(M, M.T, out=M)  # (numpy buffers the overlapping operand: one temporary, not three)
