@@ -349,9 +349,9 @@ farm_wall = time.perf_counter() - t_farm
 # ## Pictures
 #
 # The cell at its stages (start, in the narrow part, out, cup, disc, end), side view from
-# (10, 0, 0) µm (render3d's "yz": looking down −x, flow to the right... the z axis) and top view
-# from (0, 10, 0) µm (the captions of Figs. 4.23-4.26; rendered as the "xz" view of the shape turned
-# half a turn about z, which is the view from +y), the marked particle red; a movie of each α's
+# (10, 0, 0) µm (render3d's "yz": looking down −x, y across, the flow z up) and top view from
+# (0, 10, 0) µm (the captions of Figs. 4.23-4.26; rendered as the "xz" view of the shape turned
+# half a turn about z, which is the view from +y: x across, z up), the marked particle red; a movie of each α's
 # passage from the side; the membranes' XDMF time series (membrane.xdmf in each leg's folder)
 # open in ParaView. The panels are each zoomed on their own shape (not to one scale: the table has
 # the lengths).
