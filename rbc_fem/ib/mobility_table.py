@@ -115,6 +115,8 @@ class TabulatedMobility:
     max_classes: int  # the most near-field source classes one membrane may need (sets near_stride)
     near_stride: int  # near-field classes along the non-invariant axes every this many nodes (1: exact)
     __slots__ = tuple(__annotations__)
+    #: the most entries of M̃ for which several ranks share its far pairs (one Allreduce of M̃)
+    MAX_SHARED = 2**24
 
     def __init__(self, op, invariant_axes: np.ndarray | None = None, stride: int = 2, near: int = 4,
                  max_classes: int = 160):
@@ -317,6 +319,10 @@ class TabulatedMobility:
         base = np.floor(s).astype(np.int64)
         out = np.zeros((n * n, d * d))
         near_pairs, near_shift, self.terms = [], [], 0
+        comm = cp.comm
+        # several ranks share the far pairs too where the whole matrix is small enough to sum
+        # (level 3: 5 M entries; level 4's 85 M stay replicated)
+        mine = slice(comm.rank, None, comm.size) if 1 < comm.size and out.size <= self.MAX_SHARED else slice(None)
         for c0 in range(0, n * n, chunk):
             pairs = np.arange(c0, min(c0 + chunk, n * n))
             a, b = np.divmod(pairs, n)
@@ -329,16 +335,18 @@ class TabulatedMobility:
             close = np.all(np.abs(shift) <= self.near, axis=1)
             near_pairs.append(pairs[close])
             near_shift.append(shift[close])
-            far = ~close
-            if far.any():
+            far = np.flatnonzero(~close)
+            if far.size:
+                sub = far[mine]  # (each pair's terms in the same order as on one rank)
                 for key, w in self._far_corners(s[b[far]]):
                     if key not in self.far_tables:
                         self.build(key, far=True)
                     src = np.asarray(key, dtype=float)
-                    out[pairs[far]] += w[:, None] * _multilinear(self.far_tables[key], src + r[far], cp.periodic)
+                    out[pairs[sub]] += w[mine, None] * _multilinear(self.far_tables[key], src + r[sub], cp.periodic)
         pairs, shift = np.concatenate(near_pairs), np.concatenate(near_shift)
+        if mine != slice(None):  # each far pair on one rank, zero on the others (and every near pair zero)
+            comm.Allreduce(MPI.IN_PLACE, out, op=MPI.SUM)
         chunks = list(range(0, pairs.size, near_chunk))  # (the 7^d window terms of each near pair: ~25 kB)
-        comm = cp.comm
         if comm.size > 1:  # the ranks share the near sums: their tables first, taken together
             need = set()
             for c0 in chunks:
