@@ -176,11 +176,11 @@ class SlabHelmholtz:
         self.scatter = PETSc.Scatter().create(self.vec, src, self.slab, dst)
         # the same map as a matrix Q (slab <- reduced), to carry other operators into the slab layout
         n_loc, n_glob = vec.getLocalSize(), vec.getSize()
-        Q = PETSc.Mat().createAIJ([(n_slab, n_glob), (n_loc, n_glob)], nnz=(1, 1), comm=vec.getComm())
-        Q.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
-        rows, cols = dst.getIndices(), src.getIndices()
-        for k in range(rows.size):  # (set-up only)
-            Q.setValue(int(rows[k]), int(cols[k]), 1.0)
+        Q = PETSc.Mat().create(comm=vec.getComm())
+        Q.setSizes([(n_slab, n_glob), (n_loc, n_glob)])
+        Q.setType(PETSc.Mat.Type.AIJ)
+        Q.setPreallocationCOO(dst.getIndices(), src.getIndices())  # (rows owned elsewhere: COO sends them)
+        Q.setValuesCOO(np.ones(n_loc))
         Q.assemble()
         self.Q = Q
 
@@ -201,14 +201,9 @@ class SlabHelmholtz:
         b = np.asarray(b, dtype=float)
         cols = b.reshape(b.shape[0], -1)
         x = np.empty_like(cols)
-        fwd, rev = PETSc.ScatterMode.FORWARD, PETSc.ScatterMode.REVERSE
-        ins = PETSc.InsertMode.INSERT_VALUES
         for j in range(cols.shape[1]):
-            self.vec.array[:] = cols[:, j]
-            self.scatter.scatter(self.vec, self.slab, ins, fwd)
-            self.t.solve(self.slab.getArray().reshape(self.t.local_shape + (self.ncomp,)))
-            self.scatter.scatter(self.slab, self.vec, ins, rev)
-            x[:, j] = self.vec.getArray(readonly=True)
+            self.t.solve(self.to_slab(cols[:, j]))
+            x[:, j] = self.from_slab()
         return x.reshape(b.shape)
 
 
