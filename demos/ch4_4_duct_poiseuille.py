@@ -172,10 +172,7 @@ STEADY_FROM = 0.8           # shape measures averaged over the last 20 % of the 
 # across one side only).
 
 # +
-MIRROR_SLIPPER_UM = 0.28     # 0.1 a, a = 2.8 µm
-OFFSET_SLIPPER_UM = 0.25
-DEPTH_MIN_UM = 0.25
-DEPTH_RATIO_2D = 0.5
+from rbc_fem.analysis.shapes3d import classify_shape as classify  # the rules above (one copy, in the library)
 
 
 def inside_raster(X, tri, g):
@@ -238,14 +235,6 @@ def shape_measures(X_um, tri, H):
             "D_x": float(-coef[1] * (ext[0] / 2) ** 2), "D_y": float(-coef[2] * (ext[1] / 2) ** 2)}
 
 
-def classify(m):
-    """parachute / 2D parachute / slipper / disc from :func:`shape_measures` (the rules above)."""
-    if max(m["s_yz"], m["s_xz"]) > MIRROR_SLIPPER_UM or math.hypot(m["d_x"], m["d_y"]) > OFFSET_SLIPPER_UM:
-        return "slipper"
-    big, small = max(m["D_x"], m["D_y"]), min(m["D_x"], m["D_y"])
-    if big < DEPTH_MIN_UM:
-        return "disc"
-    return "parachute" if small >= DEPTH_RATIO_2D * big else "2D parachute"
 
 
 def self_check(X_rest_um, tri):

@@ -24,7 +24,6 @@
 # `python demos/ch4_5_constriction.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
 
 # +
-import json
 import math
 import time
 from pathlib import Path
@@ -35,7 +34,6 @@ import numpy as np
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.cell3d import node_areas, principal_axes
 from rbc_fem.effects import imposed_flow
-from rbc_fem.geometry.constriction import channel_wall_um
 from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
@@ -143,10 +141,7 @@ if args.profile == "dissertation" and comm.rank == 0 and not args.smoke:
 # 10 % of the rest shape's.
 
 # +
-MIRROR_SLIPPER_UM = 0.28
-OFFSET_SLIPPER_UM = 0.25
-DEPTH_MIN_UM = 0.25
-DEPTH_RATIO_2D = 0.5
+from rbc_fem.analysis.shapes3d import classify_shape as classify  # the rules above (one copy, in the library)
 DISC_B_TOL = 0.10
 
 
@@ -173,13 +168,6 @@ def shape_measures(X_um, tri):
             "D_x": float(-coef[1] * (ext[0] / 2) ** 2), "D_y": float(-coef[2] * (ext[1] / 2) ** 2)}
 
 
-def classify(m):
-    if max(m["s_yz"], m["s_xz"]) > MIRROR_SLIPPER_UM or math.hypot(m["d_x"], m["d_y"]) > OFFSET_SLIPPER_UM:
-        return "slipper"
-    big, small = max(m["D_x"], m["D_y"]), min(m["D_x"], m["D_y"])
-    if big < DEPTH_MIN_UM:
-        return "disc"
-    return "parachute" if small >= DEPTH_RATIO_2D * big else "2D parachute"
 # -
 
 # ## The marked particle and the rotation
