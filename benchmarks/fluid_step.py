@@ -16,6 +16,7 @@ row's figure includes the rows before it: the first row's is that configuration'
     python benchmarks/fluid_step.py --case 2d
     mpiexec -n 2 python benchmarks/fluid_step.py --case 2d
     python benchmarks/fluid_step.py --case 3d --step monolithic
+    python benchmarks/fluid_step.py --case 3d --steps 10 --advection-kernel both   # the lattice stencil vs DOLFINx
 """
 
 from __future__ import annotations
@@ -58,6 +59,8 @@ def main():
     ap.add_argument("--case", choices=("2d", "3d"), default="2d")
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--step", choices=("lie", "monolithic"), default="lie")
+    ap.add_argument("--advection-kernel", choices=("auto", "dolfinx", "both"), default="auto",
+                    help="how the advection's forms are applied (numerics.advection_kernel); both: a row each")
     args = ap.parse_args()
     if args.steps < 1:
         ap.error(f"--steps {args.steps}: accepted: a whole number of steps >= 1")
@@ -85,13 +88,14 @@ def main():
         print(f"# {dom.description}; ranks = {comm.size}; velocity unknowns {nvel}, pressure {npres}; "
               f"dt = {dt:g} s, ν dt/h² = {nu * dt / dom.h**2:.3g}; system set-up {t_setup:.2f} s")
         print("| projection | advection | set-up s | ms/step | projection % | advection % | diffusion % | "
-              "diffusion its/step | peak RSS so far MiB |")
-        print("|---|---|---|---|---|---|---|---|---|")
+              "diffusion its/step | peak RSS so far MiB | advection forms |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
 
+    kernels = ("auto", "dolfinx") if args.advection_kernel == "both" else (args.advection_kernel,)
     for route in ("schur", "uzawa"):
-        for adv in (True, False):
+        for adv, kernel in [(True, k) for k in kernels] + [(False, "auto")]:
             t1 = time.perf_counter()
-            ls = LieSplitting(system, dt, projection=route, advection=adv)
+            ls = LieSplitting(system, dt, projection=route, advection=adv, advection_kernel=kernel)
             t_ls = time.perf_counter() - t1
             ls.set_velocity(initial)
             ls.step()  # warm-up (first KSP solves, JIT already done)
@@ -110,7 +114,8 @@ def main():
             if comm.rank == 0:
                 print(f"| {route} | {'on' if adv else 'off'} | {t_ls:.2f} | {1e3 * wall:.1f} | "
                       f"{share.get('projection', 0):.0f} | {share.get('advection', 0):.0f} | "
-                      f"{share.get('diffusion', 0):.0f} | {its / args.steps:.1f} | {rss:.0f} |", flush=True)
+                      f"{share.get('diffusion', 0):.0f} | {its / args.steps:.1f} | {rss:.0f} | "
+                      f"{ls.advection.route if adv else '-'} |", flush=True)
 
 
 def monolithic(system, dt, initial, steps, t_setup):

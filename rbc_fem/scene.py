@@ -196,6 +196,10 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
                                    "velocity holds them; Lie step with obstacles only)"),
         "advection": ((bool, str), "auto", lambda v: v == "auto" if isinstance(v, str) else True,
                       "true, false or 'auto' (on when the Reynolds number >= numerics.reynolds_threshold)"),
+        "advection_kernel": ((str,), "auto", lambda v: v in ("auto", "dolfinx", "lattice"),
+                             "'auto' (the advection's forms by the lattice's compiled stencil where it applies: "
+                             "a lattice on one rank without outflow, checked against the forms; else DOLFINx "
+                             "assembly), 'dolfinx' (always assembled) or 'lattice' (the stencil required)"),
         "reynolds_threshold": ((_num,), 1.0, lambda v: v > 0, "a positive Reynolds number"),
         "mass": ((str,), "lumped", lambda v: v in ("lumped", "consistent"), "'lumped' or 'consistent'"),
         "uzawa_eps": ((_num,), 1e-16, lambda v: 0 < v < 1, "a tolerance in (0, 1) ((2.59))"),

@@ -186,7 +186,8 @@ class Simulation:
                             uzawa_eps=num["uzawa_eps"], diffusion_rtol=num["diffusion_rtol"],
                             constraints=self.constraints, pressure=num["pressure_scheme"],
                             convection=num["convection"],
-                            constrained_projection=num["constrained_projection"])
+                            constrained_projection=num["constrained_projection"],
+                            advection_kernel=num["advection_kernel"])
 
     def _time_step(self) -> tuple[float, str]:
         """Δt of the scene, or its a-priori estimate for ``dt = "auto"`` (:mod:`rbc_fem.ib.stability`)."""

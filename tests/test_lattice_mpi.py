@@ -71,7 +71,9 @@ u = np.vstack(comm.allgather(st.u.getArray(readonly=True).reshape(-1, d)))
 Xa = np.vstack(comm.allgather(X))
 order = np.lexsort(np.round(Xa, 12).T[::-1])
 if comm.rank == 0:
-    json.dump({"solver": " ".join(st.linear_solvers().values()), "u": u[order].tolist()}, open(f"X_{comm.size}.json", "w"))
+    names = st.linear_solvers()
+    json.dump({"solver": " ".join(v for k, v in names.items() if k != "advection"), "advection": names.get("advection"),
+               "u": u[order].tolist()}, open(f"X_{comm.size}.json", "w"))
 '''
 
 
@@ -82,12 +84,15 @@ if comm.rank == 0:
 def test_fluid_step_on_two_ranks_equals_one(case, scheme, serial, distributed, tmp_path):
     """Three fluid steps (moving walls, a load): on 2 ranks by the slab transforms, serially by the
     serial lattice solvers; the same velocity to round-off (the monolithic step: one saddle solve;
-    the Lie step: its diffusion and its projection's pressure solve), as the step's
-    ``linear_solvers`` (the run summary's ``fluid_solvers``) says."""
+    the Lie step: its diffusion and its projection's pressure solve, and its advection by the
+    lattice stencil serially, by DOLFINx's assembly on 2 ranks), as the step's ``linear_solvers``
+    (the run summary's ``fluid_solvers``) says."""
     import json
 
     serial_and_two_ranks(STEP, tmp_path, args=(case, scheme))
     one, two = (json.loads((tmp_path / f"X_{n}.json").read_text()) for n in (1, 2))
     assert one["solver"] == serial and two["solver"] == distributed
+    if scheme == "lie":
+        assert one["advection"] == "lattice kernel" and two["advection"] == "DOLFINx assembly (2 ranks: the kernel is serial)"
     u1, u2 = np.array(one["u"]), np.array(two["u"])
     assert np.abs(u2 - u1).max() < 1e-13 * np.abs(u1).max()

@@ -178,9 +178,10 @@ CASES = {c.name: c for c in [
          measured="the explicit coupling at the calibrated estimate itself (dt_safety = 1: 1.10e-6 s), 1.55× "
                   "below the measured blow-up threshold 1.70e-6 s (benchmarks/stable_dt.py --3d)"),
     Case("wall", base_doc(center_um=[6.0, 0.5 + HALF_THICKNESS_UM, 6.0]), explicit_steps=500, semi_steps=20,
-         check=check_wall, measured="the cell 0.5 µm from the lower wall (y = 0) of the 10 µm box"),
+         check=check_wall, heavy=("explicit", "semi-implicit"),  # 7 + 11 s: the default tier's budget
+         measured="the cell 0.5 µm from the lower wall (y = 0) of the 10 µm box"),
     Case("stiff_ka", base_doc(k_a=0.1), explicit_steps=500, semi_steps=20, check=check_stiff_area,
-         semi_dt=5.52e-5, heavy=("semi-implicit",),
+         semi_dt=5.52e-5, heavy=("explicit", "semi-implicit"),
          measured="k_a = 0.1 N/m (10 × (2.19)'s 1e-2): Δt_e falls 9× to 6.1e-8 s; the semi-implicit run at the "
                   "default cell's 100 × Δt_e = 5.52e-5 s (907× its own). At 8e-5 s the default cell is stopped "
                   "by the volume check (+0.59 % at step 11: test_semi_implicit_overshoot_is_stopped)"),

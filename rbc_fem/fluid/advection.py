@@ -13,8 +13,9 @@ with C φ = ∫ (U·∇φ) v, A φ = ∫ (U·∇φ)(U·∇v), and φ^{q+1} = g o
 Remark 2.3.1: stability needs τ <= c h/‖U‖; Q is the smallest integer with
 τ ‖U‖_∞ / h_min <= ``courant`` (default 0.5, checked by the tests).
 
-A and C change with U every step; they are applied matrix-free by assembling their action
-(one vector assembly per sub-step), never as matrices.
+A and C change with U every step; they are applied matrix-free, never as matrices: on a lattice
+(one rank, no outflow) by the compiled stencil of :mod:`.lattice_advection`, checked against the
+forms at set-up, else by assembling their action with DOLFINx (one vector assembly per sub-step).
 """
 
 from __future__ import annotations
@@ -25,9 +26,14 @@ import numpy as np
 import ufl
 
 from .._dolfinx import MPI, PETSc, dolfinx
+from .lattice_advection import LatticeAdvection, lattice_advection
 from .system import FluidSystem
 
-__all__ = ["AdvectionStep"]
+__all__ = ["AdvectionStep", "KERNELS"]
+
+#: ``kernel`` choices: the lattice stencil where it applies (else DOLFINx), always DOLFINx, or the
+#: lattice stencil required
+KERNELS = ("auto", "dolfinx", "lattice")
 
 fem = dolfinx.fem
 
@@ -35,9 +41,12 @@ fem = dolfinx.fem
 class AdvectionStep:
     """Explicit wave-like advection of the reduced velocity, Q chosen from the CFL bound."""
 
-    def __init__(self, system: FluidSystem, dt: float, courant: float = 0.5, max_substeps: int = 10000):
+    def __init__(self, system: FluidSystem, dt: float, courant: float = 0.5, max_substeps: int = 10000,
+                 kernel: str = "auto"):
         if not 0 < courant <= 1.0:
             raise ValueError(f"advection courant = {courant!r}: accepted is 0 < courant <= 1")
+        if kernel not in KERNELS:
+            raise ValueError(f"advection kernel = {kernel!r}: accepted: {', '.join(map(repr, KERNELS))}")
         self.sys, self.dt, self.courant, self.max_substeps = system, dt, courant, max_substeps
         s = system
         V = s.V
@@ -74,7 +83,33 @@ class AdvectionStep:
         self.minv = s.m.copy()
         self.minv.reciprocal()
         self.substeps = 0
+        self.lattice: LatticeAdvection | None = None
+        self.route = "DOLFINx assembly (numerics.advection_kernel = 'dolfinx')"
+        if kernel != "dolfinx":
+            self.lattice, why = lattice_advection(system)
+            if self.lattice is not None:
+                err = self._kernel_error()
+                if err > 1e-10:
+                    self.lattice, why = None, f"the lattice kernel differs from the forms by {err:.1e}"
+            self.route = "lattice kernel" if self.lattice is not None else f"DOLFINx assembly ({why})"
+            if kernel == "lattice" and self.lattice is None:
+                raise ValueError(f"advection kernel = 'lattice': declined, {why}; accepted there: 'auto' or 'dolfinx'")
 
+    def _kernel_error(self) -> float:
+        """max |kernel - assembled| / max |assembled| of C φ and A φ for random U, φ (seeded)."""
+        s, rng = self.sys, np.random.default_rng(11)
+        U, phi, out = s.new_velocity(), s.new_velocity(), s.new_velocity()
+        U.array[:] = rng.standard_normal(U.array.size)
+        phi.array[:] = rng.standard_normal(phi.array.size)
+        s.to_function(U, self.U)
+        self.tau.value = 0.0
+        err = 0.0
+        for form, c_C, c_A in ((self.form_first, 1.0, 0.0), (self.form_A, 0.0, 1.0)):
+            ref = self._apply(form, phi, out).array.copy()
+            got = self.lattice.apply(phi.array, U.array, c_C, c_A, np.empty_like(ref))
+            err = max(err, float(np.abs(got - ref).max() / np.abs(ref).max()))
+        self.tau.value = self.dt
+        return err
     def substep_count(self, u: PETSc.Vec) -> int:
         """Q = ceil(Δt ‖U‖_∞ / (courant · h_min)), ‖U‖ the largest nodal speed."""
         speed = self.sys.max_speed(u)
@@ -107,14 +142,19 @@ class AdvectionStep:
         self.substeps = Q
         tau = self.dt / Q
         self.tau.value = tau
-        s.to_function(U, self.U)
+        kern = self.lattice
+        if kern is None:
+            s.to_function(U, self.U)
+        Ua = U.getArray(readonly=True)
         inflow = s.inflow_local
         g = s.dirichlet_values(t).getArray(readonly=True)[inflow] if inflow.size else None
         prev, cur, nxt, work = self._red
         u.copy(cur)
         m, minv = s.m, self.minv
         # q = 0: (2.64) substituted into (2.65)
-        if _self:
+        if kern is not None:
+            kern.apply(cur.array, Ua, 1.0, 0.5 * tau, work.array)  # C φ⁰ + ½τ A φ⁰
+        elif _self:
             self.sys.reduce(self._assemble(self.form_first_self), work)  # C U + ½τ A U
         else:
             self._apply(self.form_first, cur, work)  # C φ⁰ + ½τ A φ⁰
@@ -133,7 +173,10 @@ class AdvectionStep:
         mArr = m.getArray(readonly=True)
         for q in range(1, Q):
             prev, cur, nxt = cur, nxt, prev
-            self._apply(self.form_A, cur, work)  # A φ^q
+            if kern is not None:
+                kern.apply(cur.array, Ua, 0.0, 1.0, work.array)  # A φ^q
+            else:
+                self._apply(self.form_A, cur, work)
             a = mArr / tau**2
             if self.has_outflow:
                 bG = mG.getArray(readonly=True) / (2 * tau)

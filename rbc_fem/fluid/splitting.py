@@ -69,7 +69,8 @@ class LieSplitting(FluidStep, HasBatchedResponses, NamesItsSolvers):
     def __init__(self, system: FluidSystem, dt: float, *, projection: str = "schur",
                  advection: bool = True, courant: float = 0.5, uzawa_eps: float = 1e-16,
                  diffusion_rtol: float = 1e-8, t0: float = 0.0, constraints=None,
-                 pressure: str = "dissertation", convection: str = "wave", constrained_projection: bool = False):
+                 pressure: str = "dissertation", convection: str = "wave", constrained_projection: bool = False,
+                 advection_kernel: str = "auto"):
         if not dt > 0:
             raise ValueError(f"dt = {dt!r}: the time step must be a positive number of seconds")
         if pressure not in PRESSURE_SCHEMES:
@@ -87,7 +88,8 @@ class LieSplitting(FluidStep, HasBatchedResponses, NamesItsSolvers):
         self.projection = ProjectionStep(system, dt, route=projection, eps=uzawa_eps, pressure=pressure,
                                          constraints=constraints if constrained_projection else None)
         implicit = convection == "semi-implicit"
-        self.advection = AdvectionStep(system, dt, courant=courant) if advection and not implicit else None
+        self.advection = (AdvectionStep(system, dt, courant=courant, kernel=advection_kernel)
+                          if advection and not implicit else None)
         self.diffusion = DiffusionStep(system, dt, rtol=diffusion_rtol, constraints=constraints,
                                        convection=implicit)
         self._grad_p = system.new_velocity() if pressure != "dissertation" else None  # Bᵀ p (+ loads)
@@ -210,11 +212,15 @@ class LieSplitting(FluidStep, HasBatchedResponses, NamesItsSolvers):
 
     def linear_solvers(self) -> dict[str, str]:
         """{"diffusion": ..., "projection": ...}: the solvers of (2.40) and of (2.41)-(2.42) (the Uzawa
-        route names its L_p solve; obstacles name the DLM solve of the diffusion)."""
+        route names its L_p solve; obstacles name the DLM solve of the diffusion), and with advection
+        how its forms are applied (:attr:`.AdvectionStep.route`)."""
         diff, proj = self.diffusion, self.projection
         d = type(diff.dlm).__name__ if diff.dlm is not None else solver_name(diff.fast, diff.ksp)
         p = solver_name(proj.fast, proj.ksp)
-        return {"diffusion": d, "projection": p if proj.route == "schur" else f"uzawa, L_p by {p}"}
+        out = {"diffusion": d, "projection": p if proj.route == "schur" else f"uzawa, L_p by {p}"}
+        if self.advection is not None:
+            out["advection"] = self.advection.route
+        return out
 
     # -- state --------------------------------------------------------------------------------
     def state(self) -> dict[str, np.ndarray]:
