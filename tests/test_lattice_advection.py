@@ -2,6 +2,8 @@
 to round-off, exact values on fields whose integrals are known, the same step as DOLFINx's assembly,
 and the cases it declines."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -119,3 +121,37 @@ def test_kernel_builds_in_a_fresh_cache(tmp_path, monkeypatch):
     built = list((tmp_path / "cache").glob("_rbc_fem_advection_*.so"))
     assert len(built) == 1 and not [p for p in (tmp_path / "cache").iterdir() if p.is_dir()]
     assert kernel_module().lib.rbc_adv3 is not None and mod.lib.rbc_adv2 is not None
+
+
+PLANES = '''
+import json
+import numpy as np
+from rbc_fem._dolfinx import MPI
+from rbc_fem.domain import box, rectangle
+from rbc_fem.fluid import FlowConditions, FluidSystem, Wall
+from rbc_fem.fluid.advection import AdvectionStep
+from rbc_fem.params import FluidParameters
+out = []
+for dom, per in [(rectangle(4, 4, 0.25), (1,)), (box((4, 3, 4), 0.25), (0, 2)), (box((3, 4, 4), 0.25), (2,))]:
+    d = dom.gdim
+    walls = [Wall((f"{'xyz'[a]}min", f"{'xyz'[a]}max"), [0.0] * d) for a in range(d) if a not in per]
+    adv = AdvectionStep(FluidSystem(dom, FluidParameters(), FlowConditions(periodic=per, walls=walls)), 1e-7)
+    out.append([adv.route, adv._kernel_error()])
+if MPI.COMM_WORLD.rank == 0:
+    json.dump(out, open("planes.json", "w"))
+'''
+
+
+@pytest.mark.mpi
+def test_planes_on_two_ranks_equal_the_assembled_forms(tmp_path):
+    """On 2 ranks each takes the cubes of a block of planes (of the axis, periodic or walled, that
+    keeps most nodes on their rank) and the next plane by a VecScatter, and adds its result back:
+    the forms to round-off against DOLFINx's distributed assembly, in 2D and 3D."""
+    import json
+
+    from conftest import run_script
+
+    run_script(PLANES, tmp_path, ranks=2)
+    for route, err in json.loads((tmp_path / "planes.json").read_text()):
+        assert re.fullmatch(r"lattice kernel, in planes of axis [0-2] on 2 ranks \(\d+ % of the nodes on their rank\)", route)
+        assert err < 1e-13

@@ -85,7 +85,7 @@ def test_fluid_step_on_two_ranks_equals_one(case, scheme, serial, distributed, t
     """Three fluid steps (moving walls, a load): on 2 ranks by the slab transforms, serially by the
     serial lattice solvers; the same velocity to round-off (the monolithic step: one saddle solve;
     the Lie step: its diffusion and its projection's pressure solve, and its advection by the
-    lattice stencil serially, by DOLFINx's assembly on 2 ranks), as the step's ``linear_solvers``
+    lattice stencil, on 2 ranks in blocks of planes), as the step's ``linear_solvers``
     (the run summary's ``fluid_solvers``) says."""
     import json
 
@@ -93,6 +93,6 @@ def test_fluid_step_on_two_ranks_equals_one(case, scheme, serial, distributed, t
     one, two = (json.loads((tmp_path / f"X_{n}.json").read_text()) for n in (1, 2))
     assert one["solver"] == serial and two["solver"] == distributed
     if scheme == "lie":
-        assert one["advection"] == "lattice kernel" and two["advection"] == "DOLFINx assembly (2 ranks: the kernel is serial)"
+        assert one["advection"] == "lattice kernel" and two["advection"].startswith("lattice kernel, in planes of axis")
     u1, u2 = np.array(one["u"]), np.array(two["u"])
     assert np.abs(u2 - u1).max() < 1e-13 * np.abs(u1).max()

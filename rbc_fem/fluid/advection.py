@@ -26,7 +26,7 @@ import numpy as np
 import ufl
 
 from .._dolfinx import MPI, PETSc, dolfinx
-from .lattice_advection import LatticeAdvection, lattice_advection
+from .lattice_advection import AdvectionKernel, lattice_advection
 from .system import FluidSystem
 
 __all__ = ["AdvectionStep", "KERNELS"]
@@ -83,15 +83,17 @@ class AdvectionStep:
         self.minv = s.m.copy()
         self.minv.reciprocal()
         self.substeps = 0
-        self.lattice: LatticeAdvection | None = None
+        self.lattice: AdvectionKernel | None = None
         self.route = "DOLFINx assembly (numerics.advection_kernel = 'dolfinx')"
         if kernel != "dolfinx":
             self.lattice, why = lattice_advection(system)
+            if not s.comm.allreduce(self.lattice is not None, op=MPI.LAND) and self.lattice is not None:
+                self.lattice, why = None, "declined on another rank"
             if self.lattice is not None:
                 err = self._kernel_error()
                 if err > 1e-10:
                     self.lattice, why = None, f"the lattice kernel differs from the forms by {err:.1e}"
-            self.route = "lattice kernel" if self.lattice is not None else f"DOLFINx assembly ({why})"
+            self.route = why if self.lattice is not None else f"DOLFINx assembly ({why})"
             if kernel == "lattice" and self.lattice is None:
                 raise ValueError(f"advection kernel = 'lattice': declined, {why}; accepted there: 'auto' or 'dolfinx'")
 
@@ -107,7 +109,9 @@ class AdvectionStep:
         for form, c_C, c_A in ((self.form_first, 1.0, 0.0), (self.form_A, 0.0, 1.0)):
             ref = self._apply(form, phi, out).array.copy()
             got = self.lattice.apply(phi.array, U.array, c_C, c_A, np.empty_like(ref))
-            err = max(err, float(np.abs(got - ref).max() / np.abs(ref).max()))
+            comm = s.comm
+            num = comm.allreduce(float(np.abs(got - ref).max(initial=0.0)), op=MPI.MAX)
+            err = max(err, num / comm.allreduce(float(np.abs(ref).max(initial=0.0)), op=MPI.MAX))
         self.tau.value = self.dt
         return err
     def substep_count(self, u: PETSc.Vec) -> int:
@@ -149,16 +153,21 @@ class AdvectionStep:
         inflow = s.inflow_local
         g = s.dirichlet_values(t).getArray(readonly=True)[inflow] if inflow.size else None
         prev, cur, nxt, work = self._red
-        u.copy(cur)
         m, minv = s.m, self.minv
         # q = 0: (2.64) substituted into (2.65)
-        if kern is not None:
-            kern.apply(cur.array, Ua, 1.0, 0.5 * tau, work.array)  # C φ⁰ + ½τ A φ⁰
+        if kern is not None:  # C φ⁰ + ½τ A φ⁰ (self-advection: φ⁰ = U, one gather of it)
+            kern.apply(Ua if _self else u.getArray(readonly=True), Ua, 1.0, 0.5 * tau, work.array)
         elif _self:
             self.sys.reduce(self._assemble(self.form_first_self), work)  # C U + ½τ A U
         else:
-            self._apply(self.form_first, cur, work)  # C φ⁰ + ½τ A φ⁰
+            self._apply(self.form_first, u, work)  # C φ⁰ + ½τ A φ⁰
         work.pointwiseMult(work, minv)
+        if Q == 1 and not self.has_outflow:  # one sub-step: φ¹ in place, no copies
+            u.axpy(-tau, work)
+            if g is not None:
+                u.array[inflow] = g
+            return u
+        u.copy(cur)
         cur.copy(nxt)
         nxt.axpy(-tau, work)
         if self.has_outflow:

@@ -15,7 +15,8 @@ S_i = Σ_k g_{ki}, the exact integrals (∫ N_k N_m = κ (1 + δ_km), κ = |T|/(
 summed over the simplices at node i. The kernel evaluates c_C C φ + c_A A φ in one pass over the
 lattice cubes, row by row (the rows' nodes gathered into contiguous buffers, so the compiler
 vectorises along them), with periodic axes wrapped: the sum over periodic images that the reduced
-vector's Rᵀ does. Its C source is compiled once per machine by cffi (as FFCx compiles forms)
+vector's Rᵀ does. On several ranks each rank runs it on a block of planes of axis 0 plus the next
+plane, gathered and added back by a PETSc VecScatter (:class:`PlanesAdvection`). Its C source is compiled once per machine by cffi (as FFCx compiles forms)
 into the user's cache. :class:`~.advection.AdvectionStep` checks it against the assembled forms at
 set-up and otherwise assembles them with DOLFINx, whose cell loop is the cost it removes
 (docs/measurements.md).
@@ -32,7 +33,20 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LatticeAdvection", "lattice_advection", "kernel_module"]
+from typing import Protocol
+
+from .._dolfinx import PETSc
+
+__all__ = ["AdvectionKernel", "LatticeAdvection", "PlanesAdvection", "lattice_advection", "planes_advection",
+           "kernel_module"]
+
+
+class AdvectionKernel(Protocol):
+    """What :class:`~.advection.AdvectionStep` asks of a kernel: the two forms on this rank's part
+    of the reduced vectors."""
+
+    def apply(self, phi: np.ndarray, U: np.ndarray, c_C: float, c_A: float, out: np.ndarray) -> np.ndarray:
+        """out[:] = c_C C(U) φ + c_A A(U) φ."""
 
 _CDEF = """
 void rbc_gather(const double* x, const long* idx, long n, int d, double* out);
@@ -293,23 +307,121 @@ class LatticeAdvection:
             u = p
         else:
             self._gather(U, self.lut, u)
-        self._fn(self._ptr(p), self._ptr(u), self._ptr(b), self._ptr(self._identity, "long*"),
-                 self._ptr(self.shape, "long*"), self._ptr(self.periodic, "int*"), self.h, float(c_C), float(c_A))
+        self.apply_in_lattice_order(p, u, c_C, c_A, b)
         return self._gather(b, self.perm, out)
 
+    def apply_in_lattice_order(self, phi: np.ndarray, U: np.ndarray, c_C: float, c_A: float,
+                               out: np.ndarray) -> np.ndarray:
+        """:meth:`apply` for arrays already in lattice order (unchecked: the caller's buffers)."""
+        self._fn(self._ptr(phi), self._ptr(U), self._ptr(out), self._ptr(self._identity, "long*"),
+                 self._ptr(self.shape, "long*"), self._ptr(self.periodic, "int*"), self.h, float(c_C), float(c_A))
+        return out
 
-def lattice_advection(system) -> tuple[LatticeAdvection | None, str]:
-    """The kernel of ``system``'s velocity, unchecked, or (None, why not): it needs a lattice on one
-    rank whose every axis is periodic or bounded by walls (no outflow, where (2.65) has its
-    boundary mass m_Γ)."""
+
+class PlanesAdvection:
+    """The kernel on several ranks: each rank takes the cubes of a block of planes of axis 0, its
+    nodes and the next plane's gathered by a PETSc VecScatter from the distributed reduced vector,
+    and its result added back by the reverse scatter (the next rank's plane and this one's sum)."""
+
+    def __init__(self, vec: PETSc.Vec, block_dofs: np.ndarray, shape: tuple[int, ...], periodic: tuple[bool, ...],
+                 h: float):
+        self.d = len(shape)
+        self.kernel = LatticeAdvection(np.arange(int(np.prod(shape)), dtype=np.int64), shape, periodic, h)
+        self.vec = vec.duplicate()
+        self.local = PETSc.Vec().createSeq(block_dofs.size, comm=PETSc.COMM_SELF)
+        src = PETSc.IS().createGeneral(block_dofs.astype(PETSc.IntType), comm=PETSc.COMM_SELF)
+        self.scatter = PETSc.Scatter().create(self.vec, src, self.local, None)
+        self._phi = np.empty(block_dofs.size)
+        self._U = np.empty(block_dofs.size)
+        self._b = np.empty(block_dofs.size)
+
+    def _gather(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
+        self.vec.array[:] = values
+        self.scatter.scatter(self.vec, self.local, PETSc.InsertMode.INSERT_VALUES, PETSc.ScatterMode.FORWARD)
+        out[:] = self.local.getArray(readonly=True)
+        return out
+
+    def apply(self, phi: np.ndarray, U: np.ndarray, c_C: float, c_A: float, out: np.ndarray) -> np.ndarray:
+        """out[:] = c_C C(U) φ + c_A A(U) φ on this rank's part of the reduced vectors."""
+        p = self._gather(phi, self._phi)
+        u = p if U is phi else self._gather(U, self._U)
+        self.kernel.apply_in_lattice_order(p, u, c_C, c_A, self._b)
+        self.local.array[:] = self._b
+        self.vec.set(0.0)
+        self.scatter.scatter(self.local, self.vec, PETSc.InsertMode.ADD_VALUES, PETSc.ScatterMode.REVERSE)
+        out[:] = self.vec.getArray(readonly=True)
+        return out
+
+
+def planes_advection(system, vec: PETSc.Vec):
+    """(PlanesAdvection, why) on several ranks, or (None, why not)."""
+    s, comm = system, system.comm
+    d, lat = s.d, s.domain.lattice
+    periodic = tuple(a in s.flow.periodic for a in range(d))
+    idx = lat.index_of(s.node_coordinates())
+    shape = tuple(n if periodic[a] else n + 1 for a, n in enumerate(lat.shape))
+    for a in range(d):
+        if periodic[a]:
+            idx[:, a] %= shape[a]
+    lin = np.ravel_multi_index(idx.T, shape)
+    first = vec.getOwnershipRange()[0] // d
+    lins = comm.allgather(lin)
+    firsts = comm.allgather(first)
+    node = np.full(int(np.prod(shape)), -1, dtype=np.int64)  # lattice index -> global reduced node
+    for l_r, f_r in zip(lins, firsts):
+        node[l_r] = f_r + np.arange(l_r.size)
+    if np.any(node < 0) or sum(l_r.size for l_r in lins) != node.size:
+        return None, "the reduced nodes are not the lattice's"
+    # the axis cut into blocks of planes and the blocks' order over the ranks that leave most nodes
+    # on their own rank (DOLFINx's partition is not in planes). The Kuhn and right-diagonal
+    # triangulations are invariant under a permutation of the axes (not under a reflection), so the
+    # chosen axis becomes the blocks' first axis, U's components permuted alike.
+    best = None
+    for ax in range(d):
+        cubes = shape[ax] if periodic[ax] else shape[ax] - 1
+        counts = np.array([cubes // comm.size + (r < cubes % comm.size) for r in range(comm.size)])
+        if counts.min() < 1:
+            continue
+        for reverse in (False, True):
+            slot = comm.size - 1 - comm.rank if reverse else comm.rank
+            lo = int(counts[:slot].sum())
+            own = comm.allreduce(int(((idx[:, ax] >= lo) & (idx[:, ax] < lo + counts[slot])).sum()))
+            if best is None or own > best[0]:
+                best = (own, ax, lo, int(counts[slot]))
+    if best is None:
+        return None, f"fewer planes of cubes than ranks ({comm.size}) along every axis"
+    own, ax, lo, count = best
+    order = [ax] + [a for a in range(d) if a != ax]
+    planes = (lo + np.arange(count + 1)) % shape[ax]
+    block = np.moveaxis(node.reshape(shape), ax, 0)[planes]
+    dofs = (block.reshape(-1, 1) * d + np.asarray(order)).reshape(-1)
+    local_shape = tuple(block.shape)
+    local_periodic = (False,) + tuple(periodic[a] for a in order[1:])
+    share = own / node.size
+    return PlanesAdvection(vec, dofs, local_shape, local_periodic, lat.spacing), \
+        f"lattice kernel, in planes of axis {ax} on {comm.size} ranks ({100 * share:.0f} % of the nodes on their rank)"
+
+
+def lattice_advection(system) -> tuple[AdvectionKernel | None, str]:
+    """The kernel of ``system``'s velocity, unchecked, and its route, or (None, why not): it needs a
+    lattice whose every axis is periodic or bounded by walls (no outflow, where (2.65) has its
+    boundary mass m_Γ); on several ranks :class:`PlanesAdvection`."""
     s = system
     dom = s.domain
     if dom.kind != "lattice":
         return None, "the mesh is not a lattice"
-    if s.comm.size > 1:
-        return None, f"{s.comm.size} ranks: the kernel is serial"
     if s.flow.outflows:
         return None, "outflow boundaries"
+    if s.comm.size > 1:
+        why = ""
+        try:
+            kernel_module()
+        except Exception as exc:  # every rank learns of it before the collectives of planes_advection
+            why = f"the C kernel did not build ({type(exc).__name__}: {exc})"
+        whys = [w for w in s.comm.allgather(why) if w]
+        if whys:
+            return None, whys[0]
+        return planes_advection(s, s.new_velocity())
     d, lat = dom.gdim, dom.lattice
     idx = lat.index_of(s.node_coordinates())
     periodic = tuple(a in s.flow.periodic for a in range(d))
