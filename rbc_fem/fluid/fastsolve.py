@@ -335,6 +335,11 @@ class LatticeStokesSchur(_PythonPC):
 
     def __init__(self, iu, ip, d, helmholtz: LatticeHelmholtz, schur: LatticeSchur, B, wall, pin: int):
         self.iu, self.ip, self.d = iu, ip, d
+        # B and Bᵀ with the walls' columns / rows dropped once (the same sums as masking the
+        # vectors at every product: the dropped terms were zeros)
+        B = B.tocsr(copy=True)
+        B.data[np.asarray(wall)[B.indices]] = 0.0
+        B.eliminate_zeros()  # (keeps the other entries' order: each row sums the same terms in turn)
         self.helmholtz, self.schur, self.B, self.BT = helmholtz, schur, B, B.T.tocsr()
         self.wall, self.pin = wall, pin  # wall: the reduced velocity dofs on walls (bool)
         self.pin_p = int(np.flatnonzero(ip == pin)[0])
@@ -348,15 +353,11 @@ class LatticeStokesSchur(_PythonPC):
 
     def divergence(self, u: np.ndarray) -> np.ndarray:
         """B u with the walls' columns removed."""
-        u = u.copy()
-        u[self.wall] = 0.0
         return self.B @ u
 
     def gradient(self, p: np.ndarray) -> np.ndarray:
         """Bᵀ p with the walls' rows removed."""
-        w = self.BT @ p
-        w[self.wall] = 0.0
-        return w
+        return self.BT @ p
 
     def solve_array(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=float)
