@@ -87,20 +87,42 @@ def test_step_with_the_stencil_equals_the_assembled_step():
         assert np.abs(y - u0.array).max() > 1e-3  # the step moved the field
 
 
-def test_declines_non_lattice_and_outflow_with_reasons():
-    """A gmsh mesh and an outflow boundary fall back to DOLFINx's assembly and say why;
-    ``kernel = 'lattice'`` then stops with the reason and the accepted choices."""
-    s = FluidSystem(rectangle_gmsh(2.0, 1.0, 0.25, periodic_axes=(0,)), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
+def test_declines_a_gmsh_mesh_with_the_reason():
+    """A gmsh mesh falls back to DOLFINx's assembly and says why; ``kernel = 'lattice'`` then stops
+    with the reason and the accepted choices; an unknown kernel is refused."""
+    s = FluidSystem(rectangle_gmsh(2.0, 1.0, 0.25, periodic_axes=(0,)), FLUID,
+                    FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
     adv = AdvectionStep(s, 1e-7)
     assert adv.lattice is None and "not a lattice" in adv.route
-    flow = FlowConditions(walls=[Wall(("ymin", "ymax"))], outflows=[Outflow(("xmax",))],
-                          inflows=[Inflow(("xmin",), parabolic_profile(0, 1, 0.0, 1e-6, 1e-3, 2))])
-    s = FluidSystem(rectangle(2.0, 1.0, 0.25), FLUID, flow)
-    assert "outflow" in AdvectionStep(s, 1e-7).route
-    with pytest.raises(ValueError, match=r"advection kernel = 'lattice': declined, outflow boundaries.*'auto' or 'dolfinx'"):
+    with pytest.raises(ValueError, match=r"advection kernel = 'lattice': declined, the mesh is not a lattice.*'auto' or 'dolfinx'"):
         AdvectionStep(s, 1e-7, kernel="lattice")
     with pytest.raises(ValueError, match=r"advection kernel = 'fast'.*'auto', 'dolfinx', 'lattice'"):
         AdvectionStep(s, 1e-7, kernel="fast")
+
+
+def test_inflow_and_outflow_step_equals_the_assembled_step():
+    """A channel with a parabolic inflow and an outflow (the boundary term m_Γ of (2.65) assembled,
+    C φ by the stencil), Q = 3: the same step as DOLFINx's assembly to round-off, the inflow values
+    imposed."""
+    um = 1.0
+    flow = FlowConditions(walls=[Wall(("ymin", "ymax"))], outflows=[Outflow(("xmax",))],
+                          inflows=[Inflow(("xmin",), parabolic_profile(0, 1, 0.0, 1e-6, um, 2))])
+    s = FluidSystem(rectangle(2.0, 1.0, 0.125), FLUID, flow)
+    rng = np.random.default_rng(9)
+    u0 = s.from_callable(lambda x: np.vstack([um * 4 * x[1] / 1e-6 * (1 - x[1] / 1e-6), 0 * x[0]]))
+    u0.array[:] += 0.1 * rng.uniform(-1, 1, u0.array.size)
+    dt = 3 * 0.5 * 0.125e-6 / np.abs(u0.array.reshape(-1, 2)).max() / 1.5
+    out = {}
+    for kernel in ("lattice", "dolfinx"):
+        adv = AdvectionStep(s, dt, kernel=kernel)
+        a = u0.copy()
+        adv(a, 0.0)
+        assert adv.substeps == 3, adv.substeps
+        out[kernel] = a.array.copy()
+    assert adv.route.startswith("DOLFINx") and AdvectionStep(s, dt).route == "lattice kernel"
+    y = out["dolfinx"]
+    assert np.abs(out["lattice"] - y).max() < 1e-13 * np.abs(y).max()
+    assert np.abs(y - u0.array).max() > 1e-3 * um
 
 
 def test_kernel_refuses_wrong_arrays():

@@ -14,8 +14,9 @@ Remark 2.3.1: stability needs τ <= c h/‖U‖; Q is the smallest integer with
 τ ‖U‖_∞ / h_min <= ``courant`` (default 0.5, checked by the tests).
 
 A and C change with U every step; they are applied matrix-free, never as matrices: on a lattice
-(one rank, no outflow) by the compiled stencil of :mod:`.lattice_advection`, checked against the
-forms at set-up, else by assembling their action with DOLFINx (one vector assembly per sub-step).
+by the compiled stencil of :mod:`.lattice_advection` (on several ranks in blocks of planes),
+checked against the forms at set-up (with outflows the boundary mass m_Γ is still assembled), else
+by assembling their action with DOLFINx (one vector assembly per sub-step).
 """
 
 from __future__ import annotations
@@ -147,7 +148,7 @@ class AdvectionStep:
         tau = self.dt / Q
         self.tau.value = tau
         kern = self.lattice
-        if kern is None:
+        if kern is None or self.has_outflow:  # (the outflow mass m_Γ is assembled: a boundary integral)
             s.to_function(U, self.U)
         Ua = U.getArray(readonly=True)
         inflow = s.inflow_local
@@ -172,7 +173,11 @@ class AdvectionStep:
         nxt.axpy(-tau, work)
         if self.has_outflow:
             mG = s.reduce(self._assemble(self.form_mG), self._mG)
-            z = self._apply(self.form_C, cur, work)
+            if kern is not None:
+                z = work
+                kern.apply(cur.array, Ua, 1.0, 0.0, z.array)  # C φ⁰
+            else:
+                z = self._apply(self.form_C, cur, work)
             z.pointwiseMult(z, minv)
             z.pointwiseMult(z, mG)
             z.pointwiseMult(z, minv)

@@ -404,14 +404,11 @@ def planes_advection(system, vec: PETSc.Vec):
 
 def lattice_advection(system) -> tuple[AdvectionKernel | None, str]:
     """The kernel of ``system``'s velocity, unchecked, and its route, or (None, why not): it needs a
-    lattice whose every axis is periodic or bounded by walls (no outflow, where (2.65) has its
-    boundary mass m_Γ); on several ranks :class:`PlanesAdvection`."""
+    lattice (any boundaries: the forms are volume integrals); on several ranks :class:`PlanesAdvection`."""
     s = system
     dom = s.domain
     if dom.kind != "lattice":
         return None, "the mesh is not a lattice"
-    if s.flow.outflows:
-        return None, "outflow boundaries"
     if s.comm.size > 1:
         why = ""
         try:
