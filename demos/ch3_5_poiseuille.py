@@ -137,8 +137,9 @@ if "outcomes" not in PARTS:
 # 2.5e-6 s in the quick profile. The spans
 # scale as 1/Ca from the Ca = 9.093 span (130 ms quick; the slower circuits below it are given
 # longer: 400 ms at Ca = 3.637, where the α = 0 circuit of Table 3.1 is 171 ms and ours, on the
-# evidence of Ca = 9.093, about twice that). The quick profile runs α = 0.01 at Ca = 9.093 and
-# 3.637, α = 0.1 at 9.093 and the two shapes at 36.373 (five cases, ≈ 70 000 steps); the
+# evidence of Ca = 9.093, about twice that). The quick profile runs the α = 0.05 column (four
+# cases), α = 0.01 at Ca = 9.093 and 3.637, α = 0.1 at 9.093 and the two shapes at 36.373 (nine
+# cases, ≈ 125 000 steps); the
 # dissertation profile every entry, 0.5 s each (1 s at Ca = 3.637 and 5.456; 0.5 s × 9.093 / Ca above
 # 9.093): ≈ 1.7·10⁶ steps on 80 × 10 µm at h = 1/8 µm, ≈ 17 h of CPU at the ≈ 35 ms per step measured on
 # that grid (docs/results/ch3_dissertation_grid.md); not run.
@@ -172,7 +173,7 @@ def part_cases(parts, profile: str) -> list:
     if "table31" in parts:
         for alpha, col in TABLE_3_1.items():
             for ca, ref in col.items():
-                if quick and (alpha, ca) not in ((0.01, 9.093), NO_TT_TEXT):
+                if quick and alpha != 0.05 and (alpha, ca) not in ((0.01, 9.093), NO_TT_TEXT):
                     continue
                 kind = "swinging-no-tt" if ref is None or (alpha, ca) == NO_TT_TEXT else "tt-period"
                 offset = 2.0 if alpha == 0.05 else 0.5   # as slipper_alpha0.05 (the 0.5 µm start snakes)
