@@ -19,12 +19,16 @@
 # The scene is `rbc_fem/scenes/ch4_4_duct_poiseuille.toml`; this script runs one case per
 # (H, gradient, α, inclination) through `overrides`, farmed over the ranks (`rbc_fem.runs.run_cases`).
 #
-# `python demos/ch4_4_duct_poiseuille.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+# `python demos/ch4_4_duct_poiseuille.py [--profile quick|dissertation] [--case TAG ...] [--smoke] [--out DIR] [--record]`
+# (`--case TAG`, repeatable: only the profile's cases of these tags, e.g. `H10_g1e-07_a0`; an
+# unknown tag stops the demo with the list of the profile's tags, before anything is built)
 
 # +
 import json
 import math
+import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -37,6 +41,9 @@ from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import RunResult, demo_arguments, markdown_table, read_rows, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
+_case_parser = argparse.ArgumentParser(add_help=False)
+_case_parser.add_argument("--case", action="append", default=[])
+_case_args, sys.argv[1:] = _case_parser.parse_known_args(sys.argv[1:])
 args = demo_arguments("§4.4 the 3D cell in rectangular-duct Poiseuille flow", "output/ch4_4_duct_poiseuille")
 comm = MPI.COMM_WORLD
 SCENE = "ch4_4_duct_poiseuille"
@@ -128,6 +135,18 @@ else:
     CASES = [(10, 1e-7, 0.0, 0.0), (10, 1e-6, 0.0, 0.0), (10, 1e-7, 0.1, 0.0), (10, 1e-7, 0.0, TILT_DEG),
              (20, 1e-7, 0.0, 0.0)]
     SPAN = SPAN_QUICK
+def tag_of(case):
+    H, g, a, tilt = case
+    return f"H{H}_g{g:.2g}_a{a:g}" + (f"_tilt{tilt:g}" if tilt else "")
+
+
+if _case_args.case:  # --case TAG: only these of the profile's cases
+    _tags = [tag_of(c) for c in CASES]
+    _unknown = [t for t in _case_args.case if t not in _tags]
+    if _unknown:
+        raise SystemExit(f"--case {', '.join(_unknown)}: not a case of the {args.profile} profile; accepted: "
+                         + ", ".join(_tags))
+    CASES = [c for c in CASES if tag_of(c) in _case_args.case]
 steps = 3 if args.smoke else None
 if args.profile == "dissertation" and comm.rank == 0 and not args.smoke:
     # measured by a timed start (docs/results/ch4_4_duct_poiseuille.md): H = 10 at h = 5/16 µm sets up in
@@ -261,11 +280,6 @@ def self_check(X_rest_um, tri):
 # of the final frame.
 
 # +
-def tag_of(case):
-    H, g, a, tilt = case
-    return f"H{H}_g{g:.2g}_a{a:g}" + (f"_tilt{tilt:g}" if tilt else "")
-
-
 def run_one(case, sub):
     H, g, alpha, tilt = case
     tag = tag_of(case)
