@@ -20,7 +20,7 @@
 # (`rbc_fem/scenes/ch3_4_intermittency.toml`: 24 µm periodic length, h = 1/4 µm, N = 76,
 # semi-implicit coupling, γ̇Δt = 0.02, 130 strain units per case, the first 15 left out).
 #
-# `[mpiexec -n 2] python demos/ch3_4_1_shape_memory.py [--profile quick|dissertation] [--alphas A ...] [--smoke] [--out DIR] [--record]`
+# `[mpiexec -n 2] python demos/ch3_4_1_shape_memory.py [--profile quick|dissertation] [--alphas A ...] [--ladder R ...] [--smoke] [--out DIR] [--record]`
 
 # +
 import argparse
@@ -39,6 +39,7 @@ from rbc_fem.scene import load_scene
 
 _extra = argparse.ArgumentParser(add_help=False)
 _extra.add_argument("--alphas", nargs="+", type=float, help="quick profile: the α values (default 0.05)")
+_extra.add_argument("--ladder", nargs="+", type=float, help="quick profile: the Ca/α values (default the ladder below)")
 _known, sys.argv[1:] = _extra.parse_known_args()
 args = demo_arguments("§3.4.1: n_TT/n_TB against 1/Ca_B^alpha (Fig. 3.20) and the energy peaks (Fig. 3.22)",
                       "output/ch3_4_1_shape_memory")
@@ -61,7 +62,7 @@ SLOPE_DISSERTATION = -0.45
 # every α. The quick profile runs α = 1 on the ladder 2.95 … 3.1, four cases of 130 strain units
 # (the quick lattice's narrow-channel transition lies between Ca = 2.9, TB (§3.4's demo), and 3.1,
 # SW, at α = 1: a first ladder 3.1 … 3.6 swung at 3.1 and 3.2 there, 2026-12-20); `--alphas` picks
-# others (e.g. `--alphas 1 0.05`). α = 0.05 is costly: at γ̇ ≈ 160 1/s the automatic Δt is capped
+# others (e.g. `--alphas 1 0.05`), `--ladder` other Ca/α values (e.g. a bisection of a gap). α = 0.05 is costly: at γ̇ ≈ 160 1/s the automatic Δt is capped
 # at 400 × the explicit estimate, 1.08e-5 s (not γ̇Δt = 0.02), so 130 strain units are ≈ 74 000
 # steps per case (≈ 10 min of CPU), against 6 500 at α = 1. The dissertation profile adds α = 0.1 and 0.5 and a finer ladder
 # round the dissertation's window (3.237-3.242 at α = 1; Ca_B^α = 0.8137, 0.8140 at α = 0.05,
@@ -71,7 +72,7 @@ SLOPE_DISSERTATION = -0.45
 
 # +
 if args.profile == "quick":
-    LADDER = (2.95, 3.0, 3.05, 3.1)
+    LADDER = tuple(_known.ladder) if _known.ladder else (2.95, 3.0, 3.05, 3.1)
     ALPHAS = tuple(_known.alphas) if _known.alphas else (1.0,)
 else:
     LADDER = (3.20, 3.230, 3.237, 3.240, 3.242, 3.25, 3.255, 3.26, 3.30)
