@@ -98,7 +98,7 @@ def _shear_cell(h=0.25, gamma=500.0):
 
 
 @pytest.mark.parametrize("route", ["schur", "slab"])
-@pytest.mark.parametrize("case", ["2d", "3d"])
+@pytest.mark.parametrize("case", ["2d", "3d", "duct"])
 def test_lattice_saddle_solver_equals_the_factored_solve(case, route, monkeypatch):
     """The Fourier solvers of the monolithic step — fastsolve.LatticeStokesSchur (the pressure
     Schur complement B A⁻¹ Bᵀ by one dense block per wavenumber, A⁻¹ by FFT/DST; the default) and
@@ -119,11 +119,15 @@ def test_lattice_saddle_solver_equals_the_factored_solve(case, route, monkeypatc
             periodic=(0,), walls=[Wall(("ymin",), (-1e-3, 0)), Wall(("ymax",), (1e-3, 0))],
             body_forces=[BodyForce((1e4, 0))]))
         u_old = lambda x: np.vstack([1e-3 * np.sin(2 * np.pi * x[0] / 12e-6), 0 * x[0]])
-    else:
+    elif case == "3d":
         s = FluidSystem(box((4, 2, 3), 0.5), FLUID, FlowConditions(
             periodic=(0, 2), walls=[Wall(("ymin",), (-1e-3, 0, 0)), Wall(("ymax",), (1e-3, 0, 0))],
             body_forces=[BodyForce((0, 0, 1e4))]))
         u_old = lambda x: np.vstack([0 * x[0], 1e-3 * np.sin(2 * np.pi * x[0] / 4e-6), 0 * x[0]])
+    else:  # the duct of §4.4: one periodic axis, every other face a wall (S's blocks span the cross-section)
+        s = FluidSystem(box((2, 3, 4), 0.5), FLUID, FlowConditions(
+            periodic=(2,), walls=[Wall(("xmin", "xmax", "ymin", "ymax"))], body_forces=[BodyForce((0, 0, 1e4))]))
+        u_old = lambda x: np.vstack([0 * x[0], 1e-3 * np.sin(2 * np.pi * x[2] / 4e-6), 0 * x[0]])
     F = s.new_velocity()
     F.array[:] = 1e-12 * np.random.default_rng(2).standard_normal(F.getLocalSize())
     uo = s.from_callable(u_old)

@@ -250,7 +250,7 @@ class LatticeSchur(_PinnedLatticeSolver):
         return np.matmul(self.inv_hat, f)
 
 
-def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
+def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**30):
     """A verified :class:`LatticeSchur` for the pressure matrix ``S`` (before its row ``pin`` is
     pinned), or None (see :func:`_schur`; several ranks: :func:`.lattice_mpi.distributed_schur`)."""
     if system.comm.size > 1:
@@ -262,10 +262,12 @@ def lattice_schur(system, S: PETSc.Mat, pin: int, max_bytes: float = 2.0**28):
     return solver if solver is not None and _reproduces(solver, S, pin=pin) else None
 
 
-def _schur(system, entries_of_rows, beta: float, pin: int, max_bytes: float = 2.0**28, coordinates=None):
+def _schur(system, entries_of_rows, beta: float, pin: int, max_bytes: float = 2.0**30, coordinates=None,
+           dense_rows=None):
     """The :class:`LatticeSchur` of a shift-invariant pressure matrix S given by
-    ``entries_of_rows(rows) -> (row, column, value)`` and the mean of its diagonal ``beta``,
-    unchecked.
+    ``entries_of_rows(rows) -> (row, column, value)`` (or, for a dense S, ``dense_rows(rows) ->
+    S[rows, :]``, which needs no index triplets: a tenth of the set-up's memory for the duct's
+    cross-sections of ~10³ pressure nodes) and the mean of its diagonal ``beta``, unchecked.
 
     None unless the domain is a lattice with at least one periodic axis and no outflow (p has the
     constants as null space), the run is serial, every pressure dof sits on a node of T_2h and the
@@ -298,24 +300,38 @@ def _schur(system, entries_of_rows, beta: float, pin: int, max_bytes: float = 2.
     if np.unique(perm).size != perm.size or perm.size != int(np.prod(shape)):
         return None
     # the rows of the reference slab (all periodic indices 0) and their couplings A_δ
-    r_of, c_of, v = entries_of_rows(np.flatnonzero((idx[:, :npa] == 0).all(axis=1)))
+    rows = np.flatnonzero((idx[:, :npa] == 0).all(axis=1))
     inner_shape = shape[npa:]
-    jr = np.ravel_multi_index(idx[r_of, npa:].T, inner_shape) if inner_shape else np.zeros(r_of.size, int)
-    jc = np.ravel_multi_index(idx[c_of, npa:].T, inner_shape) if inner_shape else np.zeros(c_of.size, int)
-    delta = idx[c_of, :npa] - idx[r_of, :npa]  # in [0, n): the column's shift along each periodic axis
+
+    def inner(i):  # the index within the slab of the dofs i
+        return np.ravel_multi_index(idx[i, npa:].T, inner_shape) if inner_shape else np.zeros(np.size(i), int)
+
     # Ŝ_k = Σ_δ A_δ e^{+2πi k·δ/n} on the rfft grid of wavenumbers: the conjugate of a real FFT
     # over δ of the couplings A_δ gathered on the (shift, row, column) grid (a handful of shifts
     # for B D Bᵀ, every shift for the dense B A⁻¹ Bᵀ of LatticeStokesSchur)
     grid = tuple(n_per) + (m, m)
-    lin = np.ravel_multi_index(tuple(delta.T) + (jr, jc), grid)
-    D = np.bincount(lin, weights=v, minlength=int(np.prod(grid))).reshape(grid)
-    S_hat = np.conj(sfft.rfftn(D, axes=tuple(range(npa))))
+    if dense_rows is not None:
+        # every column once: δ is the column's own periodic index (the rows' is 0), each (δ, row,
+        # column) distinct, so placing S[rows, :] is the sum below without its index triplets
+        D = np.zeros(grid)
+        D[tuple(idx[:, :npa].T) + (inner(rows)[:, None], inner(np.arange(idx.shape[0])))] = dense_rows(rows)
+    else:
+        r_of, c_of, v = entries_of_rows(rows)
+        delta = idx[c_of, :npa] - idx[r_of, :npa]  # in [0, n): the column's shift along each periodic axis
+        lin = np.ravel_multi_index(tuple(delta.T) + (inner(r_of), inner(c_of)), grid)
+        D = np.bincount(lin, weights=v, minlength=int(np.prod(grid))).reshape(grid)
+        del r_of, c_of, v, delta, lin
+    S_hat = sfft.rfftn(D, axes=tuple(range(npa)))
+    del D
+    np.conj(S_hat, out=S_hat)
     # k = 0: Ŝ_0 has the constants as its null space; inverting Ŝ_0 + β 11ᵀ/m instead solves
     # every compatible right-hand side up to a constant, which the gauge w[pin] = 0 removes
     # (numpy's pinv keeps round-off eigenvalues of size 1e-15 here: not usable)
     S_hat = S_hat.reshape(-1, m, m)
     S_hat[0] += beta / m  # beta > 0; Ŝ_0 = 0 when every axis is periodic
-    inv_hat = np.linalg.inv(S_hat).reshape(tuple(k_shape) + (m, m))
+    for k in range(S_hat.shape[0]):  # in place, one wavenumber at a time (no second copy of all)
+        S_hat[k] = np.linalg.inv(S_hat[k])
+    inv_hat = S_hat.reshape(tuple(k_shape) + (m, m))
     return LatticeSchur(perm, n_per, inv_hat, pin)
 
 
@@ -403,7 +419,7 @@ def lattice_stokes_schur(stokes):
     iu, ip = stokes.isu.getIndices(), stokes.isp.getIndices()
     solver = LatticeStokesSchur(iu, ip, d, helmholtz, None, B, wall, stokes.pin)
 
-    def entries_of_rows(rows, chunk=8):  # S's columns at the reference slab's pressures (S is symmetric)
+    def dense_rows(rows, chunk=8):  # S's rows at the reference slab's pressures: its columns (S is symmetric)
         n_p = B.shape[0]
         vals = np.empty((rows.size, n_p))
         for c0 in range(0, rows.size, chunk):  # (chunks of columns: the velocity fields are large)
@@ -411,10 +427,10 @@ def lattice_stokes_schur(stokes):
             E = np.zeros((n_p, part.size))
             E[part, np.arange(part.size)] = 1.0
             vals[c0:c0 + part.size] = solver.divergence(solver.velocity_solve(solver.gradient(E))).T
-        return np.repeat(rows, n_p), np.tile(np.arange(n_p), rows.size), vals.reshape(-1)
+        return vals
 
-    beta = float(entries_of_rows(np.array([0]))[2][0])  # S[0, 0]: the scale of the k = 0 term (any β > 0)
-    schur = _schur(s, entries_of_rows, beta, solver.pin_p)
+    beta = float(dense_rows(np.array([0]))[0, 0])  # S[0, 0]: the scale of the k = 0 term (any β > 0)
+    schur = _schur(s, None, beta, solver.pin_p, dense_rows=dense_rows)
     if schur is None:
         return None
     solver.schur = schur
