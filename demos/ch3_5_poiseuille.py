@@ -138,8 +138,9 @@ if "outcomes" not in PARTS:
 # scale as 1/Ca from the Ca = 9.093 span (130 ms quick; the slower circuits below it are given
 # longer: 400 ms at Ca = 3.637, where the α = 0 circuit of Table 3.1 is 171 ms and ours, on the
 # evidence of Ca = 9.093, about twice that). The quick profile runs the α = 0.05 column (four
-# cases), α = 0.01 at Ca = 9.093 and 3.637, α = 0.1 at 9.093 and the two shapes at 36.373 (nine
-# cases, ≈ 125 000 steps); the
+# cases), α = 0.01 at Ca = 9.093 and 3.637, α = 0.1 at 9.093 and seven shapes of Fig. 3.27, all but
+# α = 0.05 at Ca = 9.093 (fourteen cases, ≈ 190 000 steps; `--part table31` and `--part fig3_27`
+# alone each take ≈ 10 minutes on 2 ranks); the
 # dissertation profile every entry, 0.5 s each (1 s at Ca = 3.637 and 5.456; 0.5 s × 9.093 / Ca above
 # 9.093): ≈ 1.7·10⁶ steps on 80 × 10 µm at h = 1/8 µm, ≈ 17 h of CPU at the ≈ 35 ms per step measured on
 # that grid (docs/results/ch3_dissertation_grid.md); not run.
@@ -183,7 +184,7 @@ def part_cases(parts, profile: str) -> list:
     if "fig3_27" in parts:
         for alpha in (0.0, 0.05):
             for ca in FIG_3_27_CA:
-                if quick and ca != 36.373:
+                if quick and (alpha, ca) == (0.05, 9.093):   # from 0.5 µm it snakes (see "Known mismatch")
                     continue
                 cases.append((f"shape_alpha{alpha}_Ca{ca}", alpha, ca, "shape", {profile: part_span(ca, profile)}, 0.5))
     return cases

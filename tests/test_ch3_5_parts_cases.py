@@ -43,10 +43,12 @@ def test_quick_table31_runs_the_alpha005_column_and_two_alpha001_cases():
     assert spans == {3.637: 0.4, 5.456: 0.2, 7.275: 0.13, 9.093: 0.13}
 
 
-def test_quick_fig327_runs_the_highest_ca_at_the_quick_steps():
-    """Δt ∝ 1/Ca and span ∝ 1/Ca above 9.093: 13 000 steps per shape (the quick Δt at 9.093 is 1e-5 s)."""
+def test_quick_fig327_runs_seven_shapes_at_constant_steps():
+    """Every Ca of Fig. 3.27 but α = 0.05 at 9.093 (it snakes from the 0.5 µm start); Δt ∝ 1/Ca and
+    span ∝ 1/Ca above 9.093: 13 000 steps per shape (the quick Δt at 9.093 is 1e-5 s)."""
     cases = quick("fig3_27")
-    assert sorted(cases) == ["shape_alpha0.05_Ca36.373", "shape_alpha0.0_Ca36.373"]
+    assert sorted(cases) == sorted(f"shape_alpha{a}_Ca{ca}" for a in (0.0, 0.05) for ca in demo["FIG_3_27_CA"]
+                                   if (a, ca) != (0.05, 9.093))
     for name, alpha, ca, kind, spans, offset in cases.values():
         assert kind == "shape" and offset == 0.5
         assert spans["quick"] / demo["part_dt"](ca, "quick") == pytest.approx(13000, rel=1e-3)
