@@ -17,10 +17,14 @@
 # The scene is `rbc_fem/scenes/ch4_2_2_tank_treading.toml`; this script runs one case per
 # (level, Ca) through `overrides`, farmed over the ranks (`rbc_fem.runs.run_cases`).
 #
-# `python demos/ch4_2_2_tank_treading.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+# `python demos/ch4_2_2_tank_treading.py [--profile quick|dissertation] [--case TAG ...] [--smoke] [--out DIR] [--record]`
+# (`--case TAG`, repeatable: only the profile's cases of these tags, e.g. `L2_Ca1.1`; an unknown tag
+# stops the demo with the list of the profile's tags, before anything is built)
 
 # +
+import argparse
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -33,6 +37,9 @@ from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
+_case_parser = argparse.ArgumentParser(add_help=False)
+_case_parser.add_argument("--case", action="append", default=[])
+_case_args, sys.argv[1:] = _case_parser.parse_known_args(sys.argv[1:])
 args = demo_arguments("§4.2.2 tank-treading of the 3D cell in shear", "output/ch4_2_2_tank_treading")
 comm = MPI.COMM_WORLD
 SCENE = "ch4_2_2_tank_treading"
@@ -90,6 +97,21 @@ steps = 3 if args.smoke else None
 #: §4.2.2's conservation bounds at Ca = 2.8: level -> (volume, global area, local area)
 BOUNDS = {2: (4e-3, 7e-3, 1e-2), 3: (3e-3, 5e-3, 2e-2), 4: (2e-3, 3e-3, 5e-2)}
 CASES = [(L, ca) for L in LEVELS for ca in CAS]
+
+
+def tag_of(case):
+    return f"L{case[0]}_Ca{case[1]:g}"
+
+
+if _case_args.case:  # --case TAG: only these of the profile's cases
+    _tags = [tag_of(c) for c in CASES]
+    _unknown = [t for t in _case_args.case if t not in _tags]
+    if _unknown:
+        raise SystemExit(f"--case {', '.join(_unknown)}: not a case of the {args.profile} profile; accepted: "
+                         + ", ".join(_tags))
+    CASES = [c for c in CASES if tag_of(c) in _case_args.case]
+    LEVELS = tuple(L for L in LEVELS if any(c[0] == L for c in CASES))
+    CAS = tuple(ca for ca in CAS if any(c[1] == ca for c in CASES))
 # -
 
 # ## One case
@@ -141,7 +163,7 @@ def half_trip_frequency(t, psi):
 
 def run_one(case, sub):
     level, ca = case
-    tag = f"L{level}_Ca{ca:g}"
+    tag = tag_of(case)
     probe = load_scene(SCENE, profile=args.profile, overrides={"flow": {"capillary_number": ca}})
     from rbc_fem.effects import imposed_flow
     K = imposed_flow(probe).shear_rate
@@ -208,7 +230,7 @@ if comm.rank == 0:
 
         for L in LEVELS:
             shapes, marks, views, titles = [], [], [], []
-            for ca in CAS:
+            for ca in (ca for ca in CAS if (L, ca) in results):
                 a = results[(L, ca)]
                 X, tri = final_shape(a)
                 for v in ("xy", "iso"):
@@ -217,7 +239,7 @@ if comm.rank == 0:
                     views.append(v)
                     titles.append(f"Ca = {ca:g}, Kt = {a['K'] * a['t_end']:.1f} ({v})")
             p = render_membranes(shapes, out / f"shapes_level{L}.png", marked=marks, views=views, titles=titles,
-                                 grid=(len(CAS), 2), panel_size=(360, 300))
+                                 grid=(len(shapes) // 2, 2), panel_size=(360, 300))
             pictures.append(p.name)
     except ImportError as exc:  # pyvista missing: the tables still come
         print(f"no pictures: {exc}")
@@ -253,14 +275,18 @@ def falling(v):
 
 checks = []
 for L in LEVELS:
-    rs = [results[(L, ca)] for ca in CAS]
+    rs = [results[(L, ca)] for ca in CAS if (L, ca) in results]
     checks += [
         (f"level {L}: every case ran to its end (no guard stop)",
          all(a["status"] == "completed" for a in rs)),
         (f"level {L}: tank-treading at every Ca (the marked particle turns round the membrane: ψ by > 90°)",
          all(a["psi_turn_deg"] > 90 for a in rs)),
-        (f"level {L}: the length L rises and the width W falls with Ca (Fig. 4.7 right's trend in [58], [65])",
-         rising([a["L"] for a in rs]) and falling([a["W"] for a in rs])),
+    ]
+    if len(rs) >= 2:  # (a trend needs two Ca: not asserted for a single --case)
+        checks.append(
+            (f"level {L}: the length L rises and the width W falls with Ca (Fig. 4.7 right's trend in [58], [65])",
+             rising([a["L"] for a in rs]) and falling([a["W"] for a in rs])))
+    checks += [
         (f"level {L}: volume / global area / local area within §4.2.2's Ca = 2.8 bounds "
          f"{' / '.join(f'{100 * b:g} %' for b in BOUNDS[L])} at every Ca",
          all(a["volume"] < BOUNDS[L][0] and a["area"] < BOUNDS[L][1] and a["local_area"] < BOUNDS[L][2]
