@@ -18,10 +18,15 @@
 # The scene is `rbc_fem/scenes/ch4_2_3_go_and_stop.toml` (α = 0); this script varies α and t_stop
 # per case through `overrides`, each case one task of `rbc_fem.runs.run_cases` (one case per rank).
 #
-# `python demos/ch4_2_3_go_and_stop.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+# `python demos/ch4_2_3_go_and_stop.py [--profile quick|dissertation] [--case TAG ...] [--smoke] [--out DIR] [--record]`
+# (`--case TAG`, repeatable: only the cases of these tags, `alpha0`, `alpha0.3`, `alpha1`; an unknown
+# tag stops the demo with the list of the tags, before anything is built; the asserts and comparisons
+# between α are then those of the α that ran)
 
 # +
+import argparse
 import math
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +40,9 @@ from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
+_case_parser = argparse.ArgumentParser(add_help=False)
+_case_parser.add_argument("--case", action="append", default=[])
+_case_args, sys.argv[1:] = _case_parser.parse_known_args(sys.argv[1:])
 args = demo_arguments("§4.2.3 go-and-stop of the 3D cell", "output/ch4_2_3_go_and_stop")
 comm = MPI.COMM_WORLD
 SCENE = "ch4_2_3_go_and_stop"
@@ -81,6 +89,18 @@ class Case:
 
 
 CASES = [Case(0.0, 16.7e-3, False, "4.8"), Case(0.3, 16.6e-3, True, "4.10, 4.11"), Case(1.0, 16.6e-3, True, "4.9")]
+
+
+def tag_of(case: Case) -> str:
+    return f"alpha{case.alpha:g}"
+
+
+if _case_args.case:  # --case TAG: only these cases
+    _tags = [tag_of(c) for c in CASES]
+    _unknown = [t for t in _case_args.case if t not in _tags]
+    if _unknown:
+        raise SystemExit(f"--case {', '.join(_unknown)}: not a case of this demo; accepted: " + ", ".join(_tags))
+    CASES = [c for c in CASES if tag_of(c) in _case_args.case]
 PROFILE = {"dissertation": {"dt_go": 1e-5, "recover": 5e-3, "dt_recover": 1e-5, "dt_rest": 5e-5, "rest": 40e-3},
            "quick": {"dt_go": 2e-5, "recover": 5e-3, "dt_recover": 2e-5, "dt_rest": 1e-4, "rest": 40e-3}}[args.profile]
 K_V_REST = 50.0           # N/m²: the default volume penalty (2.21) in the last leg
@@ -181,7 +201,7 @@ def membrane(leg):
 
 
 def run_one(case, sub):
-    tag = f"alpha{case.alpha:g}"
+    tag = tag_of(case)
     P = PROFILE
     cpu0 = time.process_time()
     common = {"cell": {"alpha": case.alpha}}
@@ -363,7 +383,7 @@ for case in CASES:
                   f"{a['L_end'] / A_UM:.3f}, {a['B_end'] / A_UM:.3f}",
                   f"{a['volume']:.1e} / {a['area']:.1e} / {a['local_area']:.1e}", a["steps"], a["status"],
                   f"{a['wall_s']:.0f} / {a['cpu_s']:.0f}", reported[case.alpha]])
-a0 = results[0.0]
+a0 = results[CASES[0].alpha]   # (the numbers common to the cases: the first that ran)
 cfg = (f"Profile `{args.profile}`{' (smoke: %d steps per leg, no physics asserted)' % steps if steps else ''}: "
        f"box {' × '.join(f'{s:g}' for s in base['domain']['size_um'])} µm, h = {base['domain']['h_um']:.4g} µm, "
        f"level 2, Ca = {base['flow']['capillary_number']} (K = {a0['K']:.0f} 1/s), semi-implicit coupling "
@@ -386,27 +406,35 @@ def verdict(ok):
 
 
 r = results
+memory = [al for al in (0.3, 1.0) if al in r]   # (all of them unless --case chose fewer)
 checks = [
     ("every leg ran to its end (no guard stop)", all(a["status"] == "completed / completed / completed" for a in r.values())),
     ("the go leg moved the marked particle well away from the dimples (d_dimple(t_stop) > 2 edges) at every α",
      all(a["dd_stop"] > 2 * a["edge_um"] for a in r.values())),
-    ("α = 0.3, 1: the marked particle is back at a dimple at the end (d_dimple < half an edge)",
-     all(r[al]["dd_end"] < 0.5 * r[al]["edge_um"] for al in (0.3, 1.0))),
-    ("α = 0: the particle stays away from the dimples (d_dimple(end) > 2 edges) and has stopped "
-     "(d_dimple moves by less than half an edge over the last quarter of the rest)",
-     r[0.0]["dd_end"] > 2 * r[0.0]["edge_um"] and r[0.0]["dd_tail_ptp"] < 0.5 * r[0.0]["edge_um"]),
     ("the cell is back to a disc at the end (B/a and L/a within 5 % of the rest shape's) at every α",
      all(abs(a["B_end"] / a["B_rest"] - 1) < 0.05 and abs(a["L_end"] / a["L_rest"] - 1) < 0.05 for a in r.values())),
 ]
-reported_only = [
-    ("α = 0.3, 1: the particle is on its way back (d_dimple at the end below half its value at the stop)",
-     all(r[al]["dd_end"] < 0.5 * r[al]["dd_stop"] for al in (0.3, 1.0))),
-    ("α = 1 goes back faster than α = 0.3 (smaller d_dimple at the end)", r[1.0]["dd_end"] < r[0.3]["dd_end"]),
-    ("the stretched length at the stop: α = 0 ≥ α = 0.3 ≥ α = 1 (§4.2.3's 'slightly shorter' with memory)",
-     r[0.0]["L_stop"] >= r[0.3]["L_stop"] >= r[1.0]["L_stop"]),
-    ("the cell's axis turns more after the stop with memory: α = 1 > α = 0.3 > α = 0",
-     r[1.0]["turn_axis_deg"] > r[0.3]["turn_axis_deg"] > r[0.0]["turn_axis_deg"]),
-]
+if memory:
+    checks.insert(2, (f"α = {', '.join(f'{al:g}' for al in memory)}: the marked particle is back at a dimple at the end "
+                      "(d_dimple < half an edge)", all(r[al]["dd_end"] < 0.5 * r[al]["edge_um"] for al in memory)))
+if 0.0 in r:
+    checks.insert(len(checks) - 1, (
+        "α = 0: the particle stays away from the dimples (d_dimple(end) > 2 edges) and has stopped "
+        "(d_dimple moves by less than half an edge over the last quarter of the rest)",
+        r[0.0]["dd_end"] > 2 * r[0.0]["edge_um"] and r[0.0]["dd_tail_ptp"] < 0.5 * r[0.0]["edge_um"]))
+reported_only = []
+if memory:
+    reported_only.append((f"α = {', '.join(f'{al:g}' for al in memory)}: the particle is on its way back (d_dimple at the "
+                          "end below half its value at the stop)", all(r[al]["dd_end"] < 0.5 * r[al]["dd_stop"] for al in memory)))
+if len(memory) == 2:
+    reported_only.append(("α = 1 goes back faster than α = 0.3 (smaller d_dimple at the end)", r[1.0]["dd_end"] < r[0.3]["dd_end"]))
+if len(r) == 3:
+    reported_only += [
+        ("the stretched length at the stop: α = 0 ≥ α = 0.3 ≥ α = 1 (§4.2.3's 'slightly shorter' with memory)",
+         r[0.0]["L_stop"] >= r[0.3]["L_stop"] >= r[1.0]["L_stop"]),
+        ("the cell's axis turns more after the stop with memory: α = 1 > α = 0.3 > α = 0",
+         r[1.0]["turn_axis_deg"] > r[0.3]["turn_axis_deg"] > r[0.0]["turn_axis_deg"]),
+    ]
 text = "\n".join([
     "# §4.2.3 Go-and-stop of the 3D cell (demos/ch4_2_3_go_and_stop.py)", "", cfg, "", changes, "",
     markdown_table(header, table), "",
