@@ -34,7 +34,7 @@ import numpy as np
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.motion3d import classify_records_3d
 from rbc_fem.io.membrane_xdmf import read_membrane
-from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
+from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, select_cases, write_results
 from rbc_fem.scene import load_scene
 
 _case_parser = argparse.ArgumentParser(add_help=False)
@@ -104,12 +104,7 @@ def tag_of(case):
 
 
 if _case_args.case:  # --case TAG: only these of the profile's cases
-    _tags = [tag_of(c) for c in CASES]
-    _unknown = [t for t in _case_args.case if t not in _tags]
-    if _unknown:
-        raise SystemExit(f"--case {', '.join(_unknown)}: not a case of the {args.profile} profile; accepted: "
-                         + ", ".join(_tags))
-    CASES = [c for c in CASES if tag_of(c) in _case_args.case]
+    CASES = select_cases(CASES, _case_args.case, tag_of, f"the {args.profile} profile")
     LEVELS = tuple(L for L in LEVELS if any(c[0] == L for c in CASES))
     CAS = tuple(ca for ca in CAS if any(c[1] == ca for c in CASES))
 # -

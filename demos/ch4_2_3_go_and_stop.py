@@ -37,7 +37,7 @@ import numpy as np
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.cell3d import node_areas, principal_axes
 from rbc_fem.io.membrane_xdmf import read_membrane
-from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
+from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, select_cases, write_results
 from rbc_fem.scene import load_scene
 
 _case_parser = argparse.ArgumentParser(add_help=False)
@@ -95,12 +95,7 @@ def tag_of(case: Case) -> str:
     return f"alpha{case.alpha:g}"
 
 
-if _case_args.case:  # --case TAG: only these cases
-    _tags = [tag_of(c) for c in CASES]
-    _unknown = [t for t in _case_args.case if t not in _tags]
-    if _unknown:
-        raise SystemExit(f"--case {', '.join(_unknown)}: not a case of this demo; accepted: " + ", ".join(_tags))
-    CASES = [c for c in CASES if tag_of(c) in _case_args.case]
+CASES = select_cases(CASES, _case_args.case, tag_of, "this demo")  # --case TAG: only these cases
 PROFILE = {"dissertation": {"dt_go": 1e-5, "recover": 5e-3, "dt_recover": 1e-5, "dt_rest": 5e-5, "rest": 40e-3},
            "quick": {"dt_go": 2e-5, "recover": 5e-3, "dt_recover": 2e-5, "dt_rest": 1e-4, "rest": 40e-3}}[args.profile]
 K_V_REST = 50.0           # N/m²: the default volume penalty (2.21) in the last leg

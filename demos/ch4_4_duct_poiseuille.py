@@ -38,7 +38,7 @@ import numpy as np
 from rbc_fem._dolfinx import MPI
 from rbc_fem.effects import imposed_flow, scene_geometry
 from rbc_fem.io.membrane_xdmf import read_membrane
-from rbc_fem.runs import RunResult, demo_arguments, markdown_table, read_rows, run_case, run_cases, write_results
+from rbc_fem.runs import RunResult, demo_arguments, markdown_table, read_rows, run_case, run_cases, select_cases, write_results
 from rbc_fem.scene import load_scene
 
 _case_parser = argparse.ArgumentParser(add_help=False)
@@ -140,13 +140,7 @@ def tag_of(case):
     return f"H{H}_g{g:.2g}_a{a:g}" + (f"_tilt{tilt:g}" if tilt else "")
 
 
-if _case_args.case:  # --case TAG: only these of the profile's cases
-    _tags = [tag_of(c) for c in CASES]
-    _unknown = [t for t in _case_args.case if t not in _tags]
-    if _unknown:
-        raise SystemExit(f"--case {', '.join(_unknown)}: not a case of the {args.profile} profile; accepted: "
-                         + ", ".join(_tags))
-    CASES = [c for c in CASES if tag_of(c) in _case_args.case]
+CASES = select_cases(CASES, _case_args.case, tag_of, f"the {args.profile} profile")  # --case TAG ...
 steps = 3 if args.smoke else None
 if args.profile == "dissertation" and comm.rank == 0 and not args.smoke:
     # measured by a timed start (docs/results/ch4_4_duct_poiseuille.md): H = 10 at h = 5/16 µm sets up in

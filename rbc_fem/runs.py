@@ -19,7 +19,7 @@ from ._dolfinx import MPI
 from .scene import Scene, load_scene
 from .run import run_scene
 
-__all__ = ["RunResult", "run_case", "run_cases", "demo_arguments", "markdown_table", "explicit_cost_text",
+__all__ = ["RunResult", "run_case", "run_cases", "select_cases", "demo_arguments", "markdown_table", "explicit_cost_text",
            "write_results", "read_rows", "RESULTS_DIR"]
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "docs" / "results"
@@ -113,6 +113,19 @@ def _idle_wait(comm, poll_s: float = 0.05) -> None:
     req = comm.Ibarrier()
     while not req.Test():
         time.sleep(poll_s)
+
+
+def select_cases(cases: list, wanted: list[str] | None, tag_of, what: str) -> list:
+    """The ``cases`` whose ``tag_of(case)`` is in ``wanted`` (a demo's ``--case TAG ...``; all of
+    them without it). An unknown tag stops the demo before anything is built, naming the accepted
+    ones (``what``: "the dissertation profile", "this demo")."""
+    if not wanted:
+        return list(cases)
+    tags = [tag_of(c) for c in cases]
+    unknown = [t for t in wanted if t not in tags]
+    if unknown:
+        raise SystemExit(f"--case {', '.join(unknown)}: not a case of {what}; accepted: " + ", ".join(tags))
+    return [c for c in cases if tag_of(c) in wanted]
 
 
 def demo_arguments(description: str, default_out: str) -> argparse.Namespace:
