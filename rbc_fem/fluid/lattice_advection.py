@@ -268,7 +268,7 @@ class LatticeAdvection:
 
     φ and U are gathered into lattice order first and the result gathered back (three passes over
     the nodes): in DOLFINx's node order the kernel's row gathers and corner scatters, twelve per node,
-    miss the cache (measured 75 ms against 29 ms per call on the 64³ box)."""
+    miss the cache (docs/measurements.md)."""
 
     def __init__(self, lut: np.ndarray, shape: tuple[int, ...], periodic: tuple[bool, ...], h: float):
         self.d = len(shape)
