@@ -111,10 +111,12 @@ print("OUTPUT", s["output"])
 """
 
 
-@pytest.mark.parametrize("coupling,dt,ranks,fluid,solve", [("semi-implicit", 2e-5, 1, "auto", "krylov"),
+@pytest.mark.parametrize("coupling,dt,ranks,fluid,solve", [pytest.param("semi-implicit", 2e-5, 1, "auto", "krylov",
+                                                                        marks=pytest.mark.heavy),  # 11 s
                                                            ("semi-implicit", 2e-5, 1, "auto", "direct"),
                                                            ("explicit", 2e-8, 1, "auto", "krylov"),
-                                                           ("semi-implicit", 2e-5, 2, "lie", "krylov"),
+                                                           pytest.param("semi-implicit", 2e-5, 2, "lie", "krylov",
+                                                                        marks=pytest.mark.heavy),  # 16 s
                                                            pytest.param("semi-implicit", 2e-5, 2, "monolithic", "krylov",
                                                                         marks=pytest.mark.heavy)])  # 11 s
 def test_restart_continues_bit_for_bit(tmp_path, coupling, dt, ranks, fluid, solve):

@@ -175,6 +175,7 @@ def check_stiff_area(r: Run):
 CASES = {c.name: c for c in [
     Case("estimate", base_doc(), explicit_steps=500, semi_steps=20, check=check_centre,
          explicit_overrides={"numerics": {"dt_safety": 1.0}},
+         heavy=("explicit",),  # 13 s; test_ib_stability's 3D estimate test stays in the default tier
          measured="the explicit coupling at the calibrated estimate itself (dt_safety = 1: 1.10e-6 s), 1.55× "
                   "below the measured blow-up threshold 1.70e-6 s (benchmarks/stable_dt.py --3d)"),
     Case("wall", base_doc(center_um=[6.0, 0.5 + HALF_THICKNESS_UM, 6.0]), explicit_steps=500, semi_steps=20,
@@ -251,6 +252,7 @@ def test_explicit_3d_at_10x_the_estimate_is_stopped_through_the_cli(tmp_path):
           f"'{g['check']}': {g['message']}")
 
 
+@pytest.mark.heavy  # 14 s; the explicit run at 10x the estimate is the default tier's unstable 3D case
 def test_semi_implicit_overshoot_is_stopped(tmp_path):
     """The semi-implicit coupling at 8e-5 s (145 × Δt_e) with k_V = 5000: the volume penalty
     overshoots (the leak loses volume; this run gains it), and the guard's volume check stops it
