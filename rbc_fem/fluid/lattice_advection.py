@@ -275,14 +275,13 @@ class LatticeAdvection:
         if self.d not in (2, 3):
             raise ValueError(f"lattice dimension {self.d}; accepted: 2 or 3")
         self.lut = np.ascontiguousarray(lut, dtype=np.int64)  # lattice index -> reduced node
-        self.perm = np.empty_like(self.lut)  # reduced node -> lattice index
-        self.perm[self.lut] = np.arange(self.lut.size)
+        self._perm: np.ndarray | None = None  # reduced node -> lattice index (built by apply's first call)
         self._identity = np.arange(self.lut.size, dtype=np.int64)
         self.shape = np.ascontiguousarray(shape, dtype=np.int64)
         self.periodic = np.ascontiguousarray(periodic, dtype=np.int32)
         self.h = float(h)
         self.n = int(np.prod(shape)) * self.d
-        self._work = [np.empty(self.n) for _ in range(3)]
+        self._work: list[np.ndarray] = []  # apply's buffers (PlanesAdvection's kernel never needs them)
         mod = kernel_module()
         self._ffi, self._lib, self._fn = mod.ffi, mod.lib, getattr(mod.lib, f"rbc_adv{self.d}")
 
@@ -301,6 +300,10 @@ class LatticeAdvection:
                                  f"got {a.dtype} of {a.size}")
         if out is phi or out is U:
             raise ValueError("out must not be phi or U")
+        if not self._work:
+            self._work = [np.empty(self.n) for _ in range(3)]
+            self._perm = np.empty_like(self.lut)
+            self._perm[self.lut] = np.arange(self.lut.size)
         p, u, b = self._work
         self._gather(phi, self.lut, p)
         if U is phi:
@@ -308,7 +311,7 @@ class LatticeAdvection:
         else:
             self._gather(U, self.lut, u)
         self.apply_in_lattice_order(p, u, c_C, c_A, b)
-        return self._gather(b, self.perm, out)
+        return self._gather(b, self._perm, out)
 
     def apply_in_lattice_order(self, phi: np.ndarray, U: np.ndarray, c_C: float, c_A: float,
                                out: np.ndarray) -> np.ndarray:
