@@ -19,12 +19,15 @@
 #
 # `[mpiexec -n 2] python demos/ch3_5_poiseuille.py [--profile quick|dissertation] [--part PART ...] [--smoke] [--out DIR] [--record]`
 #
-# `--reuse DIR` takes the completed cases of an earlier run in DIR instead of running them again.
+# `--reuse DIR` takes the completed cases of an earlier run in DIR instead of running them again
+# (`--reanalyse`: measured again from their run folders).
 # `--part` picks the case groups: `outcomes` (the default: Figs 3.23, 3.24, 3.26 and Table 3.1's
 # α = 0 column, results in `docs/results/ch3_5_poiseuille.md`), `table31` (Table 3.1's α = 0.05
 # and 0.01 columns), `fig3_25` (α = 0.1) and `fig3_27` (the equilibrium shapes at Ca = 9.093 …
-# 36.373, α = 0 and 0.05); the last three write `docs/results/ch3_5_table31_shapes.md` (see
-# "Table 3.1's other columns, Figs 3.25 and 3.27" below). `--part all` runs every group.
+# 36.373, α = 0 and 0.05); these three write `docs/results/ch3_5_table31_shapes.md` (see
+# "Table 3.1's other columns, Figs 3.25 and 3.27" below); `knobs` (quick profile only) the
+# controlled experiment at α = 0.05, `docs/results/ch3_5_alpha005_knobs.md`. `--part all` runs
+# every group.
 #
 # The scene is `rbc_fem/scenes/ch3_5_poiseuille.toml`; this script only sets α, Ca and the time
 # span of each case through overrides.
@@ -41,21 +44,26 @@ from matplotlib.path import Path as PolygonPath
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.angles import unwrap_axis_angle
-from rbc_fem.analysis.diagnostics import center_of_mass, shape_distance
+from rbc_fem.analysis.diagnostics import center_of_mass, dimple_particle, shape_distance
 from rbc_fem.analysis.motion import rotation_events
 from rbc_fem.io.membrane_xdmf import read_membrane
-from rbc_fem.runs import RESULTS_DIR, demo_arguments, markdown_table, read_rows, run_case, run_cases, write_results
+from rbc_fem.runs import RESULTS_DIR, RunResult, demo_arguments, markdown_table, read_rows, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
 SCENE = "ch3_5_poiseuille"
 comm = MPI.COMM_WORLD
-PART_NAMES = ("outcomes", "table31", "fig3_25", "fig3_27")
+PART_NAMES = ("outcomes", "table31", "fig3_25", "fig3_27", "knobs")
 _parts = argparse.ArgumentParser(add_help=False)
 _parts.add_argument("--part", nargs="+", default=["outcomes"], choices=PART_NAMES + ("all",))
 _parts.add_argument("--reuse", type=Path, default=None,
                     help="an earlier run's output folder: its completed cases (poiseuille_measures.json) are not run again")
+_parts.add_argument("--reanalyse", action="store_true",
+                    help="with --reuse: measure the reused cases again from their run folders (diagnostics.csv, "
+                         "membrane.xdmf), keeping their CPU time; a folder REUSE/CASE with a finished run but no "
+                         "measures (e.g. a run of the same overrides by another driver) is measured too")
 _known, sys.argv[1:] = _parts.parse_known_args()
 REUSE = _known.reuse
+REANALYSE = _known.reanalyse
 PARTS = set(PART_NAMES) if "all" in _known.part else set(_known.part)
 args = demo_arguments("§3.5: a cell in Poiseuille flow in the narrow channel (slipper, tank-treading, "
                       "Table 3.1)", "output/ch3_5_poiseuille")
@@ -138,9 +146,10 @@ if "outcomes" not in PARTS:
 # scale as 1/Ca from the Ca = 9.093 span (130 ms quick; the slower circuits below it are given
 # longer: 400 ms at Ca = 3.637, where the α = 0 circuit of Table 3.1 is 171 ms and ours, on the
 # evidence of Ca = 9.093, about twice that). The quick profile runs the α = 0.05 column (four
-# cases), α = 0.01 at Ca = 9.093 and 3.637, α = 0.1 at 9.093 and seven shapes of Fig. 3.27, all but
-# α = 0.05 at Ca = 9.093 (fourteen cases, ≈ 190 000 steps; `--part table31` and `--part fig3_27`
-# alone each take ≈ 10 minutes on 2 ranks); the
+# cases), α = 0.01 at Ca = 9.093, 7.275, 5.456 and 3.637, α = 0.1 at 9.093 and the eight shapes of
+# Fig. 3.27 (α = 0.05 at Ca = 9.093 from 2 µm, the same case as Table 3.1's: from 0.5 µm it snakes;
+# seventeen cases, ≈ 230 000 steps; `--part table31` and `--part fig3_27` alone each take ≈ 10-14
+# minutes on 2 ranks); the
 # dissertation profile every entry, 0.5 s each (1 s at Ca = 3.637 and 5.456; 0.5 s × 9.093 / Ca above
 # 9.093): ≈ 1.7·10⁶ steps on 80 × 10 µm at h = 1/8 µm, ≈ 17 h of CPU at the ≈ 35 ms per step measured on
 # that grid (docs/results/ch3_dissertation_grid.md); not run.
@@ -150,7 +159,7 @@ TABLE_3_1 = {0.05: {3.637: None, 5.456: 283.78e-3, 7.275: 62.16e-3, 9.093: 49.66
              0.01: {3.637: 187.82e-3, 5.456: 81.98e-3, 7.275: 51.20e-3, 9.093: 41.50e-3}}
 NO_TT_TEXT = (0.01, 3.637)          # the text's "swinging without full TT" case
 FIG_3_27_CA = (9.093, 18.187, 27.280, 36.373)
-PART_KINDS = ("tt-period", "swinging-no-tt", "neither", "shape")
+PART_KINDS = ("tt-period", "swinging-no-tt", "neither", "shape", "knob")
 U_MAX_PER_CA = 2.496e-2 / 9.093     # m/s per unit Ca in the 10 µm channel (u_max at Ca = 9.093)
 DT_CAP = {"quick": 2e-5, "dissertation": 1e-5}
 
@@ -167,6 +176,48 @@ def part_dt(ca: float, profile: str) -> float:
     return min(load_scene(SCENE, profile=profile)["time"]["dt"] * 9.093 / ca, DT_CAP[profile])
 
 
+# The controlled experiment at α = 0.05 (`--part knobs`): Table 3.1's Ca = 5.456 (TT with a
+# 283.78 ms period there, no TT in the quick profile) and Ca = 7.275 (62.16 ms there; no full
+# circuit in the quick span), each knob changed alone from the quick case (2 µm above the centre
+# line, Δt = 1e-5 s × 9.093 / Ca): the dissertation's grid (80 × 10 µm, h = 1/8 µm, Δt halved by
+# the membrane CFL bound), Δt halved, the start 1 and 3 µm above the centre line, the periodic
+# length doubled (48 µm), N doubled (152, k_b and k_l scaled by l0(76)/l0(152) to keep the moduli
+# B = k_b l0 / 4 and k_l l0, as benchmarks/swing_asymmetry.py), and Ca = 7.275 run twice as long.
+KNOB_N = 152
+KNOBS = {  # name: (Ca, knob, offset (µm), span (s), extra overrides, Δt factor)
+    "knob_Ca5.456_grid": (5.456, "the dissertation grid, 80 × 10 µm, h = 1/8 µm, Δt / 2", 2.0, 0.15,
+                          {"domain": {"size_um": [80.0, 10.0], "h_um": 0.125}, "output": {"every": 40}}, 0.5),
+    "knob_Ca5.456_dt": (5.456, "Δt / 2", 2.0, 0.15, {}, 0.5),
+    "knob_Ca5.456_y1": (5.456, "start 1 µm above the centre line", 1.0, 0.15, {}, 1.0),
+    "knob_Ca5.456_y3": (5.456, "start 3 µm above the centre line", 3.0, 0.15, {}, 1.0),
+    "knob_Ca5.456_L48": (5.456, "periodic length 48 µm", 2.0, 0.15, {"domain": {"size_um": [48.0, 10.0]}}, 1.0),
+    "knob_Ca5.456_N152": (5.456, f"N = {KNOB_N} (moduli kept)", 2.0, 0.15, {"cell": {"n_particles": KNOB_N}}, 1.0),
+    "knob_Ca7.275_long": (7.275, "span 260 ms (twice the quick span)", 2.0, 0.26, {}, 1.0),
+}
+
+
+def knob_cases(profile: str) -> list:
+    """(name, α = 0.05, Ca, "knob", {profile: span}, offset) of the experiment (quick profile only)."""
+    if profile != "quick":
+        raise SystemExit("--part knobs: the controlled experiment varies the quick profile's case; "
+                         f"accepted profile: quick, not {profile!r}")
+    return [(name, 0.05, ca, "knob", {profile: span}, offset) for name, (ca, _k, offset, span, _o, _f) in KNOBS.items()]
+
+
+def knob_overrides(name: str) -> dict:
+    """The overrides a knob case adds to its Table 3.1 case (Δt included); {} for other cases."""
+    if name not in KNOBS:
+        return {}
+    ca, _knob, _offset, _span, extra, dt_factor = KNOBS[name]
+    ov = {k: dict(v) for k, v in extra.items()}
+    ov.setdefault("time", {})["dt"] = dt_factor * part_dt(ca, "quick")
+    if "n_particles" in ov.get("cell", {}):
+        c = load_scene(SCENE, profile="quick")["cell"]
+        f = np.sin(np.pi / c["n_particles"]) / np.sin(np.pi / ov["cell"]["n_particles"])
+        ov["cell"].update(k_b=c["k_b"] * f, k_l=c["k_l"] * f)
+    return ov
+
+
 def part_cases(parts, profile: str) -> list:
     """(name, α, Ca, expected, {profile: t_end}, offset) of the new groups; expected is one of PART_KINDS."""
     cases = []
@@ -174,7 +225,7 @@ def part_cases(parts, profile: str) -> list:
     if "table31" in parts:
         for alpha, col in TABLE_3_1.items():
             for ca, ref in col.items():
-                if quick and alpha != 0.05 and (alpha, ca) not in ((0.01, 9.093), NO_TT_TEXT):
+                if quick and alpha != 0.05 and ca == 3.637 and (alpha, ca) != NO_TT_TEXT:
                     continue
                 kind = "swinging-no-tt" if ref is None or (alpha, ca) == NO_TT_TEXT else "tt-period"
                 offset = 2.0 if alpha == 0.05 else 0.5   # as slipper_alpha0.05 (the 0.5 µm start snakes)
@@ -183,15 +234,16 @@ def part_cases(parts, profile: str) -> list:
         cases.append(("fig3_25_alpha0.1", 0.1, 9.093, "neither", {profile: part_span(9.093, profile)}, 0.5))
     if "fig3_27" in parts:
         for alpha in (0.0, 0.05):
-            for ca in FIG_3_27_CA:
-                if quick and (alpha, ca) == (0.05, 9.093):   # from 0.5 µm it snakes (see "Known mismatch")
-                    continue
-                cases.append((f"shape_alpha{alpha}_Ca{ca}", alpha, ca, "shape", {profile: part_span(ca, profile)}, 0.5))
+            for ca in FIG_3_27_CA:   # α = 0.05 at Ca = 9.093 from 2 µm: from 0.5 µm it snakes (see "Known mismatch")
+                offset = 2.0 if (alpha, ca) == (0.05, 9.093) else 0.5
+                cases.append((f"shape_alpha{alpha}_Ca{ca}", alpha, ca, "shape", {profile: part_span(ca, profile)}, offset))
+    if "knobs" in parts:
+        cases += knob_cases(profile)
     return cases
 
 
 for _c in part_cases(PARTS, args.profile):
-    DT_S[_c[0]] = {args.profile: part_dt(_c[2], args.profile)}
+    DT_S[_c[0]] = {args.profile: knob_overrides(_c[0]).get("time", {}).get("dt", part_dt(_c[2], args.profile))}
 CASES += part_cases(PARTS, args.profile)
 # -
 
@@ -233,6 +285,13 @@ CASES += part_cases(PARTS, args.profile)
 #   3.1; the half circuit, Δψ = 180°, the shear-flow convention of §3.2, is reported beside it):
 #   T = 360° / |dψ/dt|, the mean rate by a least-squares line over the analysis window, and the
 #   times between successive circuits where the window holds two or more.
+# * **The tip measure ψ_tip** (added 2026-12-21; the TT and no-TT verdicts use it): in a slipper
+#   the dimple particle passes within 0.01 µm of the mass centre, where η is not defined and jumps
+#   by ≈ 180° in one record, so the unwrapped η − θ can gain or lose half a circuit there. ψ_tip
+#   counts the marked particle's place on the membrane in particles from the tip, the particle
+#   farthest along the long axis (θ unwrapped), 360° per N: it changes only when the membrane
+#   moves past the shape. Both are reported (`dpsi_*` / `T_full_ms`: η − θ; `dpsi_tip_*` /
+#   `T_full_tip_ms`: the tip).
 #
 # **Slipper or parachute.** A parachute is symmetric about the channel's centre line and centred
 # on it; a slipper sits off the centre line and is asymmetric. We measure the *mirror asymmetry*
@@ -284,6 +343,15 @@ def _slope(t, a):
     return float(np.polyfit(t, a, 1)[0]) if t.size > 2 else float("nan")
 
 
+def tip_angle(frames: np.ndarray, theta: np.ndarray, marked: int) -> np.ndarray:
+    """ψ_tip (rad, unwrapped): the marked particle's place on the membrane, counted in particles
+    from the tip, the particle farthest along the long axis e(θ) (θ unwrapped, so the tip does not
+    change ends), 2π per N particles; counter-clockwise positive, like ψ = η − θ."""
+    e = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    tip = np.einsum("tnk,tk->tn", frames - frames.mean(axis=1, keepdims=True), e).argmax(axis=1)
+    return np.unwrap(2.0 * np.pi * ((marked - tip) % frames.shape[1]) / frames.shape[1])
+
+
 def analyse(res, W_um: float) -> dict:
     """The measures above for one run; the analysis window is the last half of the run."""
     rows = res.rows
@@ -299,6 +367,10 @@ def analyse(res, W_um: float) -> dict:
     if frames.shape[0] != t.size:
         raise RuntimeError(f"{res.out}: {frames.shape[0]} membrane frames for {t.size} rows")
     change = max(shape_distance(X, frames[w][-1], rms=True) for X in frames[w])
+    marked = dimple_particle(frames[0])
+    tip = tip_angle(frames, th, marked)
+    rate_tip = _slope(tw, tip[w])
+    r_marked = [np.linalg.norm(X[marked] - center_of_mass(X)) for X in frames]
     A = np.array([mirror_asymmetry(X) for X in frames[w]])
     d = float(np.mean([r["yc_um"] for r in np.array(rows)[w]]) - W_um / 2)
     T_full = 2e3 * np.pi / abs(rate_psi) if rate_psi else float("inf")
@@ -311,6 +383,10 @@ def analyse(res, W_um: float) -> dict:
         "T_full_ms": T_full, "T_half_ms": 0.5 * T_full,
         "T_full_eta_ms": 2e3 * np.pi / abs(rate_eta) if rate_eta else float("inf"),
         "circuit_periods_ms": (1e3 * np.diff(circuits)).tolist(),
+        "dpsi_tip_run_deg": float(np.degrees(tip[-1] - tip[0])),
+        "dpsi_tip_window_deg": float(np.degrees(tip[w][-1] - tip[w][0])),
+        "T_full_tip_ms": 2e3 * np.pi / abs(rate_tip) if rate_tip else float("inf"),
+        "r_marked_min_um": 1e6 * float(min(r_marked)),
         "shape_change_over_R0": change / (R0_UM * 1e-6),
         "asymmetry": float(A.mean()), "offset_um": d,
         "yc_range_um": [float(np.min([r["yc_um"] for r in rows])), float(np.max([r["yc_um"] for r in rows]))],
@@ -332,8 +408,9 @@ def analyse(res, W_um: float) -> dict:
     m["dtheta_run_deg"] = float(np.degrees(th[-1] - th[0]))
     m["dtheta_window_deg"] = float(np.degrees(th[w][-1] - th[w][0]))
     m["tumbling"] = bool(abs(m["dtheta_window_deg"]) >= 180.0)
-    m["tank_treading"] = bool(abs(m["dpsi_window_deg"]) >= 180.0)
-    m["no_tank_treading"] = bool(abs(m["dpsi_run_deg"]) < 180.0)
+    m["T_half_tip_ms"] = 0.5 * m["T_full_tip_ms"]
+    m["tank_treading"] = bool(abs(m["dpsi_tip_window_deg"]) >= 180.0)
+    m["no_tank_treading"] = bool(abs(m["dpsi_tip_run_deg"]) < 180.0)
     m["steady_shape"] = bool(change / (R0_UM * 1e-6) < STEADY_SHAPE and m["theta_range_window_deg"] < STEADY_THETA_DEG)
     return m
 # -
@@ -348,9 +425,13 @@ def analyse(res, W_um: float) -> dict:
 # +
 def run_one(case, sub):
     name, alpha, ca, expected, spans, offset = case
-    size = [load_scene(SCENE, profile=args.profile)["domain"]["size_um"][0], WIDTH_UM.get(name, 10.0)]
+    extra = knob_overrides(name)
+    size = extra.get("domain", {}).get("size_um") or [load_scene(SCENE, profile=args.profile)["domain"]["size_um"][0],
+                                                      WIDTH_UM.get(name, 10.0)]
     overrides = {"cell": {"alpha": alpha, "center_um": [size[0] / 2, size[1] / 2 + offset]},
                  "flow": {"capillary_number": ca}, "domain": {"size_um": size}, "time": {}}
+    for key, group in extra.items():
+        overrides.setdefault(key, {}).update(group)
     if args.profile in spans:
         overrides["time"]["t_end"] = spans[args.profile]
     if name in DT_S:
@@ -367,17 +448,37 @@ def run_one(case, sub):
 
 
 def reused(case):
-    """The measures of ``case`` from the ``--reuse`` folder, or None (not there, or not completed)."""
-    f = REUSE / case[0] / "poiseuille_measures.json" if REUSE is not None else None
-    return json.loads(f.read_text()) if f is not None and f.is_file() else None
+    """The measures of ``case`` from the ``--reuse`` folder, or None (not there, or not completed);
+    with ``--reanalyse`` measured again from the run's folder (its CPU time kept: from the old
+    measures, else from a ``cpu_s`` in ``driver.json`` there)."""
+    if REUSE is None:
+        return None
+    f = REUSE / case[0] / "poiseuille_measures.json"
+    old = json.loads(f.read_text()) if f.is_file() else None
+    if not REANALYSE:
+        return old
+    run_dir = Path(old["out"]) if old is not None else REUSE / case[0]
+    if not (run_dir / "summary.json").is_file():
+        return old
+    summary = json.loads((run_dir / "summary.json").read_text())
+    if summary.get("status", "completed") != "completed":
+        return None
+    cpu = old["cpu_s"] if old is not None else json.loads((run_dir / "driver.json").read_text())["cpu_s"]
+    res = RunResult(None, summary, read_rows(run_dir / "diagnostics.csv"), run_dir)
+    name, alpha, ca, expected, spans, offset = case
+    m = analyse(res, float(summary["domain"].split("×")[1].split()[0]))
+    m.update(name=name, alpha=alpha, ca=ca, expected=expected, cpu_s=cpu, out=str(run_dir))
+    return m
 
 
 t_farm = time.perf_counter()
-todo = [c for c in CASES if reused(c) is None]  # only these are farmed out, so the ranks share them evenly
+_reused = {c[0]: reused(c) for c in CASES}
+todo = [c for c in CASES if _reused[c[0]] is None]  # only these are farmed out, so the ranks share them evenly
 results = {c[0]: m for c, m in zip(todo, run_cases(run_one, todo, comm))}
-results.update({c[0]: reused(c) for c in CASES if c not in todo})
+results.update({c[0]: _reused[c[0]] for c in CASES if c not in todo})
 farm_wall = time.perf_counter() - t_farm
-PART_CASES = [c for c in CASES if c[3] in PART_KINDS]
+PART_CASES = [c for c in CASES if c[3] in PART_KINDS and c[3] != "knob"]
+KNOB_CASES = [c for c in CASES if c[3] == "knob"]
 CASES = [c for c in CASES if c[3] not in PART_KINDS]
 # -
 
@@ -427,20 +528,23 @@ if PART_CASES:
                      part_outcome(m), "swinging without TT" if ref is None else f"{ref_ms:.2f}" if ref_ms else "—",
                      f"{m['T_full_ms']:.2f}" if m["tank_treading"] else "—", rel(m["T_full_ms"]) if m["tank_treading"] else "—",
                      f"{m['T_half_ms']:.2f}" if m["tank_treading"] else "—", rel(m["T_half_ms"]) if m["tank_treading"] else "—",
+                     f"{m['T_full_tip_ms']:.2f} / {m['T_half_tip_ms']:.2f}" if m["tank_treading"] else "—",
+                     rel(m["T_half_tip_ms"]) if m["tank_treading"] else "—",
+                     f"{m['dpsi_tip_run_deg']:.0f} / {m['dpsi_tip_window_deg']:.0f}",
                      f"{m['dpsi_run_deg']:.0f} / {m['dpsi_window_deg']:.0f}", f"{m['dtheta_window_deg']:.0f}",
                      f"{m['asymmetry']:.2f}", f"{m['offset_um']:+.2f}", f"{m['shape_change_over_R0']:.3f}",
                      f"{100 * m['max_area_error']:.3f} / {100 * m['max_perimeter_error']:.3f}", f"{m['cpu_s']:.0f}"])
         part_check(m["max_area_error"] < 1e-3 and m["max_perimeter_error"] < 5e-3,
                    f"{name}: area/perimeter error {m['max_area_error']:.2e}/{m['max_perimeter_error']:.2e}")
         if kind == "tt-period":
-            part_check(m["tank_treading"], f"{name}: no TT (Δψ window {m['dpsi_window_deg']:.0f}°)")
+            part_check(m["tank_treading"], f"{name}: no TT (Δψ_tip window {m['dpsi_tip_window_deg']:.0f}°)")
         elif kind == "swinging-no-tt":
             part_check(m["no_tank_treading"] and not m["tumbling"],
-                       f"{name}: not a swing without TT (Δψ run {m['dpsi_run_deg']:.0f}°, Δθ window {m['dtheta_window_deg']:.0f}°)")
+                       f"{name}: not a swing without TT (Δψ_tip run {m['dpsi_tip_run_deg']:.0f}°, Δθ window {m['dtheta_window_deg']:.0f}°)")
         elif kind == "neither":
             part_check(not m["tumbling"] and not m["tank_treading"],
                        f"{name}: {'tumbling' if m['tumbling'] else 'TT'} (Δθ {m['dtheta_window_deg']:.0f}°, "
-                       f"Δψ {m['dpsi_window_deg']:.0f}° in the window)")
+                       f"Δψ_tip {m['dpsi_tip_window_deg']:.0f}° in the window)")
     for alpha in (0.0, 0.05):
         shp = sorted((c for c in PART_CASES if c[3] == "shape" and c[1] == alpha), key=lambda c: c[2])
         if not shp:
@@ -461,7 +565,9 @@ if PART_CASES:
         "axis along the flow, 0.5 µm above the centre line (α = 0.05 in Table 3.1: 2 µm, as `slipper_alpha0.05`). "
         "Analysis window: the last half of each run; measures as in `ch3_5_poiseuille.md`.",
         markdown_table(["case", "α", "Ca", "Δt (s)", "span (ms)", "dissertation", "ours", "Table 3.1 (ms)",
-                        "full circuit (ms)", "rel. diff.", "half circuit (ms)", "rel. diff.", "Δψ run / window (°)",
+                        "full circuit, η − θ (ms)", "rel. diff.", "half circuit, η − θ (ms)", "rel. diff.",
+                        "tip: full / half circuit (ms)", "half circuit, tip: rel. diff.", "Δψ_tip run / window (°)",
+                        "Δψ = η − θ run / window (°)",
                         "Δθ window (°)", "mirror asymmetry A", "offset d (µm)", "shape change (rms/R0)",
                         "max area / perimeter error (%)", "CPU (s)"], prow),
         "Table 3.1 does not say whether its period is the full circuit of the marked particle (Δψ = 360°) or half of "
@@ -473,7 +579,7 @@ if PART_CASES:
         f"The equilibrium shapes (last frame; Fig. 3.27) and η of Fig. 3.25: ![shapes]({PART_NAME}.png)",
     ])
     pkeys = ("dpsi_run_deg", "dpsi_window_deg", "dtheta_window_deg", "T_full_ms", "asymmetry", "offset_um",
-             "shape_change_over_R0", "max_area_error", "steps", "dt_s")
+             "shape_change_over_R0", "max_area_error", "steps", "dt_s", "dpsi_tip_window_deg", "T_full_tip_ms")
     write_results(PART_NAME, ptext, out / "parts", args.record, comm,
                   numbers={c[0]: {k: results[c[0]][k] for k in pkeys} for c in PART_CASES})
     if comm.rank == 0:
@@ -481,8 +587,6 @@ if PART_CASES:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-
-        from rbc_fem.analysis.diagnostics import dimple_particle
 
         shp = [c for c in PART_CASES if c[3] == "shape"]
         others = [c for c in PART_CASES if c[3] != "shape"]
@@ -496,10 +600,11 @@ if PART_CASES:
         for name, alpha, ca, kind, _s, _o in shp:
             ax = axes[alphas.index(alpha), cas.index(ca)]
             ax.set_visible(True)
-            X = 1e6 * membrane_frames(Path(results[name]["out"]))[-1]
+            F = 1e6 * membrane_frames(Path(results[name]["out"]))
+            X, mk = F[-1], dimple_particle(F[0])   # the marked particle: the rest shape's dimple
             xc = center_of_mass(X)
             ax.fill(X[:, 0] - xc[0], X[:, 1], color="C3", alpha=0.6)
-            ax.plot(X[dimple_particle(X), 0] - xc[0], X[dimple_particle(X), 1], "ko", ms=2)
+            ax.plot(X[mk, 0] - xc[0], X[mk, 1], "ko", ms=2)
             ax.axhline(0, color="k", lw=1)
             ax.axhline(10, color="k", lw=1)
             ax.axhline(5, color="k", ls=":", lw=0.6)
@@ -530,6 +635,51 @@ if PART_CASES:
         if args.record:
             fig.savefig(RESULTS_DIR / f"{PART_NAME}.png", dpi=110)
         plt.close(fig)
+# ## The controlled experiment at α = 0.05: the results
+#
+# One row per knob beside its Table 3.1 case (when `--part table31` ran or was reused with it):
+# the outcome and the tip measure ψ_tip (TT: |Δψ_tip| ≥ 180° in the window), its full and half
+# circuit, Δψ = η − θ beside it, the mass centre's offset and the shape's asymmetry. Written to
+# `ch3_5_alpha005_knobs.md`; nothing is asserted (the experiment reports what moves the outcome).
+
+# +
+KNOB_NAME = "ch3_5_alpha005_knobs"
+if KNOB_CASES:
+    krows = []
+    refs = [c for c in PART_CASES if c[1] == 0.05 and c[2] in {k[2] for k in KNOB_CASES} and c[3] == "tt-period"]
+    for name, alpha, ca, kind, spans_, offset in refs + KNOB_CASES:
+        m = results[name]
+        ref_ms = 1e3 * TABLE_3_1[0.05][ca]
+        knob = KNOBS[name][1] if name in KNOBS else "— (the quick case)"
+        tt = m["tank_treading"]
+        krows.append([name, knob, ca, f"{m['dt_s']:.3g}", f"{m['t_end_ms']:.0f}", offset, part_outcome(m),
+                      f"{m['dpsi_tip_run_deg']:.0f} / {m['dpsi_tip_window_deg']:.0f}",
+                      f"{m['T_full_tip_ms']:.1f}" if tt else "—", f"{ref_ms:.2f}",
+                      f"{100 * (m['T_half_tip_ms'] / ref_ms - 1):+.0f} %" if tt else "—",
+                      f"{m['dpsi_window_deg']:.0f}", f"{m['offset_um']:+.2f}", f"{m['asymmetry']:.2f}",
+                      f"{m['shape_change_over_R0']:.3f}", f"{m['r_marked_min_um']:.2f}",
+                      f"{100 * m['max_area_error']:.3f} / {100 * m['max_perimeter_error']:.3f}", f"{m['cpu_s']:.0f}"])
+    ktext = "\n\n".join([
+        f"# §3.5, Table 3.1 at α = 0.05: the controlled experiment (profile `{args.profile}`"
+        f"{', SMOKE: 4 steps per case, no physics' if args.smoke else ''})",
+        "Demo `demos/ch3_5_poiseuille.py --part knobs` (with `table31` for the reference rows). Each knob changes "
+        "one thing of the quick case (24 × 10 µm, h = 1/4 µm, N = 76, Δt = 1e-5 s × 9.093 / Ca, the start 2 µm above "
+        "the centre line, long axis along the flow). Analysis window: the last half of each run.",
+        markdown_table(["case", "knob", "Ca", "Δt (s)", "span (ms)", "start (µm)", "ours", "Δψ_tip run / window (°)",
+                        "full circuit, tip (ms)", "Table 3.1 (ms)", "half circuit vs Table 3.1", "Δψ = η − θ window (°)",
+                        "offset d (µm)", "mirror asymmetry A", "shape change (rms/R0)", "min |X_marked − x_c| (µm)",
+                        "max area / perimeter error (%)", "CPU (s)"], krows),
+        "ψ_tip: the marked particle's place on the membrane, counted in particles from the tip (the particle "
+        "farthest along the long axis, θ unwrapped), 360° per N particles; TT: |Δψ_tip| ≥ 180° in the window. "
+        "Full circuit: 360° / |dψ_tip/dt| (least squares over the window); Table 3.1 is compared with half of it "
+        "(dimple to dimple). η − θ is the measure used before: η, the angle of the line from the mass centre "
+        "to the marked particle, jumps by ≈ 180° when the dimple particle passes close to the mass centre "
+        "(column min |X_marked − x_c|).",
+    ])
+    knumbers = {c[0]: {k: results[c[0]][k] for k in ("dpsi_tip_window_deg", "dpsi_tip_run_deg", "T_full_tip_ms",
+                                                    "offset_um", "asymmetry", "max_area_error", "dt_s", "steps")}
+                for c in KNOB_CASES}
+    write_results(KNOB_NAME, ktext, out / "knobs", args.record, comm, numbers=knumbers)
 if not CASES:  # only the new groups ran
     assert not part_failures, part_failures
     sys.exit(0)
@@ -677,7 +827,7 @@ verdict = ("not checked (smoke run)" if args.smoke else "all as in the dissertat
 text += f"\n\n## Outcomes versus the dissertation\n\n{verdict}"
 text += (f"\n\nη (the orientation angle of §3.5: mass centre to the marked particle) and the mass centre's height "
          f"y_c against t, one row per case (cf. Fig. 3.23 for `wide_alpha1`): ![histories]({SCENE}_histories.png)")
-KEY_NUMBERS = ("dpsi_run_deg", "dpsi_window_deg", "theta_range_window_deg", "rate_psi_deg_per_ms", "T_full_ms",
+KEY_NUMBERS = ("dpsi_run_deg", "dpsi_window_deg", "theta_range_window_deg", "rate_psi_deg_per_ms", "T_full_ms", "T_full_tip_ms",
                "shape_change_over_R0", "asymmetry", "offset_um", "lateral_amplitude_um", "max_area_error",
                "max_perimeter_error", "u_max_m_per_s", "capillary_number", "steps", "dtheta_run_deg")
 numbers = {name: {k: m[k] for k in KEY_NUMBERS} for name, m in results.items()}
