@@ -280,7 +280,8 @@ CASES += part_cases(PARTS, args.profile)
 #   from one dimple past the rim to the other (a swing without TT moves it by less: ± 70° in the
 #   snaking below). The sense, that of ψ in the window, must be that of the local vorticity:
 #   clockwise (ψ falling) below the centre line, counter-clockwise above it.
-# * No TT: the particle does not go round: |Δψ| < 180° over the run.
+# * No TT: the particle does not go round: |Δψ| < 180° over the run (until 2026-12-21; now by
+#   ψ_tip, below).
 # * TT period: one full circuit of the particle, Δψ = 360° (the convention that matches Table
 #   3.1; the half circuit, Δψ = 180°, the shear-flow convention of §3.2, is reported beside it):
 #   T = 360° / |dψ/dt|, the mean rate by a least-squares line over the analysis window, and the
@@ -291,7 +292,10 @@ CASES += part_cases(PARTS, args.profile)
 #   counts the marked particle's place on the membrane in particles from the tip, the particle
 #   farthest along the long axis (θ unwrapped), 360° per N: it changes only when the membrane
 #   moves past the shape. Both are reported (`dpsi_*` / `T_full_ms`: η − θ; `dpsi_tip_*` /
-#   `T_full_tip_ms`: the tip).
+#   `T_full_tip_ms`: the tip). With it, TT: |Δψ_tip| ≥ 180° in the window; no TT: the window's
+#   least-squares drift of ψ_tip is below a quarter circuit, 90° (a swing about one place; the
+#   start's transient, where the particle may move from one dimple to the other while the rest
+#   shape becomes a slipper, is left out); between the two: partial TT.
 #
 # **Slipper or parachute.** A parachute is symmetric about the channel's centre line and centred
 # on it; a slipper sits off the centre line and is asymmetric. We measure the *mirror asymmetry*
@@ -410,7 +414,8 @@ def analyse(res, W_um: float) -> dict:
     m["tumbling"] = bool(abs(m["dtheta_window_deg"]) >= 180.0)
     m["T_half_tip_ms"] = 0.5 * m["T_full_tip_ms"]
     m["tank_treading"] = bool(abs(m["dpsi_tip_window_deg"]) >= 180.0)
-    m["no_tank_treading"] = bool(abs(m["dpsi_tip_run_deg"]) < 180.0)
+    m["drift_tip_window_deg"] = float(np.degrees(rate_tip * (tw[-1] - tw[0]))) if tw.size > 2 else float("nan")
+    m["no_tank_treading"] = bool(abs(m["drift_tip_window_deg"]) < 90.0)
     m["steady_shape"] = bool(change / (R0_UM * 1e-6) < STEADY_SHAPE and m["theta_range_window_deg"] < STEADY_THETA_DEG)
     return m
 # -
@@ -540,7 +545,8 @@ if PART_CASES:
             part_check(m["tank_treading"], f"{name}: no TT (Δψ_tip window {m['dpsi_tip_window_deg']:.0f}°)")
         elif kind == "swinging-no-tt":
             part_check(m["no_tank_treading"] and not m["tumbling"],
-                       f"{name}: not a swing without TT (Δψ_tip run {m['dpsi_tip_run_deg']:.0f}°, Δθ window {m['dtheta_window_deg']:.0f}°)")
+                       f"{name}: not a swing without TT (ψ_tip drift {m['drift_tip_window_deg']:.0f}° in the window, "
+                       f"Δθ window {m['dtheta_window_deg']:.0f}°)")
         elif kind == "neither":
             part_check(not m["tumbling"] and not m["tank_treading"],
                        f"{name}: {'tumbling' if m['tumbling'] else 'TT'} (Δθ {m['dtheta_window_deg']:.0f}°, "
@@ -744,7 +750,7 @@ if not args.smoke:
             check((m["sense"] == "clockwise") == (m["offset_um"] < 0),
                   f"{name}: TT {m['sense']} at d = {m['offset_um']:+.2f} µm (against the local vorticity)")
         else:
-            check(m["no_tank_treading"], f"{name}: TT (Δψ run {m['dpsi_run_deg']:.0f}°)")
+            check(m["no_tank_treading"], f"{name}: TT (ψ_tip drift {m['drift_tip_window_deg']:.0f}° in the window)")
             check(m["steady_shape"], f"{name}: shape not steady (change {m['shape_change_over_R0']:.3f} R0, "
                                      f"θ range {m['theta_range_window_deg']:.0f}° in the window)")
     periods = [(ca, results[n]["T_full_ms"]) for n, a, ca, e, s, o in sorted(CASES, key=lambda c: c[2]) if a == 0.0]
@@ -775,7 +781,8 @@ for name, alpha, ca, expected, spans, offset in CASES:
     m = results[name]
     outcome_rows.append([
         name, alpha, ca, DISSERTATION[(expected, alpha > 0)], ours(m), f"{m['t_end_ms']:.0f}",
-        f"{m['dpsi_run_deg']:.0f} / {m['dpsi_window_deg']:.0f}", m["sense"], f"{m['asymmetry']:.2f}",
+        f"{m['dpsi_run_deg']:.0f} / {m['dpsi_window_deg']:.0f}",
+        f"{m['dpsi_tip_run_deg']:.0f} / {m['dpsi_tip_window_deg']:.0f} / {m['drift_tip_window_deg']:.0f}", m["sense"], f"{m['asymmetry']:.2f}",
         f"{m['offset_um']:+.2f}", f"{m['yc_range_um'][0]:.2f}–{m['yc_range_um'][1]:.2f}",
         f"{m['shape_change_over_R0']:.3f}", f"{m['theta_range_window_deg']:.0f}",
         f"{100 * m['max_area_error']:.3f} / {100 * m['max_perimeter_error']:.3f}", f"{m['cpu_s']:.0f}"])
@@ -786,7 +793,8 @@ for name, alpha, ca, expected, spans, offset in CASES:
         table_rows.append([ca, f"{ref:.2f}", f"{m['T_full_ms']:.2f}", f"{100 * (m['T_full_ms'] / ref - 1):+.1f} %",
                            f"{m['T_half_ms']:.2f}", f"{100 * (m['T_half_ms'] / ref - 1):+.1f} %",
                            f"{m['T_full_eta_ms']:.2f}", ", ".join(f"{p:.2f}" for p in m["circuit_periods_ms"]) or "—",
-                           f"{m['window_ms'][0]:.0f}–{m['window_ms'][1]:.0f}"])
+                           f"{m['window_ms'][0]:.0f}–{m['window_ms'][1]:.0f}",
+                           f"{m['T_full_tip_ms']:.2f} / {m['T_half_tip_ms']:.2f}", f"{100 * (m['T_half_tip_ms'] / ref - 1):+.1f} %"])
 r0 = results[CASES[0][0]]
 changed = {k: v for k, v in load_scene(SCENE, profile=args.profile).changed.items() if k not in ("cell.alpha", "flow.capillary_number", "time.t_end")}
 spans = ", ".join(f"{results[c[0]]['t_end_ms']:.0f}" for c in CASES)
@@ -805,12 +813,14 @@ text = "\n\n".join([
     f"CPU {sum(m['cpu_s'] for m in results.values()):.0f} s in all; the demo's wall time {farm_wall:.0f} s on "
     f"{comm.size} rank(s) (`mpiexec -n {comm.size}`; each rank runs its share of the cases).",
     "## Outcomes",
-    markdown_table(["case", "α", "Ca", "dissertation", "ours", "span (ms)", "Δψ run / window (°)", "TT sense",
+    markdown_table(["case", "α", "Ca", "dissertation", "ours", "span (ms)", "Δψ run / window (°)", "Δψ_tip run / window / drift (°)", "TT sense",
                     "mirror asymmetry A", "offset d (µm)", "y_c range (µm)", "shape change (rms/R0)",
                     "θ range in window (°)", "max area / perimeter error (%)", "CPU (s)"], outcome_rows),
     "ψ = η − θ: the marked particle's angle on the membrane (η unwrapped, minus the body's unwrapped "
-    "inclination θ). TT: |Δψ| ≥ 180° in the window (the last half of the run), its sense that of ψ there; "
-    "no TT: |Δψ| < 180° over the run; partial: neither. Slipper: A > 0.1 or |d| > 0.25 µm (else parachute). Steady: shape change < 2 % "
+    "inclination θ); the TT sense is that of ψ in the window (the last half of the run). ψ_tip: the marked "
+    "particle's place counted in particles from the tip (the particle farthest along the long axis), 360° per N; "
+    "TT: |Δψ_tip| ≥ 180° in the window; no TT: ψ_tip's least-squares drift over the window below 90°; partial: "
+    "neither. Slipper: A > 0.1 or |d| > 0.25 µm (else parachute). Steady: shape change < 2 % "
     "R0 (the largest rms distance between a window frame's polygon and the last one's, mass centres at 0: "
     "the shape, not the particles' places on it) and θ range < 5° in the window. The TT "
     "sense expected from the local vorticity: clockwise below the centre line (d < 0). Snaking: an unsteady shape "
@@ -818,9 +828,11 @@ text = "\n\n".join([
     "y_c range there; period: the mean time between upward crossings of its mean).",
     "## Table 3.1, α = 0: tank-treading period (ms)",
     markdown_table(["Ca", "Table 3.1", "ours: full circuit (Δψ = 360°)", "rel. diff.", "ours: half circuit",
-                    "rel. diff.", "η alone, 360°", "single circuits", "window (ms)"], table_rows),
+                    "rel. diff.", "η alone, 360°", "single circuits", "window (ms)", "ψ_tip: full / half circuit",
+                    "half circuit, ψ_tip: rel. diff."], table_rows),
     "Full circuit: 360° / |dψ/dt|, the mean rate by a least-squares line over the window; half circuit: half "
-    "of it; η alone: the same from the unwrapped η without removing the body rotation.",
+    "of it; η alone: the same from the unwrapped η without removing the body rotation; ψ_tip: the same from the "
+    "tip measure.",
 ])
 verdict = ("not checked (smoke run)" if args.smoke else "all as in the dissertation" if not failures
            else "MISMATCH: " + "; ".join(failures))
