@@ -24,18 +24,12 @@ set-up and otherwise assembles them with DOLFINx, whose cell loop is the cost it
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
-import os
-import sys
-import tempfile
-from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
-from typing import Protocol
-
 from .._dolfinx import PETSc
+from .ckernels import compiled
 
 __all__ = ["AdvectionKernel", "LatticeAdvection", "PlanesAdvection", "lattice_advection", "planes_advection",
            "kernel_module"]
@@ -215,52 +209,9 @@ void rbc_adv3(const double* phi, const double* U, double* b, const long* lut, co
 #undef D
 """
 
-#: -O3 -march=native lets gcc vectorise the row loops with this CPU's instructions (1.5x over -O3);
-#: the cache key carries the CPU's signature, so that a cache shared by different CPUs stays valid
-_FLAGS = ["-O3", "-march=native"]
-
-
-def _cpu_signature() -> str:
-    """The CPU's model and instruction-set flags (/proc/cpuinfo), else the machine type."""
-    try:
-        lines = Path("/proc/cpuinfo").read_text().splitlines()
-        return "|".join(next((ln for ln in lines if ln.startswith(k)), "") for k in ("model name", "flags"))
-    except OSError:
-        import platform
-
-        return platform.machine() + platform.processor()
-
-
-def _cache_dir() -> Path:
-    root = os.environ.get("RBC_FEM_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "rbc_fem")
-    return Path(root)
-
-
 def kernel_module():
-    """The compiled kernel (cffi module), built into the cache on first use. The build goes to a
-    private temporary folder and the library is renamed into place, so that concurrent processes
-    never import a half-written file."""
-    tag = hashlib.sha1((_SOURCE + _CDEF + " ".join(_FLAGS) + sys.version + _cpu_signature()).encode()).hexdigest()[:16]
-    name = f"_rbc_fem_advection_{tag}"
-    cache = _cache_dir()
-    cache.mkdir(parents=True, exist_ok=True)
-    found = sorted(cache.glob(f"{name}.*.so")) + sorted(cache.glob(f"{name}.so"))
-    if not found:
-        import cffi
-
-        ffi = cffi.FFI()
-        ffi.cdef(_CDEF)
-        ffi.set_source(name, _SOURCE, extra_compile_args=_FLAGS)
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            lib_path = Path(ffi.compile(tmpdir=tmp))
-            target = cache / lib_path.name
-            os.replace(lib_path, target)
-        found = [target]
-    spec = importlib.util.spec_from_file_location(name, found[0])
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """The compiled kernel (cffi module, :func:`.ckernels.compiled`), built into the cache on first use."""
+    return compiled("_rbc_fem_advection", _SOURCE, _CDEF)
 
 
 class LatticeAdvection:
