@@ -72,7 +72,8 @@ Xa = np.vstack(comm.allgather(X))
 order = np.lexsort(np.round(Xa, 12).T[::-1])
 if comm.rank == 0:
     names = st.linear_solvers()
-    json.dump({"solver": " ".join(v for k, v in names.items() if k != "advection"), "advection": names.get("advection"),
+    json.dump({"solver": " ".join(v for k, v in names.items() if k not in ("advection", "saddle_divergence")),
+               "advection": names.get("advection"), "divergence": names.get("saddle_divergence"),
                "u": u[order].tolist()}, open(f"X_{comm.size}.json", "w"))
 '''
 
@@ -85,7 +86,8 @@ def test_fluid_step_on_two_ranks_equals_one(case, scheme, serial, distributed, t
     """Three fluid steps (moving walls, a load): on 2 ranks by the slab transforms, serially by the
     serial lattice solvers; the same velocity to round-off (the monolithic step: one saddle solve;
     the Lie step: its diffusion and its projection's pressure solve, and its advection by the
-    lattice stencil, on 2 ranks in blocks of planes), as the step's ``linear_solvers``
+    lattice stencil, on 2 ranks in blocks of planes; serially the saddle solve's B and Bᵀ by their
+    lattice stencil), as the step's ``linear_solvers``
     (the run summary's ``fluid_solvers``) says."""
     import json
 
@@ -94,5 +96,7 @@ def test_fluid_step_on_two_ranks_equals_one(case, scheme, serial, distributed, t
     assert one["solver"] == serial and two["solver"] == distributed
     if scheme == "lie":
         assert one["advection"] == "lattice kernel" and two["advection"].startswith("lattice kernel, in planes of axis")
+    else:  # B and Bᵀ: the lattice stencil serially, PETSc's matrix on 2 ranks
+        assert one["divergence"].startswith("lattice stencil (") and two["divergence"] == "PETSc's distributed matrix"
     u1, u2 = np.array(one["u"]), np.array(two["u"])
     assert np.abs(u2 - u1).max() < 1e-13 * np.abs(u1).max()

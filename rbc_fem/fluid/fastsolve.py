@@ -349,6 +349,10 @@ class LatticeStokesSchur(_PythonPC):
     B: no sparse factorisation. The pinned pressure row (2.32): ``g[pin]`` is replaced by the value
     that makes the system compatible, the gauge p[pin] = 0 taken, and x[pin] = b[pin]."""
 
+    #: B's lattice stencil (:mod:`.lattice_divergence`), used for single vectors (:meth:`use_stencil`)
+    stencil = None
+    stencil_route = "sparse products (scipy CSR)"
+
     def __init__(self, iu, ip, d, helmholtz: LatticeHelmholtz, schur: LatticeSchur, B, wall, pin: int):
         self.iu, self.ip, self.d = iu, ip, d
         # B and Bᵀ with the walls' columns / rows dropped once (the same sums as masking the
@@ -359,6 +363,7 @@ class LatticeStokesSchur(_PythonPC):
         self.helmholtz, self.schur, self.B, self.BT = helmholtz, schur, B, B.T.tocsr()
         self.wall, self.pin = wall, pin  # wall: the reduced velocity dofs on walls (bool)
         self.pin_p = int(np.flatnonzero(ip == pin)[0])
+        self._X = self._Y = None  # the stencil's padded velocity arrays (built on first use)
 
     def velocity_solve(self, f: np.ndarray) -> np.ndarray:
         """A⁻¹ f on the reduced velocity (components interleaved), one or several columns."""
@@ -369,15 +374,70 @@ class LatticeStokesSchur(_PythonPC):
 
     def divergence(self, u: np.ndarray) -> np.ndarray:
         """B u with the walls' columns removed."""
+        if self.stencil is not None and u.ndim == 1:
+            return self.stencil.mult(u)
         return self.B @ u
 
     def gradient(self, p: np.ndarray) -> np.ndarray:
         """Bᵀ p with the walls' rows removed."""
+        if self.stencil is not None and p.ndim == 1:
+            return self.stencil.mult_transpose(p)
         return self.BT @ p
+
+    def use_stencil(self, system) -> str:
+        """B u and Bᵀ p of single vectors by B's lattice stencil where it applies (it agrees with the
+        sparse products to 1e-12: :func:`.lattice_divergence.lattice_divergence`); returns the route."""
+        from .lattice_divergence import lattice_divergence
+
+        lat = system.domain.lattice
+        per = tuple(system.flow.periodic)
+        vidx = lat.index_of(system.node_coordinates())
+        pidx = lat.index_of(system.node_coordinates("pressure"))
+        for a in per:
+            vidx[:, a] %= lat.shape[a]
+            pidx[:, a] %= lat.shape[a]
+        try:
+            stencil, why = lattice_divergence(self.B, vidx, pidx, lat.shape, per)
+        except Exception as exc:  # no compiler, unwritable cache, ...: the sparse products still work
+            stencil, why = None, f"the stencil kernel is not available ({type(exc).__name__}: {exc})"
+        self.stencil = stencil
+        self.stencil_route = why if stencil is not None else f"sparse products (scipy CSR; {why})"
+        return self.stencil_route
+
+    def _solve_on_lattice(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`solve_array` of one column with B's stencil: the velocity stays in the stencil's
+        padded lattice layout between the transforms and the products with B and Bᵀ (no gather
+        into and out of the reduced order for them)."""
+        H, S, d = self.helmholtz, self.stencil, self.d
+        if self._X is None:
+            self._X, self._Y = np.zeros((d,) + S.padded), np.zeros((d,) + S.padded)
+        X, Y = self._X, self._Y
+        at = (slice(None),) + S.interior(True)  # the interior nodes (no wall planes)
+        f, g = x[self.iu, 0], x[self.ip, 0]
+        f_in = [f[c::d][H.interior] for c in range(d)]  # f at the interior nodes, lattice order
+        for c in range(d):
+            X[c][at[1:]] = H._interior_solve(f_in[c].copy())
+        S.fill_images(X)
+        r = -g - S.mult_padded(X)
+        r[self.pin_p] = 0.0  # (as solve_array)
+        p = self.schur.solve_array(r)
+        Y.fill(0.0)
+        S.fold_images(S.mult_transpose_padded(p, Y))
+        u = f.copy()  # the walls' identity rows: u = f there (Bᵀp has no wall rows)
+        for c in range(d):
+            f_in[c] += Y[c][at[1:]]
+            u[c::d][H.interior] = H._interior_solve(f_in[c])
+        out = np.empty_like(x)
+        out[self.iu, 0] = u
+        out[self.ip, 0] = p
+        out[self.pin] = x[self.pin]
+        return out
 
     def solve_array(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=float)
         x = b.reshape(b.shape[0], -1)
+        if self.stencil is not None and x.shape[1] == 1:
+            return self._solve_on_lattice(x).reshape(b.shape)
         f, g = x[self.iu], x[self.ip]
         r = -g - self.divergence(self.velocity_solve(f))
         # the pinned row carries no equation: its value is what makes the system compatible (Σ r = 0,
@@ -434,6 +494,7 @@ def lattice_stokes_schur(stokes):
     if schur is None:
         return None
     solver.schur = schur
+    solver.use_stencil(s)
     return solver if _reproduces(solver, stokes.K, parts=(iu, ip), rtol=(1e-10, 1e-6)) else None
 
 

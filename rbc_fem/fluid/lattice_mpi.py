@@ -212,6 +212,8 @@ class DistributedStokesSchur(LatticeStokesSchur):
     :class:`SlabHelmholtz` (the d components together), B and Bᵀ by PETSc's distributed matrix, the
     pressure Schur complement redundantly on every rank (:meth:`_schur_solve`)."""
 
+    stencil_route = "PETSc's distributed matrix"
+
     def __init__(self, iu, ip, d, helmholtz: SlabHelmholtz, B: PETSc.Mat, wall, pin_local: int | None,
                  pressure_range: tuple[int, int], n_pressure: int):
         self.iu, self.ip, self.d = iu, ip, d

@@ -169,8 +169,14 @@ class MonolithicStokes(FluidStep, HasBatchedResponses, HasHomogeneousBlock, Name
         self.t, self.n = t1, self.n + 1
 
     def linear_solvers(self) -> dict[str, str]:
-        """{"saddle": the saddle point's solver} (the lattice transforms, in slabs on several ranks, or MUMPS)."""
-        return {"saddle": solver_name(self.stokes.fast, self.stokes.ksp)}
+        """{"saddle": the saddle point's solver} (the lattice transforms, in slabs on several ranks, or MUMPS;
+        with the Schur route also "saddle_divergence": how B and Bᵀ are applied)."""
+        from .fastsolve import LatticeStokesSchur
+
+        names = {"saddle": solver_name(self.stokes.fast, self.stokes.ksp)}
+        if isinstance(self.stokes.fast, LatticeStokesSchur):
+            names["saddle_divergence"] = self.stokes.fast.stencil_route
+        return names
 
     # -- state --------------------------------------------------------------------------------
     def state(self) -> dict[str, np.ndarray]:
