@@ -346,7 +346,8 @@ class LatticeStokesSchur(_PythonPC):
     where S is shift invariant like the projection's B D Bᵀ and is solved by a
     :class:`LatticeSchur` (one dense Hermitian inverse per wavenumber, built from S's columns of
     one slab). Two transform solves per velocity component, one pressure solve and the products with
-    B: no sparse factorisation. The pinned pressure row (2.32): ``g[pin]`` is replaced by the value
+    B: no sparse factorisation. A single right-hand side keeps the velocity in the padded lattice
+    layout of B's stencil (:mod:`.lattice_divergence`) between the transforms and those products. The pinned pressure row (2.32): ``g[pin]`` is replaced by the value
     that makes the system compatible, the gauge p[pin] = 0 taken, and x[pin] = b[pin]."""
 
     #: B's lattice stencil (:mod:`.lattice_divergence`), used for single vectors (:meth:`use_stencil`)
