@@ -1,5 +1,5 @@
 """B's lattice stencil (rbc_fem.fluid.lattice_divergence) and the monolithic step's Schur solve on
-it (fastsolve.LatticeStokesSchur._solve_on_lattice): equal to the sparse products and to the
+it (fastsolve.LatticeStokesSchur.solve_into): equal to the sparse products and to the
 solve through them to round-off; the stencil's declines."""
 
 import numpy as np

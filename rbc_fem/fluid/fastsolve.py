@@ -56,6 +56,11 @@ class _PythonPC:
     def apply(self, pc, x: PETSc.Vec, y: PETSc.Vec) -> None:
         y.array[:] = self.solve_array(x.getArray(readonly=True))
 
+    def solve_into(self, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """out[:] = solve_array(b) for one right-hand side (1-D arrays)."""
+        out[:] = self.solve_array(b)
+        return out
+
 
 class LatticeHelmholtz(_PythonPC):
     """Exact solver of the scalar diffusion system on a lattice; PETSc python-PC context."""
@@ -405,40 +410,43 @@ class LatticeStokesSchur(_PythonPC):
         self.stencil_route = why if stencil is not None else f"sparse products (scipy CSR; {why})"
         return self.stencil_route
 
-    def _solve_on_lattice(self, x: np.ndarray) -> np.ndarray:
-        """:meth:`solve_array` of one column with B's stencil: the velocity stays in the stencil's
-        padded lattice layout between the transforms and the products with B and Bᵀ (no gather
-        into and out of the reduced order for them)."""
-        H, S, d = self.helmholtz, self.stencil, self.d
+    def solve_into(self, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """out[:] = the solution for one right-hand side ``b`` (both 1-D). With B's stencil the
+        velocity stays in its padded lattice layout between the transforms and the products with B
+        and Bᵀ: f is gathered from ``b`` and u written into ``out`` once (no reduced-order copies)."""
+        S = self.stencil
+        if S is None:
+            out[:] = self.solve_array(b).reshape(out.shape)
+            return out
+        H, d = self.helmholtz, self.d
         if self._X is None:
             self._X, self._Y = np.zeros((d,) + S.padded), np.zeros((d,) + S.padded)
-        X, Y = self._X, self._Y
-        at = (slice(None),) + S.interior(True)  # the interior nodes (no wall planes)
-        f, g = x[self.iu, 0], x[self.ip, 0]
-        f_in = [f[c::d][H.interior] for c in range(d)]  # f at the interior nodes, lattice order
+            iu = np.asarray(self.iu)
+            self._fidx = [iu[H.interior * d + c] for c in range(d)]  # f's interior dofs, lattice order
+            self._wall_pos = iu[np.flatnonzero(self.wall)]
+        X, Y, at = self._X, self._Y, S.interior(True)  # at: the interior nodes (no wall planes)
+        f_in = [b.take(self._fidx[c]) for c in range(d)]
         for c in range(d):
-            X[c][at[1:]] = H._interior_solve(f_in[c].copy())
+            X[c][at] = H._interior_solve(f_in[c].copy())
         S.fill_images(X)
-        r = -g - S.mult_padded(X)
+        r = -b[self.ip] - S.mult_padded(X)
         r[self.pin_p] = 0.0  # (as solve_array)
         p = self.schur.solve_array(r)
         Y.fill(0.0)
         S.fold_images(S.mult_transpose_padded(p, Y))
-        u = f.copy()  # the walls' identity rows: u = f there (Bᵀp has no wall rows)
         for c in range(d):
-            f_in[c] += Y[c][at[1:]]
-            u[c::d][H.interior] = H._interior_solve(f_in[c])
-        out = np.empty_like(x)
-        out[self.iu, 0] = u
-        out[self.ip, 0] = p
-        out[self.pin] = x[self.pin]
+            f_in[c] += Y[c][at]
+            out[self._fidx[c]] = H._interior_solve(f_in[c])
+        out[self._wall_pos] = b[self._wall_pos]  # the walls' identity rows (Bᵀp has no wall rows)
+        out[self.ip] = p
+        out[self.pin] = b[self.pin]
         return out
 
     def solve_array(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=float)
         x = b.reshape(b.shape[0], -1)
         if self.stencil is not None and x.shape[1] == 1:
-            return self._solve_on_lattice(x).reshape(b.shape)
+            return self.solve_into(x[:, 0], np.empty(x.shape[0])).reshape(b.shape)
         f, g = x[self.iu], x[self.ip]
         r = -g - self.divergence(self.velocity_solve(f))
         # the pinned row carries no equation: its value is what makes the system compatible (Σ r = 0,

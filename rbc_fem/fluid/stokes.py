@@ -67,6 +67,13 @@ def coupling_blocks(s: FluidSystem, constraints=None, delta: float = 1e-10):
     return Bt, mB, Z, n_reg
 
 
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` as the slice it equals where it is a contiguous ascending range, else itself."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
 class StokesSolver:
     """Monolithic Stokes solver; ``solve(F, t)`` returns reduced (u, p)."""
 
@@ -136,6 +143,8 @@ class StokesSolver:
         self._lo = self.x.getOwnershipRange()[0]
         self._iu = self.isu.getIndices() - self._lo  # local positions of the velocity block
         self._ip = self.isp.getIndices() - self._lo  # and of the pressure block
+        # the same as slices where the block is contiguous (one rank: u then p): views, no gathers
+        self._iu_s, self._ip_s = _as_slice(self._iu), _as_slice(self._ip)
         self._lift_version = None  # the FluidSystem.dirichlet_version of the lifting in self._lift
         self._fixed_local = self._fixed - self._lo
 
@@ -165,7 +174,7 @@ class StokesSolver:
     def _solve_system(self) -> None:
         """x = K⁻¹ b: by the lattice solver where there is one, else by the KSP."""
         if self.fast is not None:
-            self.x.array[:] = self.fast.solve_array(self.b.getArray(readonly=True))
+            self.fast.solve_into(self.b.getArray(readonly=True), self.x.array)
             return
         self.ksp.solve(self.b, self.x)
         if self.ksp.getConvergedReason() < 0:
@@ -191,7 +200,7 @@ class StokesSolver:
                 w.pointwiseMult(u_old, s.m)
             bu.axpy(self.alpha, w)
         g = s.dirichlet_values(t)
-        iu, ip = self._iu, self._ip
+        iu, ip = self._iu_s, self._ip_s
         lift = self._lift
         if self._lift_version != s.dirichlet_version:  # the lifting K0 x_g, kept while g is unchanged
             self.xg.zeroEntries()
@@ -219,7 +228,7 @@ class StokesSolver:
         with F = ``load``, no body force, homogeneous data and zero old velocity (symmetric
         positive semi-definite in ``load``). Obstacles' multipliers (``constraints.lam``) are
         left untouched."""
-        iu = self._iu
+        iu = self._iu_s
         self.b.zeroEntries()
         self.b.array[iu] = load.getArray(readonly=True)
         self.b.array[self._fixed_local] = 0.0
