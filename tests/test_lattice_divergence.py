@@ -99,3 +99,26 @@ def test_stencil_declines_a_matrix_that_is_not_shift_invariant():
     assert stencil is None and "differs from the sparse product by" in why, why
     with pytest.raises(ValueError, match="u: a vector of"):
         fast.stencil.mult(np.zeros(3))
+
+
+def test_without_the_compiled_kernel_the_sparse_products_run(monkeypatch):
+    """No C compiler (the kernel's build fails): the Schur route applies B by scipy, says so in its
+    route, and gives the stencil route's velocity to round-off."""
+    from rbc_fem.fluid import lattice_divergence as ld
+
+    def no_compiler():
+        raise RuntimeError("no C compiler")
+
+    monkeypatch.setattr(ld, "kernel_module", no_compiler)
+    ms = MonolithicStokes(_system("2d"), 4e-5)
+    fast = ms.stokes.fast
+    assert isinstance(fast, LatticeStokesSchur) and fast.stencil is None
+    assert ms.linear_solvers()["saddle_divergence"] == (
+        "sparse products (scipy CSR; the stencil kernel is not available (RuntimeError: no C compiler))")
+    b = np.random.default_rng(6).standard_normal(fast.iu.size + fast.ip.size)
+    x = fast.solve_array(b)
+    monkeypatch.undo()
+    with_stencil = MonolithicStokes(_system("2d"), 4e-5).stokes.fast
+    assert with_stencil.stencil is not None
+    ref = with_stencil.solve_array(b)
+    assert np.abs(x[fast.iu] - ref[fast.iu]).max() <= 1e-12 * np.abs(ref[fast.iu]).max()
