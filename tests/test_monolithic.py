@@ -144,14 +144,23 @@ def test_lattice_saddle_solver_equals_the_factored_solve(case, route, monkeypatc
     assert rel[0] < 1e-11 and rel[1] < 1e-9 and rel[2] < 1e-11
 
 
-def test_saddle_solves_go_on_where_mumps_cannot_factor():
+@pytest.mark.parametrize("stencil", [True, False])
+def test_saddle_solves_go_on_where_mumps_cannot_factor(stencil, monkeypatch):
     """With the lattice solver MUMPS factors only on first need; where it cannot (here: its working
     memory capped at 1 MB, ICNTL(23); in 3D, no memory for 830 k unknowns, INFOG(1) = -13) the
     selected-inverse block is None with the reason in ``factor_note``, and the many-right-hand-side
-    solves go through the lattice solver in chunks (11 columns: a full chunk of 8 and a partial
-    one), equal to MUMPS's to round-off."""
+    solves go through the lattice solver — column by column in B's stencil layout, or, without the
+    stencil, in chunks (11 columns: a full chunk of 8 and a partial one) — equal to MUMPS's to
+    round-off."""
     from rbc_fem._dolfinx import PETSc
+    from rbc_fem.fluid import lattice_divergence
     from rbc_fem.fluid.stokes import StokesSolver
+
+    def no_kernel():
+        raise RuntimeError("the stencil switched off")
+
+    if not stencil:
+        monkeypatch.setattr(lattice_divergence, "kernel_module", no_kernel)
 
     s = FluidSystem(rectangle(8, 4, 0.25), FLUID, FlowConditions(periodic=(0,), walls=[Wall(("ymin", "ymax"))]))
     loads = 1e-12 * np.random.default_rng(4).standard_normal((s.new_velocity().getLocalSize(), 11))
@@ -160,7 +169,7 @@ def test_saddle_solves_go_on_where_mumps_cannot_factor():
     opts["rbc_stokes_mat_mumps_icntl_23"] = 1
     try:
         st = StokesSolver(s, 4e-5)
-        assert st.fast is not None and not st._factored()
+        assert st.fast is not None and (st.fast.stencil is not None) == stencil and not st._factored()
         assert "INFOG(1) = -19" in st.factor_note, st.factor_note  # -19: ICNTL(23) too small
         assert st.homogeneous_block(np.arange(10)) is None
         out = st.homogeneous_many(loads)

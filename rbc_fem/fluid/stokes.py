@@ -313,6 +313,18 @@ class StokesSolver:
                 load.array[:] = loads[:, j]
                 out[:, j] = self.homogeneous(load, resp).getArray(readonly=True)
             return out
+        from .fastsolve import LatticeStokesSchur
+
+        if isinstance(self.fast, LatticeStokesSchur) and self.fast.stencil is not None:
+            # one column at a time in the stencil's lattice layout: 49-54 ms per column on the
+            # 64³ box against 77-79 ms in chunks of 8 through the sparse products (docs/measurements.md)
+            rhs, x = np.zeros(self.b.getLocalSize()), np.empty(self.b.getLocalSize())
+            iu = self._iu_s
+            for j in range(loads.shape[1]):
+                rhs[iu] = loads[:, j]
+                rhs[fixed] = 0.0
+                out[:, j] = self.fast.solve_into(rhs, x)[iu]
+            return out
         for c0 in range(0, loads.shape[1], self.LATTICE_CHUNK):
             cols = slice(c0, c0 + self.LATTICE_CHUNK)
             rhs = np.zeros((self.b.getLocalSize(), loads[:, cols].shape[1]))
