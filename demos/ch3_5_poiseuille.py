@@ -61,9 +61,14 @@ _parts.add_argument("--reanalyse", action="store_true",
                     help="with --reuse: measure the reused cases again from their run folders (diagnostics.csv, "
                          "membrane.xdmf), keeping their CPU time; a folder REUSE/CASE with a finished run but no "
                          "measures (e.g. a run of the same overrides by another driver) is measured too")
+_parts.add_argument("--reused-only", action="store_true",
+                    help="with --reuse: run nothing; the cases without results there are left out of the tables "
+                         "(and named on stdout)")
 _known, sys.argv[1:] = _parts.parse_known_args()
 REUSE = _known.reuse
 REANALYSE = _known.reanalyse
+if _known.reused_only and REUSE is None:
+    raise SystemExit("--reused-only: needs --reuse DIR (the folder whose completed cases are tabulated)")
 PARTS = set(PART_NAMES) if "all" in _known.part else set(_known.part)
 args = demo_arguments("§3.5: a cell in Poiseuille flow in the narrow channel (slipper, tank-treading, "
                       "Table 3.1)", "output/ch3_5_poiseuille")
@@ -191,8 +196,8 @@ KNOBS = {  # name: (Ca, knob, offset (µm), span (s), extra overrides, Δt facto
     "knob_Ca5.456_y1": (5.456, "start 1 µm above the centre line", 1.0, 0.15, {}, 1.0),
     "knob_Ca5.456_y3": (5.456, "start 3 µm above the centre line", 3.0, 0.15, {}, 1.0),
     "knob_Ca5.456_L48": (5.456, "periodic length 48 µm", 2.0, 0.15, {"domain": {"size_um": [48.0, 10.0]}}, 1.0),
-    "knob_Ca5.456_N152": (5.456, f"N = {KNOB_N} (moduli kept)", 2.0, 0.15, {"cell": {"n_particles": KNOB_N}}, 1.0),
     "knob_Ca7.275_long": (7.275, "span 260 ms (twice the quick span)", 2.0, 0.26, {}, 1.0),
+    "knob_Ca5.456_N152": (5.456, f"N = {KNOB_N} (moduli kept)", 2.0, 0.15, {"cell": {"n_particles": KNOB_N}}, 1.0),
 }
 
 
@@ -478,6 +483,10 @@ def reused(case):
 
 t_farm = time.perf_counter()
 _reused = {c[0]: reused(c) for c in CASES}
+if _known.reused_only:
+    if comm.rank == 0:
+        print("--reused-only: not run, left out:", ", ".join(c[0] for c in CASES if _reused[c[0]] is None) or "none")
+    CASES = [c for c in CASES if _reused[c[0]] is not None]
 todo = [c for c in CASES if _reused[c[0]] is None]  # only these are farmed out, so the ranks share them evenly
 results = {c[0]: m for c, m in zip(todo, run_cases(run_one, todo, comm))}
 results.update({c[0]: _reused[c[0]] for c in CASES if c not in todo})
