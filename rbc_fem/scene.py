@@ -811,8 +811,8 @@ def _check_time(name: str, values: dict) -> None:
         if steps > WARN_STEPS:
             _warn(f"{name}: time.t_end / time.dt = {steps:.3g} steps: {steps * 1e-2 / 86400:.3g} days at 10 ms per "
                   "step; it runs (checkpoints let it continue), but check time.dt and time.t_end")
-    if f["t_stop"] is not None and f["t_stop"] >= t_end:
-        _warn(f"{name}: flow.t_stop = {f['t_stop']!r} >= time.t_end = {t_end!r}: the walls never stop within the run")
+    if f["t_stop"] is not None and f["t_stop"] > t_end:  # (t_stop = t_end: a go leg that ends as the walls stop)
+        _warn(f"{name}: flow.t_stop = {f['t_stop']!r} > time.t_end = {t_end!r}: the walls never stop within the run")
 
 
 def bundled_scenes() -> dict[str, Path]:

@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -107,9 +108,13 @@ def test_questionable_values_are_warned_and_run(tmp_path, capsys, no_setup):
     with pytest.warns(SceneWarning, match=r"guard.area_tolerance = 2.0 lies outside \[0, 1\]"):
         validate({"domain": {"size_um": [8.0, 4.0], "h_um": 0.25}, "time": {"dt": 1e-7, "t_end": 1e-6},
                   "guard": {"area_tolerance": 2.0}})
-    with pytest.warns(SceneWarning, match=r"t_stop = 0.1 >= time.t_end = 1e-06: the walls never stop"):
+    with pytest.warns(SceneWarning, match=r"t_stop = 0.1 > time.t_end = 1e-06: the walls never stop"):
         validate({"domain": {"size_um": [8.0, 4.0], "h_um": 0.25}, "time": {"dt": 1e-7, "t_end": 1e-6},
                   "flow": {"kind": "shear", "shear_rate": 500.0, "schedule": "go-and-stop", "t_stop": 0.1}})
+    with warnings.catch_warnings():  # t_stop = t_end: a go leg that ends as the walls stop, no warning
+        warnings.simplefilter("error", SceneWarning)
+        validate({"domain": {"size_um": [8.0, 4.0], "h_um": 0.25}, "time": {"dt": 1e-7, "t_end": 1e-6},
+                  "flow": {"kind": "shear", "shear_rate": 500.0, "schedule": "go-and-stop", "t_stop": 1e-6}})
     with pytest.warns(SceneWarning, match=r"gives 2 m/s \(the walls then move"):  # 1e5 1/s in 40 µm
         validate({"domain": {"size_um": [8.0, 40.0], "h_um": 0.25}, "time": {"dt": 1e-9, "t_end": 1e-8},
                   "flow": {"kind": "shear", "shear_rate": 1e5}})
