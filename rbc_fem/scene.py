@@ -74,7 +74,8 @@ _PLAUSIBLE: dict[tuple[str, str], tuple[float, float, str]] = {
     ("flow", "u_max"): (0.0, 1.0, "blood moves at up to ~1 m/s (the aorta)"),
     ("flow", "u_mean"): (0.0, 1.0, "blood moves at up to ~1 m/s (the aorta)"),
     ("flow", "capillary_number"): (0.0, 100.0, "the dissertation's cells go up to Ca = 36"),
-    ("time", "t_end"): (0.0, 1.0, "the dissertation's runs last at most 0.2 s"),
+    ("time", "t_end"): (0.0, 10.0, "the dissertation's runs last at most 0.2 s; a tumbling half cycle at "
+                                   "K = 15 1/s takes 0.7 s (§4.3's quick profile runs 1.13 s)"),
     ("domain", "h_um"): (0.01, 1e3, "below 10 nm the continuum model does not hold"),
     ("numerics", "diffusion_rtol"): (1e-14, 1e-2, "below 1e-14 double precision cannot reach it (the KSP runs "
                                      "to its iteration cap); above 1e-2 the diffusion step is inaccurate"),
