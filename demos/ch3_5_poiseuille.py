@@ -69,7 +69,7 @@ REUSE = _known.reuse
 REANALYSE = _known.reanalyse
 if _known.reused_only and REUSE is None:
     raise SystemExit("--reused-only: needs --reuse DIR (the folder whose completed cases are tabulated)")
-PARTS = set(PART_NAMES) if "all" in _known.part else set(_known.part)
+PARTS = set(PART_NAMES) | {"all"} if "all" in _known.part else set(_known.part)
 args = demo_arguments("§3.5: a cell in Poiseuille flow in the narrow channel (slipper, tank-treading, "
                       "Table 3.1)", "output/ch3_5_poiseuille")
 out = Path(args.out)
@@ -226,12 +226,9 @@ def knob_overrides(name: str) -> dict:
 def part_cases(parts, profile: str) -> list:
     """(name, α, Ca, expected, {profile: t_end}, offset) of the new groups; expected is one of PART_KINDS."""
     cases = []
-    quick = profile == "quick"
     if "table31" in parts:
         for alpha, col in TABLE_3_1.items():
             for ca, ref in col.items():
-                if quick and alpha != 0.05 and ca == 3.637 and (alpha, ca) != NO_TT_TEXT:
-                    continue
                 kind = "swinging-no-tt" if ref is None or (alpha, ca) == NO_TT_TEXT else "tt-period"
                 offset = 2.0 if alpha == 0.05 else 0.5   # as slipper_alpha0.05 (the 0.5 µm start snakes)
                 cases.append((f"table_alpha{alpha}_Ca{ca}", alpha, ca, kind, {profile: part_span(ca, profile)}, offset))
@@ -242,7 +239,7 @@ def part_cases(parts, profile: str) -> list:
             for ca in FIG_3_27_CA:   # α = 0.05 at Ca = 9.093 from 2 µm: from 0.5 µm it snakes (see "Known mismatch")
                 offset = 2.0 if (alpha, ca) == (0.05, 9.093) else 0.5
                 cases.append((f"shape_alpha{alpha}_Ca{ca}", alpha, ca, "shape", {profile: part_span(ca, profile)}, offset))
-    if "knobs" in parts:
+    if "knobs" in parts and (profile == "quick" or "all" not in parts):   # `--part all`: knobs in the quick profile only
         cases += knob_cases(profile)
     return cases
 
@@ -574,7 +571,7 @@ if PART_CASES:
     ptext = "\n\n".join([
         f"# §3.5: Table 3.1's α = 0.05 / 0.01 columns, Fig. 3.25, Fig. 3.27 (profile `{args.profile}`"
         f"{', SMOKE: 4 steps per case, no physics' if args.smoke else ''})",
-        f"Demo `demos/ch3_5_poiseuille.py --part {' '.join(sorted(PARTS - {'outcomes'}))}`, scene `rbc_fem/scenes/{SCENE}.toml` "
+        f"Demo `demos/ch3_5_poiseuille.py --part {' '.join(sorted(PARTS - {'outcomes', 'all', 'knobs'}))}`, scene `rbc_fem/scenes/{SCENE}.toml` "
         "(narrow channel, 10 µm; the quick profile 24 µm long, h = 1/4 µm). Δt: the profile's × 9.093 / Ca "
         "(u_max Δt as at Ca = 9.093, ≈ h), capped (column Δt). Start: the biconcave rest shape, long "
         "axis along the flow, 0.5 µm above the centre line (α = 0.05 in Table 3.1: 2 µm, as `slipper_alpha0.05`). "

@@ -97,3 +97,10 @@ def test_tip_angle_counts_particles_passing_the_tip():
     assert np.diff(psi) == pytest.approx(np.full(39, 360.0 * k / N))
     psi_r = demo["tip_angle"](np.array(frames_rigid), 0.05 * np.arange(40), 19)
     assert np.ptp(psi_r) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_part_all_takes_the_knobs_in_the_quick_profile_only():
+    """`--part all` in the dissertation profile leaves the quick-only experiment out (no error)."""
+    parts = {"table31", "fig3_25", "fig3_27", "knobs", "all"}
+    assert not [c for c in demo["part_cases"](parts, "dissertation") if c[3] == "knob"]
+    assert len([c for c in demo["part_cases"](parts, "quick") if c[3] == "knob"]) == len(demo["KNOBS"])
