@@ -38,9 +38,10 @@ from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, se
 from rbc_fem.scene import load_scene
 
 _case_parser = argparse.ArgumentParser(add_help=False)
-_case_parser.add_argument("--case", action="append", default=[])
+_case_parser.add_argument("--case", action="append", default=[], metavar="TAG",
+                          help="run only this case (repeatable; an unknown tag lists the accepted ones)")
 _case_args, sys.argv[1:] = _case_parser.parse_known_args(sys.argv[1:])
-args = demo_arguments("§4.2.2 tank-treading of the 3D cell in shear", "output/ch4_2_2_tank_treading")
+args = demo_arguments("§4.2.2 tank-treading of the 3D cell in shear", "output/ch4_2_2_tank_treading", parents=[_case_parser])
 comm = MPI.COMM_WORLD
 SCENE = "ch4_2_2_tank_treading"
 out = Path(args.out)

@@ -24,6 +24,7 @@
 # e.g. to redo the tables and pictures of an earlier run)
 
 # +
+import argparse
 import json
 import math
 import sys
@@ -40,12 +41,13 @@ from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import demo_arguments, markdown_table, read_rows, run_case, run_cases, write_results
 from rbc_fem.scene import load_scene
 
-REUSE = None
-if "--reuse" in sys.argv:   # not one of demo_arguments' options: taken off before it parses
-    i = sys.argv.index("--reuse")
-    REUSE = Path(sys.argv[i + 1])
-    del sys.argv[i:i + 2]
-args = demo_arguments("§4.3 tumbling to tank-treading of the 3D cell in shear", "output/ch4_3_tumbling")
+_extra = argparse.ArgumentParser(add_help=False)
+_extra.add_argument("--reuse", type=Path, default=None, metavar="DIR",
+                    help="an earlier run's output folder: its finished cases are read, not run again")
+_known, sys.argv[1:] = _extra.parse_known_args(sys.argv[1:])
+REUSE = _known.reuse
+args = demo_arguments("§4.3 tumbling to tank-treading of the 3D cell in shear", "output/ch4_3_tumbling",
+                      parents=[_extra])
 comm = MPI.COMM_WORLD
 SCENE = "ch4_3_tumbling"
 out = Path(args.out)

@@ -42,9 +42,10 @@ from rbc_fem.runs import RunResult, demo_arguments, markdown_table, read_rows, r
 from rbc_fem.scene import load_scene
 
 _case_parser = argparse.ArgumentParser(add_help=False)
-_case_parser.add_argument("--case", action="append", default=[])
+_case_parser.add_argument("--case", action="append", default=[], metavar="TAG",
+                          help="run only this case (repeatable; an unknown tag lists the accepted ones)")
 _case_args, sys.argv[1:] = _case_parser.parse_known_args(sys.argv[1:])
-args = demo_arguments("§4.4 the 3D cell in rectangular-duct Poiseuille flow", "output/ch4_4_duct_poiseuille")
+args = demo_arguments("§4.4 the 3D cell in rectangular-duct Poiseuille flow", "output/ch4_4_duct_poiseuille", parents=[_case_parser])
 comm = MPI.COMM_WORLD
 SCENE = "ch4_4_duct_poiseuille"
 out = Path(args.out)

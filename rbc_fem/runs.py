@@ -128,11 +128,11 @@ def select_cases(cases: list, wanted: list[str] | None, tag_of, what: str) -> li
     return [c for c in cases if tag_of(c) in wanted]
 
 
-def demo_arguments(description: str, default_out: str) -> argparse.Namespace:
-    """The common command line of the demos."""
+def demo_arguments(description: str, default_out: str, parents: list[argparse.ArgumentParser] = ()) -> argparse.Namespace:
+    """The common command line of the demos (``parents``: a demo's own options, shown in its --help)."""
     from .run import fresh_folder
 
-    ap = argparse.ArgumentParser(description=description)
+    ap = argparse.ArgumentParser(description=description, parents=list(parents))
     ap.add_argument("--profile", default="quick", choices=("quick", "dissertation"),
                     help="scene profile: quick (default) or dissertation")
     ap.add_argument("--smoke", action="store_true",
