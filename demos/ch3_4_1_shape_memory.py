@@ -42,7 +42,7 @@ _extra.add_argument("--alphas", nargs="+", type=float, help="quick profile: the 
 _extra.add_argument("--ladder", nargs="+", type=float, help="quick profile: the Ca/α values (default the ladder below)")
 _known, sys.argv[1:] = _extra.parse_known_args()
 args = demo_arguments("§3.4.1: n_TT/n_TB against 1/Ca_B^alpha (Fig. 3.20) and the energy peaks (Fig. 3.22)",
-                      "output/ch3_4_1_shape_memory")
+                      "output/ch3_4_1_shape_memory", parents=[_extra])
 comm = MPI.COMM_WORLD
 SCENE = "ch3_4_intermittency"
 NAME = "ch3_4_1_shape_memory"

@@ -54,7 +54,8 @@ SCENE = "ch3_5_poiseuille"
 comm = MPI.COMM_WORLD
 PART_NAMES = ("outcomes", "table31", "fig3_25", "fig3_27", "knobs")
 _parts = argparse.ArgumentParser(add_help=False)
-_parts.add_argument("--part", nargs="+", default=["outcomes"], choices=PART_NAMES + ("all",))
+_parts.add_argument("--part", nargs="+", default=["outcomes"], choices=PART_NAMES + ("all",),
+                    help="the parts to run (default: outcomes; all: every part, knobs at the quick profile only)")
 _parts.add_argument("--reuse", type=Path, default=None,
                     help="an earlier run's output folder: its completed cases (poiseuille_measures.json) are not run again")
 _parts.add_argument("--reanalyse", action="store_true",
@@ -71,7 +72,7 @@ if _known.reused_only and REUSE is None:
     raise SystemExit("--reused-only: needs --reuse DIR (the folder whose completed cases are tabulated)")
 PARTS = set(PART_NAMES) | {"all"} if "all" in _known.part else set(_known.part)
 args = demo_arguments("§3.5: a cell in Poiseuille flow in the narrow channel (slipper, tank-treading, "
-                      "Table 3.1)", "output/ch3_5_poiseuille")
+                      "Table 3.1)", "output/ch3_5_poiseuille", parents=[_parts])
 out = Path(args.out)
 # -
 
