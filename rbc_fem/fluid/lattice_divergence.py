@@ -125,36 +125,32 @@ class LatticeDivergence:
         return tuple(slice(R + w, R + n - w) for n, w in
                      zip(self.nodes, [int(axes_wall_interior and not p) for p in self.periodic]))
 
-    def fill_images(self, X: np.ndarray) -> np.ndarray:
-        """The periodic axes' pads of ``X`` (d, *padded) set from the lattice's other end."""
+    def _images(self):
+        """(pad, node) index pairs of the periodic images: each pad of the padded array and
+        the lattice's nodes at the other end that it repeats, axis by axis."""
         R = self.reach
         for a in range(self.d):
             if self.periodic[a]:
                 n = self.nodes[a]
-                ax = a + 1
-                lo = [slice(None)] * (self.d + 1)
-                hi = [slice(None)] * (self.d + 1)
-                lo[ax], hi[ax] = slice(0, R), slice(n, n + R)
-                X[tuple(lo)] = X[tuple(hi)]
-                lo[ax], hi[ax] = slice(n + R, n + 2 * R), slice(R, 2 * R)
-                X[tuple(lo)] = X[tuple(hi)]
+                for pad, node in ((slice(0, R), slice(n, n + R)), (slice(n + R, n + 2 * R), slice(R, 2 * R))):
+                    at = [slice(None)] * (self.d + 1)
+                    at[a + 1] = pad
+                    of = list(at)
+                    of[a + 1] = node
+                    yield tuple(at), tuple(of)
+
+    def fill_images(self, X: np.ndarray) -> np.ndarray:
+        """The periodic axes' pads of ``X`` (d, *padded) set from the lattice's other end."""
+        for pad, node in self._images():
+            X[pad] = X[node]
         return X
 
     def fold_images(self, Y: np.ndarray) -> np.ndarray:
-        """The reverse of :meth:`fill_images`: the pads of ``Y`` added onto their nodes (then zero)."""
-        R = self.reach
-        for a in reversed(range(self.d)):
-            if self.periodic[a]:
-                n = self.nodes[a]
-                ax = a + 1
-                src = [slice(None)] * (self.d + 1)
-                dst = [slice(None)] * (self.d + 1)
-                src[ax], dst[ax] = slice(0, R), slice(n, n + R)
-                Y[tuple(dst)] += Y[tuple(src)]
-                Y[tuple(src)] = 0.0
-                src[ax], dst[ax] = slice(n + R, n + 2 * R), slice(R, 2 * R)
-                Y[tuple(dst)] += Y[tuple(src)]
-                Y[tuple(src)] = 0.0
+        """The reverse of :meth:`fill_images`: the pads of ``Y`` added onto their nodes (then zero),
+        the axes in reverse order."""
+        for pad, node in reversed(list(self._images())):
+            Y[node] += Y[pad]
+            Y[pad] = 0.0
         return Y
 
     def mult_padded(self, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
