@@ -20,8 +20,9 @@
 # through `overrides`, farmed over the ranks (`rbc_fem.runs.run_cases`).
 #
 # `python demos/ch4_3_tumbling.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]
-# [--reuse DIR]` (`--reuse`: take each case's finished run from DIR/<case>/ instead of running it,
-# e.g. to redo the tables and pictures of an earlier run)
+# [--reuse DIR] [--case L2_K30 ...]` (`--reuse`: take each case's finished run from DIR/<case>/ instead
+# of running it, e.g. to redo the tables and pictures of an earlier run; `--case`: only these cases, the
+# asserts then cover the cases that ran)
 
 # +
 import argparse
@@ -38,12 +39,14 @@ from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.motion import rotation_events
 from rbc_fem.analysis.motion3d import classify_records_3d
 from rbc_fem.io.membrane_xdmf import read_membrane
-from rbc_fem.runs import demo_arguments, markdown_table, read_rows, run_case, run_cases, write_results
+from rbc_fem.runs import demo_arguments, markdown_table, read_rows, run_case, run_cases, select_cases, write_results
 from rbc_fem.scene import load_scene
 
 _extra = argparse.ArgumentParser(add_help=False)
 _extra.add_argument("--reuse", type=Path, default=None, metavar="DIR",
                     help="an earlier run's output folder: its finished cases are read, not run again")
+_extra.add_argument("--case", action="append", default=[], metavar="TAG",
+                    help="run only this case, e.g. L2_K30 (repeatable; an unknown tag lists the accepted ones)")
 _known, sys.argv[1:] = _extra.parse_known_args(sys.argv[1:])
 REUSE = _known.reuse
 args = demo_arguments("§4.3 tumbling to tank-treading of the 3D cell in shear", "output/ch4_3_tumbling",
@@ -90,6 +93,7 @@ if args.profile == "dissertation":
             [(4, K) for K in (15, 20, 25, 30)]
 else:
     CASES = [(2, K) for K in (15, 20, 25, 30)]
+CASES = select_cases(CASES, _known.case, lambda c: f"L{c[0]}_K{c[1]:g}", f"the {args.profile} profile")
 LEVELS = sorted({L for L, _ in CASES})
 STRAIN = 34.0
 QUICK_STRAIN_PER_STEP = 0.02   # KΔt of the quick profile (see above)
@@ -356,9 +360,14 @@ cfg = (f"Profile `{args.profile}`{' (smoke: %d steps per case, no physics assert
        f"{STRAIN:g} strain units per case. Wall and CPU times: of each case on the rank that ran it "
        f"(the machine shared, under load); the demo's wall time {farm_wall:.0f} s on {comm.size} rank(s).")
 checks = []
-if 2 in LEVELS:
-    checks.append(("level 2: the transition between K = 25 and 30 1/s (tumbling at 25, tank-treading at 30)",
-                   brackets[2] == DISSERTATION_BRACKET[2]))
+for L in LEVELS:   # the bracket where both of its K ran, else each case's motion against the bracket's
+    lo, hi = DISSERTATION_BRACKET[L]
+    if (L, lo) in CASES and (L, hi) in CASES:
+        checks.append((f"level {L}: the transition between K = {lo} and {hi} 1/s (tumbling at {lo}, tank-treading "
+                       f"at {hi})", brackets[L] == DISSERTATION_BRACKET[L]))
+    else:
+        checks += [(f"level {L}, K = {K:g}: {diss_kind(L, K)}", results[(L, K)]["used"] == diss_kind(L, K))
+                   for lv, K in CASES if lv == L and diss_kind(L, K)]
 for L in LEVELS:
     checks.append((f"level {L}: every case ran to its end (no guard stop)",
                    all(results[c]["status"] == "completed" for c in CASES if c[0] == L)))
@@ -411,5 +420,5 @@ if not steps:
     failed = [c for c, ok in checks if not ok]
     assert not failed, failed
     if comm.rank == 0:
-        print("§4.3 outcome reproduced: level 2 tumbles at K = 25 and tank-treads at K = 30 1/s")
+        print("§4.3 outcome reproduced for the cases that ran")
 # -

@@ -21,10 +21,13 @@
 # continued from the previous one, until the cell's rearmost node is past z = 40 µm (or the
 # profile's passage span is spent), then the *relaxation* at 1 % of the gradient.
 #
-# `python demos/ch4_5_constriction.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]`
+# `python demos/ch4_5_constriction.py [--profile quick|dissertation] [--smoke] [--out DIR] [--record]
+# [--case alpha0|alpha0.3 ...]` (`--case`: only these α; the asserts then cover the α that ran)
 
 # +
+import argparse
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -35,10 +38,15 @@ from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.cell3d import node_areas, principal_axes
 from rbc_fem.effects import imposed_flow
 from rbc_fem.io.membrane_xdmf import read_membrane
-from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, write_results
+from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, select_cases, write_results
 from rbc_fem.scene import load_scene
 
-args = demo_arguments("§4.5 the 3D cell through the constricted micro-channel", "output/ch4_5_constriction")
+_case_parser = argparse.ArgumentParser(add_help=False)
+_case_parser.add_argument("--case", action="append", default=[], metavar="TAG",
+                          help="run only this α, alpha0 or alpha0.3 (repeatable; an unknown tag lists the accepted ones)")
+_case_args, sys.argv[1:] = _case_parser.parse_known_args(sys.argv[1:])
+args = demo_arguments("§4.5 the 3D cell through the constricted micro-channel", "output/ch4_5_constriction",
+                      parents=[_case_parser])
 comm = MPI.COMM_WORLD
 SCENE = "ch4_5_constriction"
 out = Path(args.out)
@@ -116,7 +124,7 @@ PROFILE = {"dissertation": {"dt_pass": 2e-5, "chunk": 20e-3, "passage": 200e-3, 
            "quick": {"dt_pass": 2e-5, "chunk": 20e-3, "passage": 60e-3, "dt_relax": 2e-4, "relax": 0.0}}[args.profile]
 K_V_RELAX = 50.0
 FRAMES_PER_CHUNK = 10
-ALPHAS = (0.0, 0.3)
+ALPHAS = tuple(select_cases([0.0, 0.3], _case_args.case, lambda al: f"alpha{al:g}", "this demo"))
 SMOKE_H = 1.25
 if args.profile == "dissertation" and comm.rank == 0 and not args.smoke:
     print("dissertation profile at h = 5/8 µm (5/16 does not fit: the monolithic step's MUMPS factors need about "
@@ -392,7 +400,7 @@ for al, a in results.items():
                   a["status"], round(a["ms_per_step"]), round(a["peak_rss_mib"]), f"{a['wall_s']:.0f} / {a['cpu_s']:.0f}",
                   reported[al]])
 r = results
-a0 = r[0.0]
+a0 = next(iter(r.values()))
 impl = a0["implicit"]
 
 
@@ -406,18 +414,22 @@ def reached(a, key):
 
 checks = [("every leg ran to its end (no guard stop)", all(set(a["status"].split(" / ")) == {"completed"} for a in r.values())),
           ("the cell reached the narrow part (its whole body past z = 19.2 µm) at every α",
-           all(reached(a, "t_in_ms") for a in r.values())),
-          ("α = 0: a (2D) parachute in the narrow part (most of its frames there)",
-           r[0.0]["narrow"] in ("parachute", "2D parachute")),
-          ("α = 0.3: a slipper in the narrow part (most of its frames there)", r[0.3]["narrow"] == "slipper")]
+           all(reached(a, "t_in_ms") for a in r.values()))]
+if 0.0 in r:
+    checks.append(("α = 0: a (2D) parachute in the narrow part (most of its frames there)",
+                   r[0.0]["narrow"] in ("parachute", "2D parachute")))
+if 0.3 in r:
+    checks.append(("α = 0.3: a slipper in the narrow part (most of its frames there)", r[0.3]["narrow"] == "slipper"))
 if PROFILE["relax"] > 0:
     checks += [("the cell left the narrow part and became a cup (bent, symmetric) after the exit at every α",
                 all(reached(a, "t_cup_ms") for a in r.values())),
-               ("then a biconcave disc at every α", all(reached(a, "t_disc_ms") for a in r.values())),
-               ("α = 0: no dimple back to dimple (d_dimple at the end > 2 edges) and no turn (< 10°) after the exit",
-                r[0.0]["dd_end"] > 2 * r[0.0]["edge_um"] and r[0.0]["turn_axis_deg"] < 10.0),
-               ("α = 0.3: back at a dimple at the end (d_dimple < half an edge), and the cell turned (> 10°)",
-                r[0.3]["dd_end"] < 0.5 * r[0.3]["edge_um"] and r[0.3]["turn_axis_deg"] > 10.0)]
+               ("then a biconcave disc at every α", all(reached(a, "t_disc_ms") for a in r.values()))]
+    if 0.0 in r:
+        checks.append(("α = 0: no dimple back to dimple (d_dimple at the end > 2 edges) and no turn (< 10°) after the exit",
+                       r[0.0]["dd_end"] > 2 * r[0.0]["edge_um"] and r[0.0]["turn_axis_deg"] < 10.0))
+    if 0.3 in r:
+        checks.append(("α = 0.3: back at a dimple at the end (d_dimple < half an edge), and the cell turned (> 10°)",
+                       r[0.3]["dd_end"] < 0.5 * r[0.3]["edge_um"] and r[0.3]["turn_axis_deg"] > 10.0))
 pm = SMOKE_H if args.smoke else base["domain"]["h_um"]
 cfg = (f"Profile `{args.profile}`{' (smoke: 3 steps per leg at h = %g µm, no physics asserted)' % SMOKE_H if steps else ''}: "
        f"channel (−5, 5) × (−5, 5) × (0, 50) µm, periodic along z, the blockage (4.4) as DLM point constraints "
