@@ -216,7 +216,8 @@ class Simulation:
             return ExplicitIB(self.fluid, self.membrane, self.X0, midpoint=c["midpoint"], coupling=cpl)
         return SemiImplicitIB(self.fluid, self.membrane, self.X0, coupling=cpl, rtol=c["rtol"], solve=c["implicit_solve"],
                               margin=c["block_margin"], max_block=c["implicit_max_block"],
-                              hessian_terms=self.membrane.stiff_terms,
+                              hessian_terms=(self.membrane.stiff_terms if c["implicit_terms"] == "stiff"
+                                             else self.membrane.terms),
                               preconditioner=c["implicit_preconditioner"],
                               initial_guess="lagged" if c["implicit_start"] == "auto" else c["implicit_start"])
 

@@ -73,6 +73,11 @@ class EdgeSprings:
         np.add.at(F, self.edges[:, 1], -f)
         return F
 
+    def hessian_parts(self, X, terms=("stretch",), psd: bool = False):
+        """:meth:`hessian` with an empty low-rank part (the Membrane interface)."""
+        H = self.hessian(X, terms, psd)
+        return H, np.zeros((H.shape[0], 0)), np.zeros(0)
+
     def hessian(self, X, terms=("stretch",), psd: bool = False) -> sp.csr_array:
         """∂²E/∂X² in the dof order (x_0, y_0, z_0, x_1, ...): per edge k[ttᵀ + (1 - L/l)(I - ttᵀ)]
         in the pattern [[H, -H], [-H, H]]; ``psd``: the Gauss–Newton part k ttᵀ only, as

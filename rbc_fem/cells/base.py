@@ -49,6 +49,11 @@ COUPLING_KEYS: dict[str, tuple] = {
     "block_margin": ((_num,), 1.0, lambda v: 0 < v <= 4,
                      "a margin in (0, 4] lattice spacings around the kernels' footprint "
                      "(cell.implicit_solve = 'direct')"),
+    "implicit_terms": ((str,), "stiff", lambda v: v in ("stiff", "all"),
+                       "'stiff' (the membrane's stiff terms in the semi-implicit coupling's K: 3D stretching, "
+                       "bending, local area; 2D every term) or 'all' (3D: the global area (2.20) and volume "
+                       "(2.21) too, their rank-one Gauss–Newton parts kept factored; they then need no "
+                       "explicit time-step bound of their own)"),
     "implicit_max_block": ((int,), 6000, lambda v: v >= 1,
                            "a positive number of velocity dofs: the largest kernels' footprint whose exact "
                            "block of the saddle inverse the semi-implicit coupling takes (the direct solve, "

@@ -17,7 +17,8 @@ the node velocity U is solved for with the fluid, through the hooks of
 4. ``correct``: uⁿ⁺¹ = u₀ - Δt A⁻¹ Jᵀ K U (on the monolithic step combined from GMRES's own
    products, no solve), and Xⁿ⁺¹ = Xⁿ + Δt U.
 
-Any membrane plugs in (the coupling asks only ``forces(X)`` and ``hessian(X, terms, psd=True)``)
+Any membrane plugs in (the coupling asks only ``forces(X)`` and ``hessian_parts(X, terms, psd=True)``;
+a global term's rank-one part stays factored, :mod:`rbc_fem.membrane.stiffness`)
 provided K U = 0 for rigid motions. Why each choice, with measurements: ``docs/semi_implicit.md``.
 """
 
@@ -29,6 +30,7 @@ from typing import Mapping
 import numpy as np
 
 from ..fluid.base import FluidStep, state_array
+from ..membrane.stiffness import stiffness_operator
 from .coupling import LatticeCoupling
 from .mobility import INITIAL_GUESSES, DirectMobility, KrylovMobility, Mobility
 
@@ -48,7 +50,7 @@ class SemiImplicitIB:
     (``cell.implicit_solve``)."""
 
     fluid: FluidStep  # the fluid step (its semi-implicit hooks)
-    membrane: object  # forces(X) and hessian(X, terms, psd)
+    membrane: object  # forces(X) and hessian_parts(X, terms, psd)
     coupling: LatticeCoupling  # spreading and interpolation on the lattice
     X: np.ndarray  # node positions (n, d), m
     U: np.ndarray  # node velocities of the last step (n, d), m/s
@@ -152,7 +154,7 @@ class SemiImplicitIB:
         Xm = self.X + 0.5 * dt * self.U  # predicted midpoint: kernel weights
         op.stencil = self.coupling.stencil(Xm)
         self.F = self.membrane.forces(self.X)
-        op.K = self.membrane.hessian(self.X, terms=self.hessian_terms, psd=True).tocsr()
+        op.K = stiffness_operator(*self.membrane.hessian_parts(self.X, terms=self.hessian_terms, psd=True))
         # "lagged" start: the explicit step takes the linearised implicit force at U = Uⁿ, and GMRES
         # solves for U - Uⁿ from zero (its start's residual then costs no mobility product)
         lagged = self.mobility.lagged_start

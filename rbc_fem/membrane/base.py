@@ -46,6 +46,10 @@ class Membrane(Protocol):
     def hessian(self, X: np.ndarray, terms=None, psd: bool = False) -> sp.csr_array:
         """∂²E/∂X² of the chosen ``terms`` ((dim·n)²), exact or (``psd``) Gauss–Newton."""
 
+    def hessian_parts(self, X: np.ndarray, terms=None, psd: bool = False):
+        """The same Hessian as (H_s, U, w) = sparse part, and a low-rank part U diag(w) Uᵀ kept
+        factored (the global terms' f''∇q∇qᵀ; U (dim·n, r), w (r,), r = 0 where there is none)."""
+
     def energies(self, X: np.ndarray) -> dict[str, float]:
         """Energy of each term of :attr:`terms`, and their sum "total"."""
 

@@ -430,6 +430,12 @@ class SpringRing2D:
         return -g
 
     # ---- Hessians ------------------------------------------------------------------------------
+    def hessian_parts(self, X, terms=("stretch", "bend"), psd: bool = False):
+        """:meth:`hessian` as (H, U, w) with an empty low-rank part: the ring's (2N)² is small, so its
+        rank-one area term stays in H."""
+        H = self.hessian(X, terms, psd)
+        return H, np.zeros((H.shape[0], 0)), np.zeros(0)
+
     def hessian(self, X, terms=("stretch", "bend"), psd: bool = False) -> sp.csr_array:
         """Hessian ∂²E/∂r∂r of the chosen energy terms, a (2N, 2N) scipy.sparse CSR array in the
         dof order (x_0, y_0, x_1, y_1, ...), units N/m²; the Jacobian of :meth:`forces` is -H.
