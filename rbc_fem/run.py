@@ -193,6 +193,7 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
         # records every output.every steps of the whole run: a restarted leg records where the straight
         # run does (a leg continued under another scene counts from its own start)
         grid0 = 0 if restart is not None else sim.n
+        n0 = sim.n  # (a guard stop's step is counted from the scene's start: this run's steps are the difference)
         try:
             rec.write()
             t_loop = time.perf_counter()
@@ -236,7 +237,8 @@ def run_scene(scene: Scene, out: Path, comm=MPI.COMM_WORLD, steps: int | None = 
                 log(f"rbc-fem: STOPPED at step {stop.step} (t = {stop.t:.6g} s): {stop.message}")
         else:
             sim.checkpoint(out / "checkpoint.npz", guard.state())
-        summary = _finish(sim, rec, out, stop, done, n_steps, loop, t_start, interrupt, log)
+        summary = _finish(sim, rec, out, stop, done if stop is None else stop.step - n0, n_steps, loop, t_start,
+                          interrupt, log)
     if stop is None and done < n_steps:
         from .interrupt import RunInterrupted
 
@@ -266,7 +268,7 @@ def _finish(sim, rec, out, stop, done, n_steps, loop, t_start, interrupt, log) -
     """The summary (written as ``summary.json``) and the plots."""
     from .summary import cell_summary, run_summary
 
-    summary = run_summary(sim, out, stop.step if stop is not None else done, loop, time.perf_counter() - t_start)
+    summary = run_summary(sim, out, done, loop, time.perf_counter() - t_start)
     summary["status"] = ("completed" if stop is None and done >= n_steps else
                          f"interrupted by {interrupt.name}" if stop is None else
                          "stopped by guard" if sim.effects["guard"].on else "failed at the end of the run (guard off)")

@@ -174,6 +174,14 @@ def test_guard_stops_an_unstable_explicit_run_and_keeps_the_outputs(tmp_path):
     ET.parse(tmp_path / "o" / "velocity.xdmf")
     good = np.load(tmp_path / "o" / "checkpoint_last_good.npz")
     assert np.all(np.isfinite(good["r0/X"])) and int(good["r0/n"]) < s["steps"] + 1
+    # a leg restarted before the blow-up counts its own steps to the stop ("step": the run's last good one)
+    res = run_script(code, tmp_path, args=("run", "s.toml", "--out", "a", "--steps", "1", "--quiet"), check=False)
+    assert res.returncode == 0 and s["guard"]["step"] > 1, res.stderr
+    res = run_script(code, tmp_path, args=("run", "s.toml", "--out", "b", "--restart", "a/checkpoint.npz", "--quiet"),
+                     check=False)
+    b = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert res.returncode == 3 and b["guard"]["step"] == s["guard"]["step"]
+    assert (b["steps"], b["step"]) == (s["guard"]["step"] - 1, s["step"]), (b["steps"], b["step"])
 
 
 def test_a_solver_failure_becomes_a_guard_stop(tmp_path, monkeypatch):
