@@ -52,6 +52,8 @@ SCENE = "ch4_5_constriction"
 out = Path(args.out)
 base = load_scene(SCENE, profile=args.profile)
 steps = 3 if args.smoke else None
+#: the two α of §4.5 (`--case alpha0` / `alpha0.3`: one of them; an unknown tag stops here)
+ALPHAS = tuple(select_cases([0.0, 0.3], _case_args.case, lambda al: f"alpha{al:g}", "this demo"))
 # -
 
 # ## The flow: U_max = 0.1 cm/s "in the wider part"
@@ -107,30 +109,30 @@ if comm.rank == 0:
 
 # ## Profiles and legs
 #
-# * **passage**: the full gradient at the scene's Δt and k_V (the stiff volume penalty of the
-#   other Chapter 4 scenes needs Δt ≤ 2e-5 s), in chunks of `chunk` s, until the rearmost node is
-#   past z = 40 µm or `passage` s are spent;
-# * **relaxation**: 1 % of the gradient with the default volume penalty k_V = 50 N/m² at a larger
-#   Δt (the go-and-stop demo's rest leg), for `relax` s.
+# * **passage**: the full gradient at the scene's Δt and k_V, in chunks of `chunk` s, until the
+#   rearmost node is past z = 40 µm or `passage` s are spent. The scene's k_V = 5000 N/m² enters the
+#   coupling's K (`cell.implicit_terms = "all"`): explicit, it would need Δt ≤ 2e-5 s; at the
+#   scene's 1e-4 s the quick profile's first 60 ms agree with a 2e-5 s run (explicit volume term) to
+#   0.01-0.04 µm in every extent, at 0.28 of its CPU (docs/results/ch4_5_constriction.md);
+# * **relaxation**: 1 % of the gradient, the same k_V, for `relax` s.
 #
 # The quick profile is the coarse lattice h = 5/6 µm (6 lattice cells across the 5 µm gap) with the
-# cell started at z = 8 µm, and the first 60 ms of the passage only (the rest and the relaxation are
-# the dissertation profile's). The dissertation profile is h = 5/8 µm (the scene's note: 5/16 does
-# not fit this machine). `--smoke`: 3 steps of a passage chunk and of the relaxation at h = 1.25 µm (the code
-# path; no physics asserted).
+# cell started at z = 8 µm, and the first 100 ms of the passage only: the entry and the narrow part
+# (the exit and the relaxation are the dissertation profile's). The dissertation profile is h = 5/8 µm
+# (the scene's note: 5/16 does not fit this machine). `--smoke`: 3 steps of a passage chunk and of the
+# relaxation at h = 1.25 µm (the code path; no physics asserted).
 
 # +
-PROFILE = {"dissertation": {"dt_pass": 2e-5, "chunk": 20e-3, "passage": 200e-3, "dt_relax": 1e-4, "relax": 260e-3},
-           "quick": {"dt_pass": 2e-5, "chunk": 20e-3, "passage": 60e-3, "dt_relax": 2e-4, "relax": 0.0}}[args.profile]
-K_V_RELAX = 50.0
+PROFILE = {"dissertation": {"dt_pass": 1e-4, "chunk": 20e-3, "passage": 200e-3, "dt_relax": 1e-4, "relax": 260e-3},
+           "quick": {"dt_pass": 1e-4, "chunk": 20e-3, "passage": 100e-3, "dt_relax": 2e-4, "relax": 0.0}}[args.profile]
+K_V_RELAX = base["cell"]["k_V"]  # (implicit: the passage's penalty holds at the relaxation's Δt too)
 FRAMES_PER_CHUNK = 10
-ALPHAS = tuple(select_cases([0.0, 0.3], _case_args.case, lambda al: f"alpha{al:g}", "this demo"))
 SMOKE_H = 1.25
 if args.profile == "dissertation" and comm.rank == 0 and not args.smoke:
     print("dissertation profile at h = 5/8 µm (5/16 does not fit: the monolithic step's MUMPS factors need about "
-          "21 GB, docs/dlm.md): about 0.42 s CPU per passage step measured (Δt = 2e-5 s, 3 fluid solves per step, "
-          "2.4 GB per rank), ~7000 steps of passage and 2600 of relaxation per α: about 70-90 min CPU per α "
-          "(docs/results/ch4_5_constriction.md)", flush=True)
+          "21 GB, docs/dlm.md): Δt = 1e-4 s, ~1400 steps of passage and 2600 of relaxation per α, 2.4 GB per rank; "
+          "at the quick lattice's 0.38 s CPU per step about 30-45 min CPU per α (docs/results/ch4_5_constriction.md)",
+          flush=True)
 # -
 
 # ## Shapes
@@ -433,7 +435,7 @@ if PROFILE["relax"] > 0:
 pm = SMOKE_H if args.smoke else base["domain"]["h_um"]
 cfg = (f"Profile `{args.profile}`{' (smoke: 3 steps per leg at h = %g µm, no physics asserted)' % SMOKE_H if steps else ''}: "
        f"channel (−5, 5) × (−5, 5) × (0, 50) µm, periodic along z, the blockage (4.4) as DLM point constraints "
-       f"(layout '{base['numerics']['dlm_layout']}'), h = {pm:.4g} µm, level 2, the cell vertical at z = "
+       f"(layout '{base['numerics']['dlm_layout']}'), h = {pm:.4g} µm, level {base['cell']['level']}, the cell vertical at z = "
        f"{base['cell']['center_um'][2]:g} µm, semi-implicit coupling on the monolithic Stokes step ("
        f"{impl.get('route') or impl.get('solve')}; preconditioner {impl.get('preconditioner')}); passage: G = "
        f"{G:.4g} Pa/m, Δt = {PROFILE['dt_pass']:g} s, k_V = {base['cell']['k_V']:g} N/m², chunks of "
@@ -451,7 +453,7 @@ text = "\n".join([
     "frame (parachute or 2D parachute class) after the exit; disc = the first frame after the cup of class disc with "
     f"B within {DISC_B_TOL:.0%} of the rest shape's. The class of the narrow part is the commonest class among the "
     "frames with the whole cell in it. d_dimple: the marked particle's distance to the nearer dimple place in the "
-    f"cell's frame (level-2 edge {a0['edge_um']:.2f} µm). Errors: the largest relative change over the legs.", "",
+    f"cell's frame (level-{base['cell']['level']} edge {a0['edge_um']:.2f} µm). Errors: the largest relative change over the legs.", "",
     "The dissertation's outcome (§4.5), asserted, and this run:", "",
     *[f"- {c}: {verdict(ok)}" for c, ok in checks], "",
     "Pictures: " + ", ".join(pictures) + " (stages_alpha*.png: side view from (10, 0, 0) and top view from (0, 10, 0) "

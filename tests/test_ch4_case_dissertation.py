@@ -20,6 +20,8 @@ DEMOS = {
     "ch4_4_duct_poiseuille.py": ("H10_g3e-07_a0", ("H10_g1e-07_a0", "H20_g1e-06_a0.1", "H10_g1e-07_a0_tilt45")),
     "ch4_2_2_tank_treading.py": ("L2_Ca1.2", ("L2_Ca0.1", "L2_Ca1.1", "L4_Ca2.8")),
     "ch4_2_3_go_and_stop.py": ("alpha0.5", ("alpha0", "alpha0.3", "alpha1")),
+    "ch4_3_tumbling.py": ("L2_K35", ("L2_K15", "L2_K30", "L3_K10", "L4_K30")),
+    "ch4_5_constriction.py": ("alpha0.5", ("alpha0", "alpha0.3")),
 }
 
 
