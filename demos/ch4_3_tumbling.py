@@ -74,10 +74,11 @@ base = load_scene(SCENE, profile=args.profile)
 # Δt = 0.02 / K (2.7× the cap at K = 15). Measured at K = 15 against the run at the cap (4.42e-4 s):
 # at t = 40 ms θ = 0.59° against 1.06°, φ = 36.6° against 38.5°, the volume -4.7e-5 against -4.2e-5,
 # at 2.3 against 1.5 s wall per step (GMRES 3-26 against 2-3 iterations per step), half the wall time
-# per strain unit. Both profiles take the default
-# volume penalty k_V = 50 N/m² rather than the §4.2.2 scene's 5000 with Δt ≤ 2e-5 s (the
-# scene file gives the measurements: 5000 is unstable above ~2e-5 s, which here would be ~2e4 steps
-# per half cycle; at these shear rates the lattice's volume loss is weak enough for 50).
+# per strain unit (those measurements with k_V = 50). Both profiles take the §4.2.2 scene's volume
+# penalty k_V = 5000 N/m², with the volume and global area in the coupling's K
+# (`cell.implicit_terms = "all"`): explicit, 5000 would need Δt ≤ 2e-5 s (~2e4 steps per half
+# cycle); until 2026-12-21 the scene took k_V = 50, and the cell lost 4.3-4.6e-3 of its volume (the
+# scene file gives the measurements).
 #
 # The span is set in strain units since the K differ by 3×. A rigid oblate disc of aspect ratio
 # r ≈ 3.1 tumbles a half cycle in π(r + 1/r)/K ≈ 11 strain units (Jeffery), a sphere turns by π in
@@ -379,8 +380,9 @@ bracket_lines = [f"- level {L}: ours {fmt_bracket(brackets[L])}; dissertation be
                  f"{DISSERTATION_BRACKET[L][0]} and {DISSERTATION_BRACKET[L][1]} 1/s" for L in LEVELS]
 changes = ("Quick profile versus the dissertation: h = 5/16 → 1/2 µm, level 2 only (of 2, 3, 4)."
            if args.profile == "quick" else "Dissertation profile: h = 5/16 µm, levels 2, 3, 4.")
-changes += (" Both: the cell's start at θ = 80°, the semi-implicit coupling instead of the explicit one, k_V = 50 N/m² (the default; "
-            "the §4.2.2 scene's 5000 would need Δt ≤ 2e-5 s, see the scene file).")
+changes += (" Both: the cell's start at θ = 80°, the semi-implicit coupling instead of the explicit one "
+            f"(k_V = {base['cell']['k_V']:g} N/m², the volume and global area in its K: cell.implicit_terms = "
+            f"'{base['cell']['implicit_terms']}').")
 text = "\n".join([
     "# §4.3 Tumbling to tank-treading of the 3D cell (demos/ch4_3_tumbling.py)", "", cfg, "", changes, "",
     markdown_table(header, rows), "",

@@ -19,7 +19,7 @@ def test_ch4_3_scene_gives_the_capillary_and_reynolds_numbers_of_section_4_3():
     """§4.3 quotes Re and Ca for K = 15, 20, 25, 30 1/s: Ca = μKa/G_s (a = 2.8 µm, G_s = (√3/4) k_l)
     matches to the 3 digits given, Re = ρKa²/μ to 0.1 % (the text's 9.8e-5 at K = 15 has two digits:
     9.80e-5 exactly). The box is 20 µm cubed at h = 5/16 µm (dissertation) and 1/2 µm (quick),
-    walls in y, level 2, α = 0, the default volume penalty, the fluid at rest at t = 0."""
+    walls in y, level 2, α = 0, the §4.2.2 volume penalty k_V = 5000 N/m² (in the coupling's K), the fluid at rest at t = 0."""
     from rbc_fem.effects import imposed_flow
     from rbc_fem.scene import load_scene
 
@@ -33,7 +33,8 @@ def test_ch4_3_scene_gives_the_capillary_and_reynolds_numbers_of_section_4_3():
     d = load_scene(SCENE, profile="dissertation")
     assert d["domain"]["size_um"] == [20.0, 20.0, 20.0] and d["domain"]["h_um"] == 0.3125
     assert sc["domain"]["h_um"] == 0.5 and sc["cell"]["level"] == 2 and sc["cell"]["alpha"] == 0.0
-    assert sc["cell"]["k_V"] == 50.0 and sc["flow"]["initial"] == "rest" and sc["cell"]["axis"] == [0.0, 1.0, 0.0]
+    assert sc["cell"]["k_V"] == 5000.0 and sc["cell"]["implicit_terms"] == "all"
+    assert sc["flow"]["initial"] == "rest" and sc["cell"]["axis"] == [0.0, 1.0, 0.0]
 
 
 def test_ch4_3_auto_time_step_is_the_strain_rule_or_the_low_shear_cap():
@@ -82,3 +83,29 @@ def test_ch4_3_tumbling_smoke(tmp_path):
         assert a["E_first"] == pytest.approx(5.111544354e-17, rel=1e-6)
         assert abs(a["E_last"] / a["E_first"] - 1) < 2e-3, (case, a["E_last"])
         assert 0 < a["volume"] < 1e-3, (case, a["volume"])
+
+
+def test_ch4_3_dissertation_profile_K30_from_its_stored_history():
+    """The dissertation profile's level-2 case at K = 30 1/s (h = 5/16 µm, Δt = 2.75e-4 s, k_V = 5000
+    in the coupling's K; 2026-12-21, 2057 s CPU): its θ, φ history (every 10 steps,
+    tests/data/ch4_3_dissertation_L2_K30.csv) classified again. One whole half cycle, tumbling,
+    628-984 ms (10.67 strain units, a rigid disc's Jeffery half cycle is ~10.8), Δθ = -180°, Δφ ≈ 0°:
+    the dissertation has tank-treading here (its bracket 25-30 1/s), a difference the results file
+    reports. The volume stays within 4.1e-5 (the dissertation's bound 0.4 %)."""
+    import csv
+    import math
+
+    from conftest import ROOT
+    from rbc_fem.analysis.motion3d import classify_records_3d
+
+    rows = [{k: float(v) for k, v in r.items()}
+            for r in csv.DictReader(open(ROOT / "tests" / "data" / "ch4_3_dissertation_L2_K30.csv"))]
+    m = classify_records_3d(rows)
+    assert m.kind == "tumbling" and len(m.half_cycles) == 1
+    h = m.half_cycles[0]
+    assert (h.t0, h.t1) == pytest.approx((0.6284, 0.9842), abs=2e-4)
+    assert 30 * (h.t1 - h.t0) == pytest.approx(10.67, abs=0.01)
+    assert math.degrees(h.orientation_shift) == pytest.approx(-180.0, abs=1.0)
+    assert abs(math.degrees(h.phase_shift)) < 10.0
+    assert max(abs(r["volume_error"]) for r in rows) == pytest.approx(4.05e-5, rel=0.01)
+    assert rows[-1]["t_s"] * 30 == pytest.approx(34.0, abs=0.01)
