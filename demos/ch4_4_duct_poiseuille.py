@@ -115,18 +115,20 @@ assert worst_re < 3e-3 and worst_ca < 3e-3, (worst_re, worst_ca)
 #   μa/G_s = 1.0 ms);
 # * quick profile: h = 1/2 µm, H = 10 µm (the narrow duct of Figs. 4.18-4.19, where α matters):
 #   the lowest and the highest gradient (1e-7, 1e-6) at α = 0, the lowest at α = 0.1, and the
-#   tilted case; and the square duct H = 20 µm at 1e-7, α = 0 (the parachute): 5 cases of 5 ms;
+#   tilted case; and the square duct H = 20 µm at 1e-7, α = 0 (the parachute): 5 cases of 20 ms
+#   (5 ms until 2026-12-21, when the scene's Δt was 2e-5 s);
 # * `--smoke`: the quick cases at h = 1 µm, 3 steps each (the code path; no physics asserted).
 #
 # Both profiles: the semi-implicit coupling (monolithic unsteady-Stokes step; in 3D the Krylov
 # route preconditioned by the tabulated lattice mobility: `rbc_fem.ib.mobility_table`, whose
-# class budget along the two wall axes is coarser in a duct) at Δt = 2e-5 s and the volume
-# penalty k_V = 5000 N/m² instead of 50 (2.21), as the §4.2.2 scene: with 50 the 3D cell loses
-# volume to the lattice at ~5e-3 per strain unit (under investigation by another helper) and the
-# stiffer penalty needs Δt ≤ 2e-5 s. The dissertation's own scheme is explicit at Δt = 1e-7 s.
+# class budget along the two wall axes is coarser in a duct) at the scene's Δt = 1e-4 s and the
+# volume penalty k_V = 5000 N/m² instead of 50 (2.21), as the §4.2.2 scene: with 50 the 3D cell
+# loses volume to the lattice at ~5e-3 per strain unit. The volume and global area are in the
+# coupling's K (`cell.implicit_terms = "all"`); explicit, k_V = 5000 would need Δt ≤ 2e-5 s, the
+# scene's Δt until 2026-12-21. The dissertation's own scheme is explicit at Δt = 1e-7 s.
 
 # +
-SPAN_DISSERTATION, SPAN_QUICK = 0.04, 0.005
+SPAN_DISSERTATION, SPAN_QUICK = 0.04, 0.02
 TILT_DEG = 45.0
 if args.profile == "dissertation":
     CASES = [(H, g, a, 0.0) for a in (0.0, 0.1) for H in (10, 15, 20) for g in TEXT_GRADIENTS]
@@ -274,13 +276,27 @@ def self_check(X_rest_um, tri):
 # over the last 20 % of them, the class is that of the averaged measures and, for the record,
 # of the final frame.
 
+# The time step: the scene's Δt = 1e-4 s, or less where the flow carries the cell more than
+# STEP_TRAVEL_UM per step (the fast cases: at 1e-4 s the H = 10 µm, 1e-6 cell would move 0.8 µm, a
+# lattice cell of the smoke run, per step, and its local areas left the 2 % bound in the first step):
+# H = 10 µm, 1e-6: 2.5e-5 s (the scene's 2e-5 s until 2026-12-21 moved it 0.16 µm); H = 20 µm,
+# 1e-7: 9.8e-5 s.
+
 # +
+STEP_TRAVEL_UM = 0.2
+
+
+def case_time_step(H, g):
+    return min(base["time"]["dt"], STEP_TRAVEL_UM * 1e-6 / MAPPING[(H, g)]["u_max"])
+
+
 def run_one(case, sub):
     H, g, alpha, tilt = case
     tag = tag_of(case)
     ov = case_overrides(H, g, alpha, tilt)
-    n_steps = steps if steps else round(SPAN / base["time"]["dt"])
-    ov["time"] = {"t_end": n_steps * base["time"]["dt"]}
+    dt = case_time_step(H, g)
+    n_steps = steps if steps else round(SPAN / dt)
+    ov["time"] = {"dt": dt, "t_end": n_steps * dt}
     ov["output"] = {"every": 1 if steps else max(1, n_steps // FRAMES), "xdmf": "membrane", "plots": False}
     if args.smoke:
         ov["domain"]["h_um"] = 1.0
@@ -310,7 +326,7 @@ def run_one(case, sub):
          "local_area": max(abs(q["max_local_area_error"]) for q in rows),
          "gmres": float(np.mean([q["gmres_iterations"] for q in rows[1:]])) if len(rows) > 1 else float("nan"),
          "status": r.summary["status"], "t_end": float(rows[-1]["t_s"]), "steps": r.summary["steps"],
-         "setup_s": r.summary["setup_s"], "ms_per_step": r.summary["ms_per_step"],
+         "setup_s": r.summary["setup_s"], "ms_per_step": r.summary["ms_per_step"], "dt": r.summary["dt_s"],
          "peak_rss_mib": r.summary["peak_rss_mib"], "re_run": r.summary["flow"]["reynolds"],
          "wall_s": time.perf_counter() - wall0, "cpu_s": time.process_time() - cpu0,
          "out": str(r.out), "marked": r.summary["cell"]["marked_particle"],
@@ -393,7 +409,8 @@ def dissertation_shape(H, g, alpha, tilt):
 
 header = ["H (µm)", "∇p (text)", "G (Pa/m)", "α", "tilt (°)", "Re", "Ca (text's: U_max/2)", "dissertation (text)",
           "ours: shape (final frame)", "s_yz, s_xz (µm)", "A_yz, A_xz", "d_x, d_y (µm)", "L_z (µm)", "L_x, L_y (µm)", "D_x, D_y (µm)",
-          "cell speed (mm/s)", "t (ms)", "status", "max vol / area / local err", "GMRES its", "ms/step", "wall / CPU s"]
+          "cell speed (mm/s)", "t (ms)", "Δt (s)", "status", "max vol / area / local err", "GMRES its", "ms/step",
+          "wall / CPU s"]
 rows = []
 for case, a in results.items():
     H, g, alpha, tilt = case
@@ -403,7 +420,7 @@ for case, a in results.items():
                  f"{a['shape']} ({a['shape_final']})", f"{a['s_yz']:.3f}, {a['s_xz']:.3f}", f"{a['A_yz']:.3f}, {a['A_xz']:.3f}",
                  f"{a['d_x']:+.2f}, {a['d_y']:+.2f}", round(a["L_z"], 2), f"{a['L_x']:.2f}, {a['L_y']:.2f}",
                  f"{a['D_x']:.2f}, {a['D_y']:.2f}", round(1e3 * a["u_cell"], 3), round(1e3 * a["t_end"], 2),
-                 a["status"] + (f" ({a['guard'].split(';')[0]})" if a["guard"] else ""),
+                 f"{a['dt']:.3g}", a["status"] + (f" ({a['guard'].split(';')[0]})" if a["guard"] else ""),
                  f"{a['volume']:.1e} / {a['area']:.1e} / {a['local_area']:.1e}", round(a["gmres"], 1),
                  round(a["ms_per_step"]), f"{a['wall_s']:.0f} / {a['cpu_s']:.0f}"])
 map_rows = [[H, f"{g:.2g}", f"{m['G']:.4g}", f"{1e3 * m['u_max']:.4g}", f"{m['re']:.4f}", m["text_re"],
@@ -413,19 +430,21 @@ map_table = markdown_table(["H (µm)", "∇p (text)", "G (Pa/m)", "u_max (mm/s)"
 pm = base["domain"]["h_um"] if not args.smoke else 1.0
 cfg = (f"Profile `{args.profile}`{' (smoke: %d steps per case at h = 1 µm, no physics asserted)' % steps if steps else ''}: "
        f"duct 20 × H × 40 µm (periodic along z), h = {pm:.4g} µm, level 2, semi-implicit coupling (monolithic "
-       f"step, Krylov route, tabulated-mobility preconditioner), Δt = {base['time']['dt']:g} s, k_V = "
+       f"step, Krylov route, tabulated-mobility preconditioner), Δt = {base['time']['dt']:g} s or what moves the "
+       f"cell at most {STEP_TRAVEL_UM:g} µm per step at u_max (the table's Δt), k_V = "
        f"{base['cell']['k_V']:g} N/m², {SPAN * 1e3:g} ms per case, the fluid at rest at t = 0. Shape measures "
        f"averaged over the last {100 * (1 - STEADY_FROM):.0f} % of {FRAMES} frames. Wall and CPU times: of each "
        f"case on the rank that ran it (the machine shared, under load); the demo's wall time {farm_wall:.0f} s "
        f"on {comm.size} rank(s)" + (f" (re-analysing the outputs of {REANALYSE}: the cases' times are the run's)."
                                     if REANALYSE else "."))
 changes = ("Quick profile versus the dissertation: h = 5/16 → 1/2 µm, H = 10 µm: the gradients 1e-7 and "
-           "1e-6 at α = 0, 1e-7 at α = 0.1, the tilted case; H = 20 µm: 1e-7 at α = 0; 5 ms per case (of the "
-           "dissertation profile's 40 ms)."
+           f"1e-6 at α = 0, 1e-7 at α = 0.1, the tilted case; H = 20 µm: 1e-7 at α = 0; {SPAN_QUICK * 1e3:g} ms per "
+           f"case (of the dissertation profile's {SPAN_DISSERTATION * 1e3:g} ms)."
            if args.profile == "quick" else "Dissertation profile: all 15 (H, gradient) at α = 0 and 0.1, and the "
            "tilted case; h = 5/16 µm assumed (§4.4 states none), 40 ms per case (the text states no span).")
 changes += (" Both: the semi-implicit coupling instead of the explicit one, k_V = 5000 instead of 50 N/m² "
-            "(the 3D volume-loss work-around of the §4.2.2 scene) at Δt = 2e-5 s.")
+            f"(the 3D volume-loss work-around of the §4.2.2 scene; implicit_terms = '{base['cell']['implicit_terms']}') "
+            f"at Δt ≤ {base['time']['dt']:g} s.")
 
 by = {c: a for c, a in results.items()}
 checks = []

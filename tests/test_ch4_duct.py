@@ -33,7 +33,7 @@ def test_duct_scene_maps_the_texts_gradients_to_its_reynolds_and_capillary_numbe
     """G = 1e12 × the text's "N per unit volume" (Pa/m) gives, through the duct series' centre speed,
     every one of the 15 quoted Re to 0.3 % and every quoted Ca = μ u_max / (2 G_s) to 0.3 %; the base
     scene is the duct 20 × 10 × 40 µm (periodic in z only) at 1e5 Pa/m, level 2, α = 0, vertical,
-    from rest, k_V = 5000 N/m² at Δt = 2e-5 s."""
+    from rest, k_V = 5000 N/m² in the coupling's K at Δt = 1e-4 s."""
     from rbc_fem.effects import imposed_flow
     from rbc_fem.scene import load_scene
 
@@ -52,7 +52,7 @@ def test_duct_scene_maps_the_texts_gradients_to_its_reynolds_and_capillary_numbe
     assert base["domain"]["size_um"] == [20.0, 10.0, 40.0] and base["flow"]["pressure_gradient"] == 1e5
     c = base["cell"]
     assert c["level"] == 2 and c["alpha"] == 0.0 and c["axis"] == [0.0, 0.0, 1.0] and c["k_V"] == 5000.0
-    assert base["flow"]["initial"] == "rest" and base["time"]["dt"] == 2e-5
+    assert base["flow"]["initial"] == "rest" and base["time"]["dt"] == 1e-4 and c["implicit_terms"] == "all"
     assert load_scene("ch4_4_duct_poiseuille", profile="dissertation")["domain"]["h_um"] == 0.3125
 
 
