@@ -114,7 +114,8 @@ if comm.rank == 0:
 #   coupling's K (`cell.implicit_terms = "all"`): explicit, it would need Δt ≤ 2e-5 s; at the
 #   scene's 1e-4 s the quick profile's first 60 ms agree with a 2e-5 s run (explicit volume term) to
 #   0.01-0.04 µm in every extent, at 0.28 of its CPU (docs/results/ch4_5_constriction.md);
-# * **relaxation**: 1 % of the gradient, the same k_V, for `relax` s.
+# * **relaxation**: 1 % of the gradient, the same k_V, for `relax` s at a larger Δt (the cell hardly
+#   moves: 2.5e-4 s, 1040 steps for the dissertation's 260 ms).
 #
 # The quick profile is the coarse lattice h = 5/6 µm (6 lattice cells across the 5 µm gap) with the
 # cell started at z = 8 µm, and the first 100 ms of the passage only: the entry and the narrow part
@@ -123,15 +124,16 @@ if comm.rank == 0:
 # relaxation at h = 1.25 µm (the code path; no physics asserted).
 
 # +
-PROFILE = {"dissertation": {"dt_pass": 1e-4, "chunk": 20e-3, "passage": 200e-3, "dt_relax": 1e-4, "relax": 260e-3},
+PROFILE = {"dissertation": {"dt_pass": 1e-4, "chunk": 20e-3, "passage": 200e-3, "dt_relax": 2.5e-4, "relax": 260e-3},
            "quick": {"dt_pass": 1e-4, "chunk": 20e-3, "passage": 100e-3, "dt_relax": 2e-4, "relax": 0.0}}[args.profile]
 K_V_RELAX = base["cell"]["k_V"]  # (implicit: the passage's penalty holds at the relaxation's Δt too)
 FRAMES_PER_CHUNK = 10
 SMOKE_H = 1.25
 if args.profile == "dissertation" and comm.rank == 0 and not args.smoke:
     print("dissertation profile at h = 5/8 µm (5/16 does not fit: the monolithic step's MUMPS factors need about "
-          "21 GB, docs/dlm.md): Δt = 1e-4 s, ~1400 steps of passage and 2600 of relaxation per α, 2.4 GB per rank; "
-          "at the quick lattice's 0.38 s CPU per step about 30-45 min CPU per α (docs/results/ch4_5_constriction.md)",
+          "21 GB, docs/dlm.md): Δt = 1e-4 s, ~1500 steps of passage (about 1.1 s CPU each: GMRES on MUMPS's solves and the exact "
+          "block's rebuilds) and 1040 of relaxation per α, 3 GB per rank: about 40-60 min CPU per α "
+          "(docs/results/ch4_5_constriction.md)",
           flush=True)
 # -
 
