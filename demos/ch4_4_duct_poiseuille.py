@@ -188,7 +188,8 @@ STEADY_FROM = 0.8           # shape measures averaged over the last 20 % of the 
 # across one side only).
 
 # +
-from rbc_fem.analysis.shapes3d import classify_shape as classify  # the rules above (one copy, in the library)
+from rbc_fem.analysis.shapes3d import channel_frame_measures  # the measures above (one copy, in the library)
+from rbc_fem.analysis.shapes3d import classify_shape as classify  # the rules above
 
 
 def inside_raster(X, tri, g):
@@ -225,32 +226,11 @@ def mirror_asymmetry(X, tri, axis, n=32):
     return float((a ^ b).sum() / max(a.sum() + b.sum(), 1))
 
 
-def mirror_distance(X, tri, axis):
-    """s = the rms distance (in X's unit) from the nodes reflected in the plane through the node
-    mean normal to ``axis`` to the triangulated surface itself (VTK's implicit distance)."""
-    import pyvista as pv
-
-    c = X.mean(axis=0)
-    M = X.copy()
-    M[:, axis] = 2 * c[axis] - X[:, axis]
-    surface = pv.PolyData(X, np.column_stack([np.full(len(tri), 3), tri]).ravel())
-    d = np.asarray(pv.PolyData(M).compute_implicit_distance(surface)["implicit_distance"])
-    return float(np.sqrt(np.mean(d * d)))
-
-
 def shape_measures(X_um, tri, H):
-    """The measures above for one frame, X in µm."""
-    c = X_um.mean(axis=0)
-    ext = X_um.max(axis=0) - X_um.min(axis=0)
-    dx, dy = X_um[:, 0] - c[0], X_um[:, 1] - c[1]
-    coef, *_ = np.linalg.lstsq(np.column_stack([np.ones_like(dx), dx**2, dy**2]), X_um[:, 2] - c[2], rcond=None)
+    """The measures above for one frame, X in µm (`rbc_fem.analysis.shapes3d.channel_frame_measures`
+    and the volume asymmetries)."""
     return {"A_yz": mirror_asymmetry(X_um, tri, 0), "A_xz": mirror_asymmetry(X_um, tri, 1),
-            "s_yz": mirror_distance(X_um, tri, 0), "s_xz": mirror_distance(X_um, tri, 1),
-            "d_x": float(c[0] - 10.0), "d_y": float(c[1] - H / 2.0),
-            "L_x": float(ext[0]), "L_y": float(ext[1]), "L_z": float(ext[2]),
-            "D_x": float(-coef[1] * (ext[0] / 2) ** 2), "D_y": float(-coef[2] * (ext[1] / 2) ** 2)}
-
-
+            **channel_frame_measures(X_um, tri, (10.0, H / 2.0))}
 
 
 def self_check(X_rest_um, tri):

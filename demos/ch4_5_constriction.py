@@ -36,6 +36,7 @@ import numpy as np
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.cell3d import node_areas, principal_axes
+from rbc_fem.membrane.rest_shape3d import shape_measures as biconcave_measures
 from rbc_fem.effects import imposed_flow
 from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, select_cases, write_results
@@ -149,35 +150,35 @@ if args.profile == "dissertation" and comm.rank == 0 and not args.smoke:
 # larger, **2D parachute** otherwise. In the narrow part the text's parachute is the bent,
 # symmetric class (parachute or 2D parachute: "compressed into a (2D) parachute shape"); in the
 # wide part after the exit the same bent symmetric classes are the **cup** (a bowl; the text does
-# not define it further), and the **biconcave disc** is the class disc with the thickness B within
-# 10 % of the rest shape's.
+# not define it further), and the **biconcave disc** is the class disc whose thickness profile
+# across the disc (`rbc_fem.membrane.rest_shape3d.shape_measures`, the profile of §4.1's Fig. 4.4)
+# has its largest thickness within 10 % of the rest shape's (2.44 µm at level 2) and a dimple
+# thinner than 0.6 of it (rest: 0.98 µm, 0.40). Until 2026-12-21 the demo took the extent B
+# along the short axis instead: at the dissertation profile's end it is 2.89 µm (+18 %) while the
+# largest thickness is 2.62 µm (+7 %) and the dimple 0.87 µm: the extent also counts what is left
+# of the cup's bend (0.27 µm, below the class's 0.25 µm depths), which the class already judges.
+#
+# After the exit the measures are taken in the cell's principal frame
+# (`rbc_fem.analysis.shapes3d.cell_frame_measures`: mirror planes through the short axis, the bend
+# fitted along it): the squeeze in the gap turns the disc's axis from z towards y (at the
+# dissertation profile it lies along y after the exit), and the channel frame's plane y = c_y then
+# cuts a cup across its axis, reading it as a slipper (s_xz = 0.32 µm). Before the exit the
+# channel's frame stays: in the gap the squeezed cell's principal axes reorder (L_z > L_y), and
+# the channel's axes are the ones the text's "(2D) parachute" refers to.
 
 # +
-from rbc_fem.analysis.shapes3d import classify_shape as classify  # the rules above (one copy, in the library)
-DISC_B_TOL = 0.10
-
-
-def mirror_distance(X, tri, axis):
-    import pyvista as pv
-
-    c = X.mean(axis=0)
-    M = X.copy()
-    M[:, axis] = 2 * c[axis] - X[:, axis]
-    surface = pv.PolyData(X, np.column_stack([np.full(len(tri), 3), tri]).ravel())
-    d = np.asarray(pv.PolyData(M).compute_implicit_distance(surface)["implicit_distance"])
-    return float(np.sqrt(np.mean(d * d)))
+from rbc_fem.analysis.shapes3d import cell_frame_measures, channel_frame_measures  # the measures (one copy, in the library)
+from rbc_fem.analysis.shapes3d import classify_shape as classify  # the rules above
+DISC_T_TOL = 0.10
+DIMPLE_RATIO = 0.6
 
 
 def shape_measures(X_um, tri):
+    """The channel-frame measures (`rbc_fem.analysis.shapes3d.channel_frame_measures`, the channel's
+    axis at x = y = 0) and the node mean's z and the z extremes."""
     c = X_um.mean(axis=0)
-    ext = X_um.max(axis=0) - X_um.min(axis=0)
-    dx, dy = X_um[:, 0] - c[0], X_um[:, 1] - c[1]
-    coef, *_ = np.linalg.lstsq(np.column_stack([np.ones_like(dx), dx**2, dy**2]), X_um[:, 2] - c[2], rcond=None)
-    return {"s_yz": mirror_distance(X_um, tri, 0), "s_xz": mirror_distance(X_um, tri, 1),
-            "d_x": float(c[0]), "d_y": float(c[1]), "z_c": float(c[2]),
-            "z_min": float(X_um[:, 2].min()), "z_max": float(X_um[:, 2].max()),
-            "L_x": float(ext[0]), "L_y": float(ext[1]), "L_z": float(ext[2]),
-            "D_x": float(-coef[1] * (ext[0] / 2) ** 2), "D_y": float(-coef[2] * (ext[1] / 2) ** 2)}
+    return {**channel_frame_measures(X_um, tri, (0.0, 0.0)), "z_c": float(c[2]),
+            "z_min": float(X_um[:, 2].min()), "z_max": float(X_um[:, 2].max())}
 
 
 # -
@@ -281,11 +282,19 @@ def analyse(alpha, legs, cpu_s, wall_s):
     marked = legs[0][1].summary["cell"]["marked_particle"]
     Xu = X * 1e6
     meas = [shape_measures(Xk, tri) for Xk in Xu]
-    cls = [classify(m) for m in meas]
     B = np.array([np.ptp((Xk - Xk.mean(axis=0)) @ principal_axes(Xk, tri)[2][:, 2]) for Xk in X]) * 1e6
     zmin, zmax = np.array([m["z_min"] for m in meas]), np.array([m["z_max"] for m in meas])
     inside = (zmin > Z_NARROW_UM) & (zmax < Z_EXIT_UM)
     out_ = zmin > Z_EXIT_UM
+    # after the exit in the cell's frame (the disc may have turned), before it in the channel's
+    own = [cell_frame_measures(Xk, tri, (0.0, 0.0)) if o else None for Xk, o in zip(Xu, out_)]
+    cls = [classify(c if c is not None else m) for m, c in zip(meas, own)]
+    depth = np.array([max(c["D_x"], c["D_y"]) if c is not None else np.nan for c in own])
+    T = np.full((len(t), 2), np.nan)          # (largest, dimple) thickness, µm, where out and flat
+    for k in np.flatnonzero(out_ | (np.arange(len(t)) == 0)):
+        if k == 0 or cls[k] == "disc":
+            m = biconcave_measures(X[k], tri)
+            T[k] = 1e6 * m["max_thickness"], 1e6 * m["dimple_thickness"]
 
     def first(mask):
         i = np.flatnonzero(mask)
@@ -294,7 +303,9 @@ def analyse(alpha, legs, cpu_s, wall_s):
     i_front, i_in, i_out = first(zmax > Z_NARROW_UM), first(inside), first(out_)
     bent = np.isin(cls, ("parachute", "2D parachute"))
     i_cup = first(out_ & bent)
-    disc = (np.array(cls) == "disc") & (np.abs(B / B[0] - 1) < DISC_B_TOL)
+    with np.errstate(invalid="ignore"):
+        disc = ((np.array(cls) == "disc") & (np.abs(T[:, 0] / T[0, 0] - 1) < DISC_T_TOL)
+                & (T[:, 1] < DIMPLE_RATIO * T[:, 0]))
     i_disc = first(out_ & disc & (np.arange(len(t)) > (i_cup if i_cup is not None else len(t))))
     narrow_classes = [cls[i] for i in np.flatnonzero(inside)]
     narrow = max(set(narrow_classes), key=narrow_classes.count) if narrow_classes else "not reached"
@@ -313,8 +324,11 @@ def analyse(alpha, legs, cpu_s, wall_s):
          "narrow_frames": len(narrow_classes), "narrow_share": (narrow_classes.count(narrow) / len(narrow_classes)
                                                                if narrow_classes else 0.0),
          "after_exit": cls[i_out:] if i_out is not None else [],
+         "cup_depth_out": float(depth[i_out]) if i_out is not None else float("nan"),
+         "cup_depth_end": float(depth[-1]), "channel_class_end": classify(meas[-1]),
          "z_end": meas[-1]["z_c"], "zmin_end": float(zmin[-1]), "zmax_end": float(zmax[-1]),
          "L_z_end": meas[-1]["L_z"], "class_end": cls[-1], "B_end": float(B[-1]), "B_rest": float(B[0]),
+         "T_rest": T[0].tolist(), "T_end": T[-1].tolist(),
          "d_dimple_um": d_dimple.tolist(), "dd_out": float(d_dimple[i_out]) if i_out is not None else float("nan"),
          "dd_end": float(d_dimple[-1]), "dd_max": float(d_dimple.max()), "edge_um": edge,
          "turn_axis_deg": turn_axis, "turn_material_deg": turn_mat,
@@ -390,7 +404,9 @@ reported = {0.0: "(2D) parachute in the narrow part; cup by 137.2 ms, kept ~200 
             0.3: "slipper (tank-treading) in the narrow part; cup by 115.4 ms; biconcave disc, then dimple back "
                  "to dimple; keeps rotating (Figs. 4.25-4.26)"}
 header = ["α", "narrow part: class (share of frames)", "front in / whole cell in / out (ms)", "cup from (ms)",
-          "biconcave disc from (ms)", "end: t (ms), z_c (µm), class", "cell speed (mm/s)",
+          "biconcave disc from (ms)", "end: t (ms), z_c (µm), class", "cup depth: out / end (µm)",
+          "extent B along the short axis: rest / end (µm)", "largest, dimple thickness: rest / end (µm)",
+          "cell speed (mm/s)",
           "d_dimple: out / end (µm)", "turn after the exit: axis / material (deg)", "max volume / area / local err",
           "steps (legs)", "status", "ms/step", "peak RSS MiB", "wall / CPU s", "dissertation (§4.5)"]
 table = []
@@ -398,6 +414,8 @@ for al, a in results.items():
     table.append([al, f"{a['narrow']} ({a['narrow_share']:.0%} of {a['narrow_frames']})",
                   f"{a['t_front_ms']:.1f} / {a['t_in_ms']:.1f} / {a['t_out_ms']:.1f}", f"{a['t_cup_ms']:.1f}",
                   f"{a['t_disc_ms']:.1f}", f"{a['t_end_ms']:.1f}, {a['z_end']:.2f}, {a['class_end']}",
+                  f"{a['cup_depth_out']:.2f} / {a['cup_depth_end']:.2f}", f"{a['B_rest']:.2f} / {a['B_end']:.2f}",
+                  f"{a['T_rest'][0]:.2f}, {a['T_rest'][1]:.2f} / {a['T_end'][0]:.2f}, {a['T_end'][1]:.2f}",
                   f"{a['speed_mm_s']:.3f}", f"{a['dd_out']:.2f} / {a['dd_end']:.2f}",
                   f"{a['turn_axis_deg']:.1f} / {a['turn_material_deg']:.1f}",
                   f"{a['volume']:.1e} / {a['area']:.1e} / {a['local_area']:.1e}", f"{a['steps']} ({a['legs']})",
@@ -452,8 +470,10 @@ text = "\n".join([
     markdown_table(header, table), "",
     "Stages: front in = the largest node z past 19.2 µm (the gap below 5.5 µm); whole cell in = the smallest node z "
     "past 19.2 µm and the largest below 40 µm; out = the smallest node z past 40 µm; cup = the first bent symmetric "
-    "frame (parachute or 2D parachute class) after the exit; disc = the first frame after the cup of class disc with "
-    f"B within {DISC_B_TOL:.0%} of the rest shape's. The class of the narrow part is the commonest class among the "
+    "frame (parachute or 2D parachute class) after the exit; disc = the first frame after the cup of class disc whose "
+    f"largest thickness is within {DISC_T_TOL:.0%} of the rest shape's and whose dimple is thinner than {DIMPLE_RATIO:g} of it "
+    "(the thickness profile across the disc, `rbc_fem.membrane.rest_shape3d.shape_measures`). Classes after the exit in the cell's principal frame (its disc "
+    "may have turned), before it in the channel's; cup depth = the larger bend depth in the cell's frame. The class of the narrow part is the commonest class among the "
     "frames with the whole cell in it. d_dimple: the marked particle's distance to the nearer dimple place in the "
     f"cell's frame (level-{base['cell']['level']} edge {a0['edge_um']:.2f} µm). Errors: the largest relative change over the legs.", "",
     "The dissertation's outcome (§4.5), asserted, and this run:", "",
@@ -463,7 +483,7 @@ text = "\n".join([
     "ParaView.",
 ])
 KEY = ("t_front_ms", "t_in_ms", "t_out_ms", "t_cup_ms", "t_disc_ms", "t_end_ms", "narrow", "narrow_share", "z_end",
-       "L_z_end", "class_end", "speed_mm_s", "dd_end", "turn_axis_deg", "volume", "area", "local_area", "steps",
+       "L_z_end", "class_end", "channel_class_end", "cup_depth_out", "cup_depth_end", "B_end", "B_rest", "T_end", "T_rest", "speed_mm_s", "dd_end", "turn_axis_deg", "volume", "area", "local_area", "steps",
        "ms_per_step", "peak_rss_mib")
 numbers = {f"alpha{al:g}": {k: a[k] for k in KEY} for al, a in results.items()}
 numbers["flow"] = FLOW
