@@ -36,6 +36,7 @@ import numpy as np
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.cell3d import node_areas, principal_axes
+from rbc_fem.analysis.shapes3d import biconcave_measures, is_biconcave_disc
 from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, select_cases, write_results
 from rbc_fem.scene import load_scene
@@ -258,6 +259,7 @@ def analyse(case, legs, cpu_s):
          "L_stop": float(L_go[-1]), "L_max": float(max(L_go)), "B_stop": float(go.rows[-1]["B_um"]),
          "L_end": float(rows[-1]["L_um"]), "W_end": float(rows[-1]["W_um"]), "B_end": float(rows[-1]["B_um"]),
          "L_rest": float(rows[0]["L_um"]), "B_rest": float(rows[0]["B_um"]),
+         "T_rest": biconcave_measures(X[0] * 1e6, tri), "T_end": biconcave_measures(X[-1] * 1e6, tri),
          "volume": max(abs(r["volume_error"]) for r in rows), "area": max(abs(r["area_error"]) for r in rows),
          "local_area": max(abs(r["max_local_area_error"]) for r in rows),
          "status": " / ".join(leg.summary["status"] for leg in legs),
@@ -365,6 +367,7 @@ header = ["α (Fig.)", "t_stop ms", "rest ms", "L/a at the stop (max)", "B/a at 
           "d: at the stop / max / end µm", "d_dimple: at the stop / end µm", "d_dimple rate, last quarter µm/ms",
           "χ: at the stop / max / end deg", "χ' at the stop / end deg", "at a dimple (d_dimple < half an edge) after (ms)",
           "axis turn after the stop (deg)", "material turn after the stop (deg)", "L/a, B/a at the end",
+          "largest, dimple thickness, rim range at the end (µm)",
           "max volume / area / local area err", "steps", "status", "wall / CPU s", "dissertation (§4.2.3)"]
 table = []
 for case in CASES:
@@ -377,6 +380,7 @@ for case in CASES:
                   f"{a['t_back'] * 1e3:.3g}" if math.isfinite(a["t_back"]) else "not within the span",
                   round(a["turn_axis_deg"], 1), round(a["turn_material_deg"], 1),
                   f"{a['L_end'] / A_UM:.3f}, {a['B_end'] / A_UM:.3f}",
+                  "{max_thickness:.2f}, {dimple_thickness:.2f}, {rim_min:.2f}-{rim_max:.2f}".format(**a["T_end"]),
                   f"{a['volume']:.1e} / {a['area']:.1e} / {a['local_area']:.1e}", a["steps"], a["status"],
                   f"{a['wall_s']:.0f} / {a['cpu_s']:.0f}", reported[case.alpha]])
 a0 = results[CASES[0].alpha]   # (the numbers common to the cases: the first that ran)
@@ -407,8 +411,10 @@ checks = [
     ("every leg ran to its end (no guard stop)", all(a["status"] == "completed / completed / completed" for a in r.values())),
     ("the go leg moved the marked particle well away from the dimples (d_dimple(t_stop) > 2 edges) at every α",
      all(a["dd_stop"] > 2 * a["edge_um"] for a in r.values())),
-    ("the cell is back to a disc at the end (B/a and L/a within 5 % of the rest shape's) at every α",
-     all(abs(a["B_end"] / a["B_rest"] - 1) < 0.05 and abs(a["L_end"] / a["L_rest"] - 1) < 0.05 for a in r.values())),
+    ("the cell is back to a biconcave disc at the end (the thickness profile's largest thickness within 5 % of the "
+     "rest shape's and a dimple thinner than 0.6 of it; L/a within 5 %) at every α",
+     all(is_biconcave_disc(a["T_end"], a["T_rest"], 0.05) and abs(a["L_end"] / a["L_rest"] - 1) < 0.05
+         for a in r.values())),
 ]
 if memory:
     checks.insert(2, (f"α = {', '.join(f'{al:g}' for al in memory)}: the marked particle is back at a dimple at the end "
@@ -444,7 +450,11 @@ text = "\n".join([
     f"({a0['edge_um']:.2f} µm). Axis turn: the angle between the short axis at the stop and at the end; material "
     "turn: the angle of the rigid rotation best fitting the membrane's nodes at the end onto their places at the "
     "stop (tank-treading back included). L ≥ W ≥ B: extents along the principal axes; a = 2.8 µm (at rest L = "
-    f"{a0['L_rest'] / A_UM:.3f}a, B = {a0['B_rest'] / A_UM:.3f}a). Errors: the largest relative change over "
+    f"{a0['L_rest'] / A_UM:.3f}a, B = {a0['B_rest'] / A_UM:.3f}a). Thicknesses: the profile across the disc averaged over "
+    "azimuths (largest, and at the dimple: `rbc_fem.analysis.shapes3d.biconcave_measures`), and the rim's thinnest and "
+    f"thickest of 8 azimuthal sectors (at rest {a0['T_rest']['max_thickness']:.2f}, {a0['T_rest']['dimple_thickness']:.2f}, "
+    f"{a0['T_rest']['rim_min']:.2f}-{a0['T_rest']['rim_max']:.2f} µm); B is the thickest point of the rim. "
+    "Errors: the largest relative change over "
     "the legs against t = 0 (local area: of any element).", "",
     "The dissertation's outcome (§4.2.3), asserted, and this run:", "",
     *[f"- {c}: {verdict(ok)}" for c, ok in checks], "",
@@ -454,7 +464,7 @@ text = "\n".join([
     "end, front view and the top of the cell (down its short axis onto the marked particle's face), marked particle red; movie_alpha*.gif: the front view through the legs); per-leg membrane.xdmf for ParaView.",
 ])
 KEY = ("d_stop", "d_max", "d_end", "d_tail_ptp", "dd_stop", "dd_end", "dd_tail_ptp", "dd_rate_end", "chi_fold_end", "chi_stop", "chi_max", "chi_end", "chi_tail_ptp", "t_back", "turn_axis_deg", "turn_material_deg", "L_stop", "B_stop",
-       "L_end", "B_end", "volume", "area", "local_area", "steps")
+       "L_end", "B_end", "T_end", "volume", "area", "local_area", "steps")
 numbers = {f"alpha{al:g}": {k: a[k] for k in KEY} for al, a in results.items()}
 write_results("ch4_2_3_go_and_stop", text, out, args.record, numbers=numbers)
 # -
@@ -462,7 +472,10 @@ write_results("ch4_2_3_go_and_stop", text, out, args.record, numbers=numbers)
 # ## The dissertation's outcome, asserted
 #
 # The particle comes back to a dimple for α = 0.3 and 1 and stays away for α = 0, after a go leg
-# that took it well away; the cell is a disc again at the end; no guard stop.
+# that took it well away; the cell is a biconcave disc again at the end (the thickness
+# profile across it, `rbc_fem.analysis.shapes3d.is_biconcave_disc`: the extent along the short axis
+# is the rim's thickest point, and without full memory the rim stays thicker on one side,
+# docs/results/ch4_2_3_go_and_stop.md); no guard stop.
 
 # +
 if not steps:

@@ -36,7 +36,6 @@ import numpy as np
 
 from rbc_fem._dolfinx import MPI
 from rbc_fem.analysis.cell3d import node_areas, principal_axes
-from rbc_fem.membrane.rest_shape3d import shape_measures as biconcave_measures
 from rbc_fem.effects import imposed_flow
 from rbc_fem.io.membrane_xdmf import read_membrane
 from rbc_fem.runs import demo_arguments, markdown_table, run_case, run_cases, select_cases, write_results
@@ -153,10 +152,12 @@ if args.profile == "dissertation" and comm.rank == 0 and not args.smoke:
 # not define it further), and the **biconcave disc** is the class disc whose thickness profile
 # across the disc (`rbc_fem.membrane.rest_shape3d.shape_measures`, the profile of §4.1's Fig. 4.4)
 # has its largest thickness within 10 % of the rest shape's (2.44 µm at level 2) and a dimple
-# thinner than 0.6 of it (rest: 0.98 µm, 0.40). Until 2026-12-21 the demo took the extent B
-# along the short axis instead: at the dissertation profile's end it is 2.89 µm (+18 %) while the
-# largest thickness is 2.62 µm (+7 %) and the dimple 0.87 µm: the extent also counts what is left
-# of the cup's bend (0.27 µm, below the class's 0.25 µm depths), which the class already judges.
+# thinner than 0.6 of it (rest: 0.98 µm, 0.40) (`rbc_fem.analysis.shapes3d.is_biconcave_disc`, the
+# rule the §4.2.3 demo shares). Until 2026-12-21 the demo took the extent B along the short axis
+# instead, which is the thickest point of the rim: at the dissertation profile's end B = 2.89 µm
+# (+18 %), while the averaged profile's largest thickness is 2.62 µm (+7 %) and the dimple
+# 0.87 µm. The cell's rim is thicker on one side (2.35-2.89 µm around it; the rest shape's is
+# uniform): the table reports that range beside the assert, which judges the biconcave form.
 #
 # After the exit the measures are taken in the cell's principal frame
 # (`rbc_fem.analysis.shapes3d.cell_frame_measures`: mirror planes through the short axis, the bend
@@ -167,10 +168,9 @@ if args.profile == "dissertation" and comm.rank == 0 and not args.smoke:
 # the channel's axes are the ones the text's "(2D) parachute" refers to.
 
 # +
-from rbc_fem.analysis.shapes3d import cell_frame_measures, channel_frame_measures  # the measures (one copy, in the library)
-from rbc_fem.analysis.shapes3d import classify_shape as classify  # the rules above
+from rbc_fem.analysis.shapes3d import biconcave_measures, cell_frame_measures, channel_frame_measures, is_biconcave_disc
+from rbc_fem.analysis.shapes3d import classify_shape as classify  # the rules above (one copy, in the library)
 DISC_T_TOL = 0.10
-DIMPLE_RATIO = 0.6
 
 
 def shape_measures(X_um, tri):
@@ -290,11 +290,8 @@ def analyse(alpha, legs, cpu_s, wall_s):
     own = [cell_frame_measures(Xk, tri, (0.0, 0.0)) if o else None for Xk, o in zip(Xu, out_)]
     cls = [classify(c if c is not None else m) for m, c in zip(meas, own)]
     depth = np.array([max(c["D_x"], c["D_y"]) if c is not None else np.nan for c in own])
-    T = np.full((len(t), 2), np.nan)          # (largest, dimple) thickness, µm, where out and flat
-    for k in np.flatnonzero(out_ | (np.arange(len(t)) == 0)):
-        if k == 0 or cls[k] == "disc":
-            m = biconcave_measures(X[k], tri)
-            T[k] = 1e6 * m["max_thickness"], 1e6 * m["dimple_thickness"]
+    T = {k: biconcave_measures(Xu[k], tri) for k in np.flatnonzero(out_ | (np.arange(len(t)) == 0))
+         if k == 0 or cls[k] == "disc"}      # thickness measures (µm) where out and flat
 
     def first(mask):
         i = np.flatnonzero(mask)
@@ -303,9 +300,7 @@ def analyse(alpha, legs, cpu_s, wall_s):
     i_front, i_in, i_out = first(zmax > Z_NARROW_UM), first(inside), first(out_)
     bent = np.isin(cls, ("parachute", "2D parachute"))
     i_cup = first(out_ & bent)
-    with np.errstate(invalid="ignore"):
-        disc = ((np.array(cls) == "disc") & (np.abs(T[:, 0] / T[0, 0] - 1) < DISC_T_TOL)
-                & (T[:, 1] < DIMPLE_RATIO * T[:, 0]))
+    disc = np.array([k in T and is_biconcave_disc(T[k], T[0], DISC_T_TOL) for k in range(len(t))])
     i_disc = first(out_ & disc & (np.arange(len(t)) > (i_cup if i_cup is not None else len(t))))
     narrow_classes = [cls[i] for i in np.flatnonzero(inside)]
     narrow = max(set(narrow_classes), key=narrow_classes.count) if narrow_classes else "not reached"
@@ -328,7 +323,8 @@ def analyse(alpha, legs, cpu_s, wall_s):
          "cup_depth_end": float(depth[-1]), "channel_class_end": classify(meas[-1]),
          "z_end": meas[-1]["z_c"], "zmin_end": float(zmin[-1]), "zmax_end": float(zmax[-1]),
          "L_z_end": meas[-1]["L_z"], "class_end": cls[-1], "B_end": float(B[-1]), "B_rest": float(B[0]),
-         "T_rest": T[0].tolist(), "T_end": T[-1].tolist(),
+         "T_rest": [T[0][q] for q in ("max_thickness", "dimple_thickness", "rim_min", "rim_max")],
+         "T_end": [T.get(len(t) - 1, {}).get(q, float("nan")) for q in ("max_thickness", "dimple_thickness", "rim_min", "rim_max")],
          "d_dimple_um": d_dimple.tolist(), "dd_out": float(d_dimple[i_out]) if i_out is not None else float("nan"),
          "dd_end": float(d_dimple[-1]), "dd_max": float(d_dimple.max()), "edge_um": edge,
          "turn_axis_deg": turn_axis, "turn_material_deg": turn_mat,
@@ -405,7 +401,7 @@ reported = {0.0: "(2D) parachute in the narrow part; cup by 137.2 ms, kept ~200 
                  "to dimple; keeps rotating (Figs. 4.25-4.26)"}
 header = ["α", "narrow part: class (share of frames)", "front in / whole cell in / out (ms)", "cup from (ms)",
           "biconcave disc from (ms)", "end: t (ms), z_c (µm), class", "cup depth: out / end (µm)",
-          "extent B along the short axis: rest / end (µm)", "largest, dimple thickness: rest / end (µm)",
+          "extent B along the short axis: rest / end (µm)", "largest, dimple thickness, rim range: rest / end (µm)",
           "cell speed (mm/s)",
           "d_dimple: out / end (µm)", "turn after the exit: axis / material (deg)", "max volume / area / local err",
           "steps (legs)", "status", "ms/step", "peak RSS MiB", "wall / CPU s", "dissertation (§4.5)"]
@@ -415,7 +411,7 @@ for al, a in results.items():
                   f"{a['t_front_ms']:.1f} / {a['t_in_ms']:.1f} / {a['t_out_ms']:.1f}", f"{a['t_cup_ms']:.1f}",
                   f"{a['t_disc_ms']:.1f}", f"{a['t_end_ms']:.1f}, {a['z_end']:.2f}, {a['class_end']}",
                   f"{a['cup_depth_out']:.2f} / {a['cup_depth_end']:.2f}", f"{a['B_rest']:.2f} / {a['B_end']:.2f}",
-                  f"{a['T_rest'][0]:.2f}, {a['T_rest'][1]:.2f} / {a['T_end'][0]:.2f}, {a['T_end'][1]:.2f}",
+                  "{:.2f}, {:.2f}, {:.2f}-{:.2f} / {:.2f}, {:.2f}, {:.2f}-{:.2f}".format(*a["T_rest"], *a["T_end"]),
                   f"{a['speed_mm_s']:.3f}", f"{a['dd_out']:.2f} / {a['dd_end']:.2f}",
                   f"{a['turn_axis_deg']:.1f} / {a['turn_material_deg']:.1f}",
                   f"{a['volume']:.1e} / {a['area']:.1e} / {a['local_area']:.1e}", f"{a['steps']} ({a['legs']})",
@@ -471,8 +467,9 @@ text = "\n".join([
     "Stages: front in = the largest node z past 19.2 µm (the gap below 5.5 µm); whole cell in = the smallest node z "
     "past 19.2 µm and the largest below 40 µm; out = the smallest node z past 40 µm; cup = the first bent symmetric "
     "frame (parachute or 2D parachute class) after the exit; disc = the first frame after the cup of class disc whose "
-    f"largest thickness is within {DISC_T_TOL:.0%} of the rest shape's and whose dimple is thinner than {DIMPLE_RATIO:g} of it "
-    "(the thickness profile across the disc, `rbc_fem.membrane.rest_shape3d.shape_measures`). Classes after the exit in the cell's principal frame (its disc "
+    f"largest thickness is within {DISC_T_TOL:.0%} of the rest shape's and whose dimple is thinner than 0.6 of it "
+    "(the thickness profile across the disc averaged over azimuths, `rbc_fem.analysis.shapes3d.is_biconcave_disc`); "
+    "rim range: the thinnest and the thickest of 8 azimuthal sectors of the rim (reported, not asserted). Classes after the exit in the cell's principal frame (its disc "
     "may have turned), before it in the channel's; cup depth = the larger bend depth in the cell's frame. The class of the narrow part is the commonest class among the "
     "frames with the whole cell in it. d_dimple: the marked particle's distance to the nearer dimple place in the "
     f"cell's frame (level-{base['cell']['level']} edge {a0['edge_um']:.2f} µm). Errors: the largest relative change over the legs.", "",

@@ -73,3 +73,44 @@ def test_cell_frame_keeps_an_asymmetric_slipper(rest):
     slip -= slip.mean(axis=0)
     m = cell_frame_measures(slip @ rotation([1, 0, 0], math.pi / 2).T, tri, (0.0, 0.0))
     assert max(m["s_yz"], m["s_xz"]) > 0.28 and classify_shape(m) == "slipper"
+
+
+def test_biconcave_measures_on_a_rim_thickened_on_one_side(rest):
+    """The rest shape (largest thickness 2.4395 µm, dimple 0.9798 µm, the rim 2.4429 µm in every
+    sector) is a biconcave disc; its z stretched by (1 + 0.1 cos φ) thickens one side of the rim
+    to 2.68 µm and thins the other to 2.23 µm (not the full ±10 %: the nodes lie off the 45°
+    sectors' middles), which the sectors find while the averaged profile stays within 2 %
+    (still a biconcave disc by the 5 % rule); a flat slab of the same thickness has no dimple and
+    is refused."""
+    from rbc_fem.analysis.shapes3d import biconcave_measures, is_biconcave_disc
+
+    X, tri = rest
+    m0 = biconcave_measures(X, tri)
+    assert m0["max_thickness"] == pytest.approx(2.4395, abs=1e-3) and m0["dimple_thickness"] == pytest.approx(0.9798, abs=1e-3)
+    assert m0["rim_min"] == pytest.approx(2.4429, abs=1e-3) and m0["rim_max"] == pytest.approx(2.4429, abs=1e-3)
+    assert is_biconcave_disc(m0, m0, 0.05)
+    phi = np.arctan2(X[:, 1], X[:, 0])
+    Y = X * np.column_stack([np.ones(len(X)), np.ones(len(X)), 1 + 0.1 * np.cos(phi)])
+    m = biconcave_measures(Y, tri)
+    assert m["rim_max"] == pytest.approx(2.680, abs=2e-3) and m["rim_min"] == pytest.approx(2.232, abs=2e-3)
+    assert abs(m["max_thickness"] / m0["max_thickness"] - 1) < 0.02 and is_biconcave_disc(m, m0, 0.05)
+    flat = X.copy()
+    flat[:, 2] = np.sign(X[:, 2]) * 1.22       # a flat slab 2.44 µm thick: no dimple
+    assert not is_biconcave_disc(biconcave_measures(flat, tri), m0, 0.05)
+
+
+@pytest.mark.parametrize("tag, rim_range", [("alpha0", (0.332, 0.334)), ("alpha1", (0.007, 0.008))])
+def test_go_and_stop_dissertation_end_shapes_are_biconcave_and_only_memory_evens_the_rim(tag, rim_range):
+    """§4.2.3 at the dissertation profile (the stored end shapes, 40 ms at rest): both α are
+    biconcave discs again by the thickness profile (α = 0: 2.395 µm, dimple 0.823; α = 1: 2.435,
+    0.985); α = 1's rim is uniform again (range 0.007 µm), α = 0's stays 0.33 µm thicker on one
+    side (2.41-2.75 µm)."""
+    from pathlib import Path
+
+    from rbc_fem.analysis.shapes3d import biconcave_measures, is_biconcave_disc
+
+    s = np.load(Path(__file__).parent / "data" / f"ch4_2_3_dissertation_{tag}.npz")
+    tri = s["tri"].astype(np.int64)
+    m0, m = biconcave_measures(s["X0"] * 1e6, tri), biconcave_measures(s["X_end"] * 1e6, tri)
+    assert is_biconcave_disc(m, m0, 0.05)
+    assert rim_range[0] < m["rim_max"] - m["rim_min"] < rim_range[1]

@@ -22,7 +22,8 @@ import numpy as np
 from rbc_fem.analysis.cell3d import principal_axes
 
 __all__ = ["MIRROR_SLIPPER_UM", "OFFSET_SLIPPER_UM", "DEPTH_MIN_UM", "DEPTH_RATIO_2D", "classify_shape",
-           "mirror_distance", "bend_depths", "channel_frame_measures", "cell_frame_measures"]
+           "mirror_distance", "bend_depths", "channel_frame_measures", "cell_frame_measures",
+           "biconcave_measures", "is_biconcave_disc"]
 
 MIRROR_SLIPPER_UM = 0.28     # 0.1 a, a = 2.8 µm
 OFFSET_SLIPPER_UM = 0.25
@@ -97,3 +98,31 @@ def cell_frame_measures(X: np.ndarray, triangles: np.ndarray, axis_xy: tuple[flo
             "d_x": float(c0[0] - axis_xy[0]), "d_y": float(c0[1] - axis_xy[1]),
             "L_x": float(ext[0]), "L_y": float(ext[1]), "L_z": float(ext[2]), "D_x": D_x, "D_y": D_y,
             "n": V[:, 2].copy()}
+
+
+def biconcave_measures(X: np.ndarray, triangles: np.ndarray, sectors: int = 8) -> dict:
+    """Thickness measures of a disc-like cell (X's units), its short axis turned to z
+    (:func:`rbc_fem.membrane.rest_shape3d.align_axis`): from the thickness profile across the disc
+    averaged over azimuths (:func:`rbc_fem.membrane.rest_shape3d.shape_measures`, Fig. 4.4's
+    profile) its largest thickness ``max_thickness`` and the ``dimple_thickness`` at the centre;
+    and the rim's thickness per azimuthal sector (``sectors`` of them: the highest node above
+    minus the lowest below), ``rim_min`` and ``rim_max``. The rest shape's rim is uniform; a cell
+    thicker on one side of its rim has a wide range where the averaged profile does not show it."""
+    from rbc_fem.membrane.rest_shape3d import align_axis, shape_measures
+
+    m = shape_measures(X, triangles)
+    Y = align_axis(X)
+    sector = np.floor((np.arctan2(Y[:, 1], Y[:, 0]) + np.pi) / (2 * np.pi / sectors)).astype(int) % sectors
+    top = np.array([Y[(sector == k) & (Y[:, 2] > 0), 2].max(initial=0.0) for k in range(sectors)])
+    bottom = np.array([Y[(sector == k) & (Y[:, 2] <= 0), 2].min(initial=0.0) for k in range(sectors)])
+    rim = top - bottom
+    return {"max_thickness": m["max_thickness"], "dimple_thickness": m["dimple_thickness"],
+            "diameter": m["diameter"], "rim_min": float(rim.min()), "rim_max": float(rim.max())}
+
+
+def is_biconcave_disc(m: dict, rest: dict, thickness_tol: float, dimple_ratio: float = 0.6) -> bool:
+    """The biconcave disc of §4.2.3/§4.5's "back to a biconcave disc": measures ``m`` of
+    :func:`biconcave_measures` whose largest thickness is within ``thickness_tol`` (relative) of the
+    rest shape's ``rest`` and whose dimple is thinner than ``dimple_ratio`` of it (rest shape: 0.40)."""
+    return bool(abs(m["max_thickness"] / rest["max_thickness"] - 1.0) < thickness_tol
+                and m["dimple_thickness"] < dimple_ratio * m["max_thickness"])

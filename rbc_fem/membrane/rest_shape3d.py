@@ -251,7 +251,11 @@ def thickness_profile(X, triangles, radii, azimuths=6) -> np.ndarray:
         zt = np.where(inside, z, -np.inf).max(axis=1)
         zb = np.where(inside, z, np.inf).min(axis=1)
         out[k] = np.where(np.isfinite(zt) & np.isfinite(zb), zt - zb, np.nan)
-    return np.nanmean(out, axis=0) if azimuths > 1 else out[0]
+    if azimuths == 1:
+        return out[0]
+    with warnings.catch_warnings():   # a radius that every line misses (past a bent rim) stays NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(out, axis=0)
 
 
 def shape_measures(X, triangles) -> dict:
