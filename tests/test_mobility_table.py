@@ -147,3 +147,41 @@ def test_the_near_field_classes_stay_within_their_budget():
     ns = duct.choose_near_stride(pts)
     ext = np.ptp(pts, axis=0)[:2] + 8
     assert ns > 1 and 2 * np.prod(np.ceil(ext / ns)) <= duct.max_classes < 2 * np.prod(np.ceil(ext / (ns - 1)))
+
+
+def test_the_compiled_near_and_far_sums_are_numpys_in_3d():
+    """The level-2 rest shape in a 12 µm box between walls in y (h = 1/2 µm): M̃ from the compiled
+    kernels (the near sums' 7³ window terms, the far pairs' multilinear look-ups) equals numpy's
+    to round-off (measured 4.6e-15 of the largest entry), with the same window terms counted and
+    the same source classes taken; the rebuild's modelled cost in fluid solves of the lattice
+    falls with the kernels (the §4.3 quick lattice, 65 600 nodes: 13.3 solves against 141 with
+    numpy's sums; measured 11.9 and 157, docs/semi_implicit.md)."""
+    from rbc_fem.ib.mobility import KrylovMobility
+    from rbc_fem.ib.mobility_table import near_kernel
+    from rbc_fem.membrane.network3d import Network3DParameters
+    from rbc_fem.membrane.rest_shape3d import get_rest_shape_3d
+
+    if near_kernel()[0] is None:
+        pytest.skip(f"no C compiler here: {near_kernel()[1]}")
+    s = FluidSystem(box((12.0, 12.0, 12.0), 0.5), FluidParameters(),
+                    FlowConditions(periodic=(0, 2), walls=[Wall(("ymin", "ymax"))]))
+    cp = LatticeCoupling(s)
+    X = get_rest_shape_3d(2, Network3DParameters()).X + 6.13e-6
+    op = Mobility(MonolithicStokes(s, 1e-4), cp, X.shape[0], 3, {"preconditioner": 0.0, "membrane_solve": 0.0})
+    op.stencil = cp.stencil(X)
+    tab = TabulatedMobility(op)
+    assert tab.compiled
+    A = tab.matrix(X)
+    terms, builds = tab.terms, tab.builds
+    tab.compiled = False
+    B = tab.matrix(X)
+    assert tab.terms == terms and tab.builds == builds
+    assert np.abs(A - B).max() < 1e-13 * np.abs(B).max()
+    assert np.array_equal(A, A.T)
+    nodes = int(np.prod(cp.grid))
+    fast = KrylovMobility.table_rebuild_cost(X.shape[0], 3 * X.shape[0], terms, nodes, True)
+    slow = KrylovMobility.table_rebuild_cost(X.shape[0], 3 * X.shape[0], terms, nodes, False)
+    assert slow > 5 * fast
+    # the 20 µm box at h = 1/2 µm (the §4.3 quick lattice, 65 600 nodes), this cell's 45.2 M terms
+    assert KrylovMobility.table_rebuild_cost(194, 582, 45_166_240, 65_600, True) == pytest.approx(13.27, abs=0.01)
+    assert KrylovMobility.table_rebuild_cost(194, 582, 45_166_240, 65_600, False) == pytest.approx(141.1, abs=0.1)

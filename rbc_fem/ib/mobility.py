@@ -38,10 +38,14 @@ PRECONDITIONERS = ("auto", "columns", "table")
 #: the start's product merged into the explicit step (its force F(Xⁿ) - Δt K Uⁿ; the coupling then
 #: solves for U - Uⁿ from zero, :meth:`KrylovMobility.solve_increment`: one fluid solve fewer per step)
 INITIAL_GUESSES = ("previous", "zero", "preconditioned", "lagged")
-#: the membrane dofs whose dense inverse costs about one fluid solve of the 64³ box (docs/semi_implicit.md)
-TABLE_SIZE_PER_SOLVE = 1500.0
-#: the tabulated mobility's near-field window terms that cost about one such solve
-TABLE_TERMS_PER_SOLVE = 1.5e6
+#: the tabulated mobility's rebuild, in fluid solves of its lattice (docs/semi_implicit.md, measured
+#: 2026-12-21 on the 40³ and 64³ boxes, levels 2 and 3): a solve costs about 0.4 µs per lattice
+#: node; the rebuild 6 µs per point pair (the far pairs' look-ups and the bookkeeping), 1.7 ns per
+#: near-field window term (the compiled sum; numpy's 75 ns), 0.16 ns per (d·n)³ of the dense inverse.
+#: These are the costs in lattice-node solves: per pair, per term (compiled, numpy), per size³.
+TABLE_NODES_PER_PAIR = 15.0
+TABLE_NODES_PER_TERM = (0.0043, 0.19)
+TABLE_NODES_PER_SIZE3 = 4e-4
 
 
 class Mobility:
@@ -351,9 +355,12 @@ class KrylovMobility:
                     op.inverse_blocks += 1
                     self._rebuild_cost, self.last_source = op.fluid.block_cost(dofs.size), "block"
         if M is None and (self.preconditioner == "table" or (self.preconditioner == "auto" and op.d == 3)):
-            built = self.table.builds
             M = self.table.matrix(Xm)
-            self._rebuild_cost = self.table_rebuild_cost(size, self.table.terms) + op.d * (self.table.builds - built)
+            # (the next rebuild's cost: the tables this one took are held, so not counted; until
+            # 2026-12-21 they were, and the first rebuild after the start waited ~10 steps while
+            # GMRES went from 2 to 76 iterations per step)
+            self._rebuild_cost = self.table_rebuild_cost(op.n, size, self.table.terms, int(np.prod(op.coupling.grid)),
+                                                         self.table.compiled)
             self.last_source = "table"
         if M is None:
             M = op.columns(chunk)
@@ -364,11 +371,13 @@ class KrylovMobility:
         op.timings["preconditioner"] += time.perf_counter() - t0
 
     @staticmethod
-    def table_rebuild_cost(size: int, terms: int) -> float:
-        """A table rebuild in single fluid solves of the 3D shear box (64³ lattice): the near
-        pairs' window ``terms`` and the dense inverse (~size³), against their measured times
-        (``docs/semi_implicit.md``). A model, not a timing, so that runs are reproducible."""
-        return 0.5 + terms / TABLE_TERMS_PER_SOLVE + (size / TABLE_SIZE_PER_SOLVE) ** 3
+    def table_rebuild_cost(points: int, size: int, terms: int, nodes: int, compiled: bool = True) -> float:
+        """A table rebuild in fluid solves of the lattice of ``nodes`` nodes: the ``points``² point
+        pairs, the near-field window ``terms`` (compiled or numpy) and the dense inverse of ``size``
+        dofs, by the measured costs above. A model, not a timing, so that runs are reproducible."""
+        pairs = float(points) ** 2
+        per_term = TABLE_NODES_PER_TERM[0 if compiled else 1]
+        return 0.5 + (TABLE_NODES_PER_PAIR * pairs + per_term * terms + TABLE_NODES_PER_SIZE3 * size ** 3) / nodes
 
     @property
     def lagged_start(self) -> bool:

@@ -28,7 +28,111 @@ import numpy as np
 from .._dolfinx import MPI
 from .delta import peskin4
 
-__all__ = ["TabulatedMobility", "half_lattice_filter", "node_filter"]
+__all__ = ["TabulatedMobility", "half_lattice_filter", "node_filter", "near_kernel"]
+
+#: the near sum of :meth:`TabulatedMobility._near` in 3D, compiled (:func:`rbc_fem.fluid.ckernels.compiled`):
+#: per pair, per class combination of the three axes with no zero correlation, the 7³ window terms
+#: w = c₀(i) c₁(j) c₂(k) times the class table's 9 entries at the pair's shift + (i, j, k) − 3
+_NEAR_SOURCE = r"""
+static int zero7(const double *w) {
+    for (int i = 0; i < 7; ++i) if (w[i] != 0.0) return 0;
+    return 1;
+}
+void rbc_near3(long m, long n0, long n1, long n2, const double *c0, const double *c1, const double *c2,
+               const long *k0, const long *k1, const long *k2, const long *lut, long l1, long l2,
+               const long *shift, long W, const double *T, double *out)
+{
+    const long S = 2 * W + 1, S3 = S * S * S;
+    for (long p = 0; p < m; ++p) {
+        double acc[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+        const long s0 = shift[3 * p] + W - 3, s1 = shift[3 * p + 1] + W - 3, s2 = shift[3 * p + 2] + W - 3;
+        for (long a = 0; a < n0; ++a) {
+            const double *w0 = c0 + (p * n0 + a) * 7;
+            if (zero7(w0)) continue;
+            for (long b = 0; b < n1; ++b) {
+                const double *w1 = c1 + (p * n1 + b) * 7;
+                if (zero7(w1)) continue;
+                for (long c = 0; c < n2; ++c) {
+                    const double *w2 = c2 + (p * n2 + c) * 7;
+                    if (zero7(w2)) continue;
+                    const long t = lut[(k0[p * n0 + a] * l1 + k1[p * n1 + b]) * l2 + k2[p * n2 + c]];
+                    const double *Tt = T + t * S3 * 9;
+                    for (int i = 0; i < 7; ++i) {
+                        if (w0[i] == 0.0) continue;
+                        for (int j = 0; j < 7; ++j) {
+                            const double wij = w0[i] * w1[j];
+                            if (wij == 0.0) continue;
+                            const double *g = Tt + (((s0 + i) * S + (s1 + j)) * S + s2) * 9;
+                            for (int k = 0; k < 7; ++k) {
+                                const double w = wij * w2[k];
+                                for (int e = 0; e < 9; ++e) acc[e] += w * g[9 * k + e];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        for (int e = 0; e < 9; ++e) out[9 * p + e] = acc[e];
+    }
+}
+/* the far pairs: multilinear interpolation of a node-to-node table (n0, n1, n2, 9) at fractional
+   indices q (p, 3), wrapped along periodic axes, zero outside along the others (_multilinear) */
+void rbc_multilinear3(long np_, const double *q, const long *shape, const int *periodic,
+                      const double *table, double *out)
+{
+    for (long p = 0; p < np_; ++p) {
+        long base[3]; double t[3];
+        for (int a = 0; a < 3; ++a) {
+            const double f = __builtin_floor(q[3 * p + a]);
+            base[a] = (long) f;
+            t[a] = q[3 * p + a] - f;
+        }
+        double acc[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+        for (int corner = 0; corner < 8; ++corner) {
+            double w = 1.0;
+            long flat = 0;
+            int outside = 0;
+            for (int a = 0; a < 3; ++a) {
+                const int up = (corner >> (2 - a)) & 1;
+                long i = base[a] + up;
+                w *= up ? t[a] : 1.0 - t[a];
+                if (periodic[a]) {
+                    i %= shape[a];
+                    if (i < 0) i += shape[a];
+                } else if (i < 0 || i >= shape[a]) {
+                    outside = 1;
+                }
+                flat = flat * shape[a] + i;
+            }
+            if (outside) continue;
+            for (int e = 0; e < 9; ++e) acc[e] += w * table[9 * flat + e];
+        }
+        for (int e = 0; e < 9; ++e) out[9 * p + e] = acc[e];
+    }
+}
+"""
+_NEAR_CDEF = """void rbc_near3(long m, long n0, long n1, long n2, const double *c0, const double *c1, const double *c2,
+               const long *k0, const long *k1, const long *k2, const long *lut, long l1, long l2,
+               const long *shift, long W, const double *T, double *out);
+void rbc_multilinear3(long np_, const double *q, const long *shape, const int *periodic,
+                      const double *table, double *out);"""
+
+
+def near_kernel():
+    """The compiled 3D near sum (a cffi module, built into the cache on first use), or None with
+    the reason where it cannot be built (no compiler, unwritable cache): numpy then sums."""
+    global _NEAR_MODULE
+    if _NEAR_MODULE is None:
+        try:
+            from ..fluid.ckernels import compiled
+
+            _NEAR_MODULE = (compiled("_rbc_fem_near_table", _NEAR_SOURCE, _NEAR_CDEF), "")
+        except Exception as exc:  # (the numpy sum is the same sum)
+            _NEAR_MODULE = (None, f"{type(exc).__name__}: {exc}")
+    return _NEAR_MODULE
+
+
+_NEAR_MODULE = None
 
 _S2 = np.sqrt(2.0)
 #: φ of (2.68) at the integer offsets -1, 0, 1 and at the half offsets -3/2, -1/2, 1/2, 3/2
@@ -72,15 +176,15 @@ def half_lattice_filter(f: np.ndarray, axis: int, periodic: bool) -> np.ndarray:
 
 
 def _multilinear(table: np.ndarray, q: np.ndarray, periodic: np.ndarray) -> np.ndarray:
-    """Multilinear interpolation of ``table`` (m, *shape) at fractional indices q (p, d): (p, m);
+    """Multilinear interpolation of ``table`` (*shape, m) at fractional indices q (p, d): (p, m);
     wrapped along periodic axes, zero outside along the others."""
-    shape = np.array(table.shape[1:])
+    shape = np.array(table.shape[:-1])
     d = shape.size
-    flat = table.reshape(table.shape[0], -1)
+    flat = table.reshape(-1, table.shape[-1])
     strides = np.array([int(np.prod(shape[a + 1:])) for a in range(d)], dtype=np.int64)
     base = np.floor(q).astype(np.int64)
     t = q - base
-    out = np.zeros((q.shape[0], table.shape[0]))
+    out = np.zeros((q.shape[0], table.shape[-1]))
     for corner in np.ndindex(*([2] * d)):
         idx = base + np.array(corner)
         w = np.prod(np.where(np.array(corner) == 1, t, 1.0 - t), axis=1)
@@ -90,7 +194,7 @@ def _multilinear(table: np.ndarray, q: np.ndarray, periodic: np.ndarray) -> np.n
             else:
                 w = np.where((idx[:, a] >= 0) & (idx[:, a] < shape[a]), w, 0.0)
                 idx[:, a] = np.clip(idx[:, a], 0, shape[a] - 1)
-        out += w[:, None] * flat[:, idx @ strides].T
+        out += w[:, None] * flat[idx @ strides]
     return out
 
 
@@ -110,10 +214,12 @@ class TabulatedMobility:
     near: int  # pairs whose stencil bases are at most this many nodes apart are summed exactly
     invariant: np.ndarray  # (d,) axes along which A⁻¹ is translation invariant
     tables: dict  # class key (d,) -> raw window of G, (d·d, (2 near + 7)^d)
-    far_tables: dict  # class key (d,) -> node-to-node table, (d·d, *grid)
+    far_tables: dict  # class key (d,) -> node-to-node table, (*grid, d·d)
     terms: int  # window terms summed by the last matrix() (its cost: see KrylovMobility)
     max_classes: int  # the most near-field source classes one membrane may need (sets near_stride)
     near_stride: int  # near-field classes along the non-invariant axes every this many nodes (1: exact)
+    compiled: bool  # the 3D near sums by the compiled kernel (:func:`near_kernel`), else numpy
+    _packed: tuple | None  # (keys, tables (n, S³, d·d), class look-up) for the kernel, while no table is added
     __slots__ = tuple(__annotations__)
     #: the most entries of M̃ for which several ranks share its far pairs (one Allreduce of M̃)
     MAX_SHARED = 2**24
@@ -129,6 +235,7 @@ class TabulatedMobility:
         self.invariant = (np.asarray(cp.periodic, dtype=bool).copy() if invariant_axes is None
                           else np.asarray(invariant_axes, dtype=bool))
         self.tables, self.far_tables, self.terms = {}, {}, 0
+        self.compiled, self._packed = op.coupling.d == 3 and near_kernel()[0] is not None, None
 
     @property
     def builds(self) -> int:
@@ -197,7 +304,8 @@ class TabulatedMobility:
             raw[:, e] = win
         self.tables[tuple(int(k) for k in key)] = raw.reshape(d * d, -1)
         if far:
-            self.far_tables[tuple(int(k) for k in key)] = table.reshape(d * d, *cp.grid)
+            # (each node's d·d entries together: the far pairs' look-ups read one cache line per corner)
+            self.far_tables[tuple(int(k) for k in key)] = np.ascontiguousarray(np.moveaxis(table.reshape(d * d, *cp.grid), 0, -1))
 
     # -- the matrix ------------------------------------------------------------------------------
     def _far_corners(self, sb: np.ndarray):
@@ -220,8 +328,10 @@ class TabulatedMobility:
             for j, a in enumerate(axes):
                 k[:, j] = k[:, j] % cp.grid[a] if cp.periodic[a] else np.clip(k[:, j], lo[j], hi[j])
             w = np.prod(np.where(np.array(corner) == 1, t, 1.0 - t), axis=1)
-            for kv in np.unique(k, axis=0):
-                sel = np.all(k == kv, axis=1)
+            dims = [cp.grid[a] for a in axes]
+            uniq, group = np.unique(np.ravel_multi_index(tuple(k.T), dims), return_inverse=True)
+            for g, kv in enumerate(np.array(np.unravel_index(uniq, dims)).T):
+                sel = group == g
                 key = key0.copy()
                 key[axes] = kv
                 acc = out.setdefault(tuple(int(v) for v in key), np.zeros(sb.shape[0]))
@@ -233,9 +343,10 @@ class TabulatedMobility:
         sa, sb (m, d)) whose stencil bases are ``shift`` nodes apart (min image). Per axis, the
         correlation c_v(k) = Σ_{i - j = k, class(q_j) = v} φ_a(i) φ_b(j), k = -3..3, split by the
         class v of the source node q_j (2 parities along invariant axes, 4 indices along the
-        others); then 7^d window terms per pair and class combination. ``keys_only``: the set of
-        source classes the sum needs, nothing summed (the kernel weights are non-negative, so a
-        combination's weights vanish exactly where one axis's correlation does)."""
+        others); then 7^d window terms per pair and class combination (in 3D by the compiled
+        kernel, :func:`near_kernel`, where it built). ``keys_only``: the set of source classes the
+        sum needs, nothing summed (the kernel weights are non-negative, so a combination's weights
+        vanish exactly where one axis's correlation does)."""
         cp, d = self.op.coupling, sa.shape[1]
         W = self.near + 3
         m = sa.shape[0]
@@ -262,6 +373,11 @@ class TabulatedMobility:
                 qc = ns * np.rint(q / ns).astype(np.int64)  # the class: the nearest node of the near grid
                 cls.append(qc % cp.grid[ax] if cp.periodic[ax] else np.clip(qc, 0, ns * ((cp.grid[ax] - 1) // ns)))
         nonzero = [np.abs(c).max(axis=2) > 0 for c in corr]  # (m, n_class) per axis
+        if self.compiled and not keys_only:
+            for kt in self._missing(corr, cls, nonzero):
+                self.build(kt, far=self._is_far_key(kt))
+            self.terms += m * int(np.prod([c.shape[1] for c in corr])) * 7 ** d
+            return self._near_compiled(corr, cls, shift)
         if keys_only:
             need = set()
             for combo in np.ndindex(*[c.shape[1] for c in corr]):
@@ -269,10 +385,10 @@ class TabulatedMobility:
                 keys = np.stack([cls[ax][live, combo[ax]] for ax in range(d)], 1)
                 need.update(tuple(int(v) for v in key) for key in np.unique(keys, axis=0))
             return need
+        self.terms += m * int(np.prod([c.shape[1] for c in corr])) * 7 ** d
         k = np.stack(np.meshgrid(*([np.arange(-3, 4)] * d), indexing="ij"), -1).reshape(-1, d)
         flat = np.ravel_multi_index(np.moveaxis(shift[:, None, :] + k[None, :, :] + W, -1, 0), [2 * W + 1] * d)
         out = np.zeros((m, d * d))
-        self.terms += m * int(np.prod([c.shape[1] for c in corr])) * k.shape[0]
         for combo in np.ndindex(*[c.shape[1] for c in corr]):
             weights = corr[0][:, combo[0]]
             for ax in range(1, d):
@@ -288,6 +404,74 @@ class TabulatedMobility:
                 if kt not in self.tables:
                     self.build(kt, far=self._is_far_key(kt))
                 out[sel] += np.einsum("mk,cmk->mc", weights[sel], self.tables[kt][:, flat[sel]])
+        return out
+
+    def _class_dims(self) -> np.ndarray:
+        """The range of the class values per axis: 2 parities along invariant axes, the nodes along the others."""
+        return np.where(self.invariant, 2, np.asarray(self.op.coupling.grid, dtype=np.int64))
+
+    def _pack(self) -> tuple:
+        """The class tables stacked for the kernel, (n, S³, d·d), and the look-up from a class key
+        (flat over :meth:`_class_dims`) to its row (-1: not held); rebuilt when tables were added."""
+        if self._packed is None or len(self._packed[0]) != len(self.tables):
+            keys = sorted(self.tables)
+            dims = self._class_dims()
+            T = np.ascontiguousarray(np.stack([self.tables[k].T for k in keys]))
+            lut = np.full(int(np.prod(dims)), -1, dtype=np.int64)
+            lut[np.ravel_multi_index(np.array(keys).T, dims)] = np.arange(len(keys))
+            self._packed = (keys, T, lut, dims)
+        return self._packed
+
+    def _missing(self, corr: list, cls: list, nonzero: list) -> list:
+        """The source classes that a near sum needs and that are not held yet (sorted)."""
+        if not self.tables:
+            need = set()
+        else:
+            _, _, lut, dims = self._pack()
+            need = set()
+            for combo in np.ndindex(*[c.shape[1] for c in corr]):
+                live = np.logical_and.reduce([nonzero[ax][:, combo[ax]] for ax in range(len(corr))])
+                flat = np.ravel_multi_index(tuple(cls[ax][live, combo[ax]] for ax in range(len(corr))), dims)
+                gone = flat[lut[flat] < 0]
+                need.update(tuple(int(v) for v in np.unravel_index(f, dims)) for f in np.unique(gone))
+            return sorted(need)
+        for combo in np.ndindex(*[c.shape[1] for c in corr]):
+            live = np.logical_and.reduce([nonzero[ax][:, combo[ax]] for ax in range(len(corr))])
+            keys = np.stack([cls[ax][live, combo[ax]] for ax in range(len(corr))], 1)
+            need.update(tuple(int(v) for v in key) for key in np.unique(keys, axis=0))
+        return sorted(need)
+
+    def _near_compiled(self, corr: list, cls: list, shift: np.ndarray) -> np.ndarray:
+        """:meth:`_near`'s sum by the compiled kernel (3D; every class table it needs held)."""
+        _, T, lut, dims = self._pack()
+        mod = near_kernel()[0]
+        ffi = mod.ffi
+        m = shift.shape[0]
+        c = [np.ascontiguousarray(x, dtype=np.float64) for x in corr]
+        k = [np.ascontiguousarray(x, dtype=np.int64) for x in cls]
+        sh = np.ascontiguousarray(shift, dtype=np.int64)
+        out = np.empty((m, 9))
+        dp = lambda a: ffi.cast("double *", a.ctypes.data)  # noqa: E731
+        lp = lambda a: ffi.cast("long *", a.ctypes.data)  # noqa: E731
+        mod.lib.rbc_near3(m, c[0].shape[1], c[1].shape[1], c[2].shape[1], dp(c[0]), dp(c[1]), dp(c[2]),
+                          lp(k[0]), lp(k[1]), lp(k[2]), lp(lut), int(dims[1]), int(dims[2]), lp(sh),
+                          self.near + 3, dp(T), dp(out))
+        return out
+
+    def _far_values(self, table: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """:func:`_multilinear` of a far table at fractional indices q, by the compiled kernel in 3D."""
+        if not self.compiled:
+            return _multilinear(table, q, self.op.coupling.periodic)
+        mod = near_kernel()[0]
+        ffi = mod.ffi
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        shape = np.ascontiguousarray(table.shape[:-1], dtype=np.int64)
+        per = np.ascontiguousarray(self.op.coupling.periodic, dtype=np.int32)
+        tab = np.ascontiguousarray(table, dtype=np.float64)
+        out = np.empty((q.shape[0], 9))
+        mod.lib.rbc_multilinear3(q.shape[0], ffi.cast("double *", q.ctypes.data), ffi.cast("long *", shape.ctypes.data),
+                                 ffi.cast("int *", per.ctypes.data), ffi.cast("double *", tab.ctypes.data),
+                                 ffi.cast("double *", out.ctypes.data))
         return out
 
     def choose_near_stride(self, s: np.ndarray) -> int:
@@ -342,7 +526,7 @@ class TabulatedMobility:
                     if key not in self.far_tables:
                         self.build(key, far=True)
                     src = np.asarray(key, dtype=float)
-                    out[pairs[sub]] += w[mine, None] * _multilinear(self.far_tables[key], src + r[sub], cp.periodic)
+                    out[pairs[sub]] += w[mine, None] * self._far_values(self.far_tables[key], src + r[sub])
         pairs, shift = np.concatenate(near_pairs), np.concatenate(near_shift)
         if mine != slice(None):  # each far pair on one rank, zero on the others (and every near pair zero)
             comm.Allreduce(MPI.IN_PLACE, out, op=MPI.SUM)
