@@ -109,3 +109,29 @@ def test_ch4_3_dissertation_profile_K30_from_its_stored_history():
     assert abs(math.degrees(h.phase_shift)) < 10.0
     assert max(abs(r["volume_error"]) for r in rows) == pytest.approx(4.05e-5, rel=0.01)
     assert rows[-1]["t_s"] * 30 == pytest.approx(34.0, abs=0.01)
+
+
+@pytest.mark.parametrize("K, window, strain", [(35, (0.2395, 0.6581), 14.65), (40, (0.2098, 0.5608), 14.04)])
+def test_ch4_3_dissertation_profile_tank_treads_above_30_from_its_stored_histories(K, window, strain):
+    """The dissertation profile's level-2 cases at K = 35 and 40 1/s (h = 5/16 µm, the auto Δt
+    2.75e-4 / 2.5e-4 s, k_V = 5000 in K; 2026-12-21, 1745 / 1718 s CPU), their stored histories
+    classified again: one whole tank-treading half cycle each (Δθ ≈ 0, Δφ = 180°), so with K = 30
+    tumbling the level-2 transition lies between 30 and 35 1/s (the dissertation: between 25 and
+    30). The volume within 4e-5."""
+    import csv
+    import math
+
+    from conftest import ROOT
+    from rbc_fem.analysis.motion3d import classify_records_3d
+
+    rows = [{k: float(v) for k, v in r.items()}
+            for r in csv.DictReader(open(ROOT / "tests" / "data" / f"ch4_3_dissertation_L2_K{K}.csv"))]
+    m = classify_records_3d(rows)
+    assert m.kind == "tank-treading" and len(m.half_cycles) == 1
+    h = m.half_cycles[0]
+    assert (h.t0, h.t1) == pytest.approx(window, abs=2e-4)
+    assert K * (h.t1 - h.t0) == pytest.approx(strain, abs=0.01)
+    assert abs(math.degrees(h.orientation_shift)) < 10.0
+    assert abs(math.degrees(h.phase_shift)) == pytest.approx(180.0, abs=1.0)
+    assert max(abs(r["volume_error"]) for r in rows) < 4e-5
+    assert rows[-1]["t_s"] * K == pytest.approx(34.0, abs=0.01)
