@@ -71,7 +71,13 @@ base = load_scene(SCENE, profile=args.profile)
 #
 # Time step: the dissertation profile Δt = "auto" (KΔt = 0.01, `numerics.shear_strain_per_step`,
 # capped at 400 explicit estimates: the cap wins below K ≈ 23 1/s at h = 1/2 µm); the quick profile
-# Δt = 0.02 / K (2.7× the cap at K = 15). Measured at K = 15 against the run at the cap (4.42e-4 s):
+# Δt = 0.04 / K (5.4× the cap at K = 15). Until 2026-12-21 it was 0.02 / K; measured at 0.04 against
+# 0.02 over the whole 34 strain units (level 2, k_V = 5000 in K, the compiled preconditioner rebuild):
+# K = 15 tumbles a half cycle of 670.5 ms against 669.5, K = 25 412.2 against 413.5 ms, at 145 against
+# 313 s CPU per case, the volume within 7.7e-4 against 1.5e-4; K = 30, next to the transition, tumbles
+# a whole half cycle (681-1054 ms) where at 0.02 it started to tank-tread after one tumble, so the
+# quick profile's K = 30 depends on Δt (the dissertation profile, h = 5/16 µm, tumbles there). Earlier,
+# with KΔt = 0.02 and measured at K = 15 against the run at the cap (4.42e-4 s):
 # at t = 40 ms θ = 0.59° against 1.06°, φ = 36.6° against 38.5°, the volume -4.7e-5 against -4.2e-5,
 # at 2.3 against 1.5 s wall per step (GMRES 3-26 against 2-3 iterations per step), half the wall time
 # per strain unit (those measurements with k_V = 50). Both profiles take the §4.2.2 scene's volume
@@ -97,7 +103,7 @@ else:
 CASES = select_cases(CASES, _known.case, lambda c: f"L{c[0]}_K{c[1]:g}", f"the {args.profile} profile")
 LEVELS = sorted({L for L, _ in CASES})
 STRAIN = 34.0
-QUICK_STRAIN_PER_STEP = 0.02   # KΔt of the quick profile (see above)
+QUICK_STRAIN_PER_STEP = 0.04   # KΔt of the quick profile (see above)
 RECORD_STRAIN = 0.1        # a record every 0.1 strain units (the classifier needs θ, φ to move < π/2)
 steps = 3 if args.smoke else None
 #: the dissertation's bracket of the transition per level: (last K tumbling, first K tank-treading)
