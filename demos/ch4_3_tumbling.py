@@ -76,7 +76,9 @@ base = load_scene(SCENE, profile=args.profile)
 # K = 15 tumbles a half cycle of 670.5 ms against 669.5, K = 25 412.2 against 413.5 ms, at 145 against
 # 313 s CPU per case, the volume within 7.7e-4 against 1.5e-4; K = 30, next to the transition, tumbles
 # a whole half cycle (681-1054 ms) where at 0.02 it started to tank-tread after one tumble, so the
-# quick profile's K = 30 depends on Δt (the dissertation profile, h = 5/16 µm, tumbles there). Earlier,
+# quick profile's K = 30 depends on Δt (the dissertation profile, h = 5/16 µm, tumbles there); the start
+# from rest overshoots at 0.04 (the energy +1.1e-2 at Kt = 0.16, decaying; +5.9e-3 at its peak at
+# Kt = 0.8 with 0.02). Earlier,
 # with KΔt = 0.02 and measured at K = 15 against the run at the cap (4.42e-4 s):
 # at t = 40 ms θ = 0.59° against 1.06°, φ = 36.6° against 38.5°, the volume -4.7e-5 against -4.2e-5,
 # at 2.3 against 1.5 s wall per step (GMRES 3-26 against 2-3 iterations per step), half the wall time

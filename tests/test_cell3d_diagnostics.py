@@ -47,10 +47,10 @@ def test_principal_axes_and_diameters_of_a_turned_ellipsoid():
     assert a[0] > a[1] > a[2]
     D_A, D_T = diameters(X, T)
     Y = (X - c) @ R
-    assert D_A == pytest.approx(np.ptp(Y[:, 0]), rel=1e-12)
+    assert D_A == pytest.approx(np.ptp(Y[:, 0]), rel=1e-12, abs=0)
     assert np.ptp(Y[:, 1]) * (1 - 1e-12) <= D_T <= np.ptp(Y[:, 1]) * 1.001  # across: the middle axis
     s = cell_shape(X, T)
-    assert s["D_A"] == pytest.approx(D_A, rel=1e-12) and s["L"] >= s["W"] >= s["B"]
+    assert s["D_A"] == pytest.approx(D_A, rel=1e-12, abs=0) and s["L"] >= s["W"] >= s["B"]
     assert 0.5 < s["taylor"] < 0.7  # (4 - 1)/(4 + 1) = 0.6 for the continuous ellipsoid's second moment
     assert s["taylor"] == pytest.approx((a[0] - a[2]) / (a[0] + a[2]), rel=1e-12)
     assert cell_shape(P * UM, T)["taylor"] < 4e-3  # the level-2 icosphere's own anisotropy (3.2e-3)

@@ -42,7 +42,7 @@ def test_the_ring_satisfies_the_membrane_interface():
     assert inv == {"area": m.area(built.X0), "perimeter": m.perimeter(built.X0)}
     # B = k_b l0 / 4 gives the capillary time of the scene module (Ca/γ̇ = 9.1e-4 s, §3.2)
     assert cell_model("ring2d").capillary_time(sc["cell"], 1.2e-3) == pytest.approx(9.106e-4, rel=1e-3)
-    assert m.bending_modulus == pytest.approx(5e-10 * 2 * 2.8e-6 * np.sin(np.pi / 76) / 4, rel=1e-14)
+    assert m.bending_modulus == pytest.approx(5e-10 * 2 * 2.8e-6 * np.sin(np.pi / 76) / 4, rel=1e-14, abs=0)
 
 
 @pytest.mark.parametrize("cell, match", [

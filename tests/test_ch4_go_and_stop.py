@@ -79,7 +79,7 @@ def test_ch4_2_3_body_frame_distance_is_zero_under_rigid_motion_and_follows_a_fl
     frames = np.array([X0 @ rotation([1.0, 0.3, 0.0], a).T + np.array([1e-6, -2e-6, 0.5e-6]) * a for a in angles])
     rho, z, n = body_place(frames, tri, m)
     d = np.hypot(rho, z - z[0])
-    assert z[0] == pytest.approx(0.48990e-6, rel=1e-4) and rho[0] < 1e-15
+    assert z[0] == pytest.approx(0.48990e-6, rel=1e-4, abs=0) and rho[0] < 1e-15
     assert np.max(d) < 1e-18
     assert abs(body_frame(frames[-1], tri, m)[2] + z[0]) < 1e-15      # the bare principal frame: flipped
     R = best_rotation(frames[0], frames[-1], node_areas(frames[0], tri))

@@ -64,9 +64,11 @@ def test_ch4_3_auto_time_step_is_the_strain_rule_or_the_low_shear_cap():
 def test_ch4_3_tumbling_smoke(tmp_path):
     """demos/ch4_3_tumbling.py --smoke (serial, ~1.5 min under load): the table with the four quick
     cases, the energy and angle plots, the renders and the GIF, each case's membrane XDMF; after 3
-    steps (Kt = 0.06) nothing is classified, the energy starts at the rest shape's (5.1115e-17 J) and
-    stays within 2e-3 of it, the volume within 1e-3 (the quick run, K Δt = 0.02, measured after 5 steps:
-    energy +8.1e-4 / +1.0e-3 relative, volume -3.2e-4 / -4.0e-4 at K = 15 / 20: the start from rest)."""
+    steps (Kt = 0.12) nothing is classified, the energy starts at the rest shape's (5.0729e-17 J) and
+    stays within 1.5e-2 of it, the volume within 1e-3 (measured after the 3 steps at K Δt = 0.04:
+    energy +0.92e-2 to +1.17e-2, volume 5.1e-4 to 7.7e-4. The start from rest overshoots at this Δt:
+    at K = 25 the energy peaks at +1.09e-2 at Kt = 0.16 and decays to +7.4e-3 by Kt = 0.88, where
+    K Δt = 0.02 rises to a +5.9e-3 peak at Kt = 0.8; the half cycles agree to 0.3 %)."""
     run_script((ROOT / "demos" / "ch4_3_tumbling.py").read_text(), tmp_path, timeout=900,
                args=("--smoke", "--out", "smoke"))
     out = tmp_path / "smoke"
@@ -80,8 +82,8 @@ def test_ch4_3_tumbling_smoke(tmp_path):
     for case, a in got.items():
         assert (out / case / "membrane.xdmf").is_file()
         assert a["kind"] == "undetermined" and a["half_cycle_s"] == []
-        assert a["E_first"] == pytest.approx(5.111544354e-17, rel=1e-6)
-        assert abs(a["E_last"] / a["E_first"] - 1) < 2e-3, (case, a["E_last"])
+        assert a["E_first"] == pytest.approx(5.072871594e-17, rel=1e-6, abs=0)
+        assert abs(a["E_last"] / a["E_first"] - 1) < 1.5e-2, (case, a["E_last"])
         assert 0 < a["volume"] < 1e-3, (case, a["volume"])
 
 

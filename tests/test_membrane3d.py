@@ -62,7 +62,7 @@ def test_protocol_and_reference(mesh1):
     net = SpringNetwork3D(mesh1.X, mesh1.triangles)
     assert isinstance(net, Membrane)
     assert net.dim == 3 and net.n_nodes == 50 and net.cells.shape == (96, 3)
-    assert net.area(net.X_sphere) == pytest.approx(135e-12, rel=1e-14)   # scaled to 135 µm²
+    assert net.area(net.X_sphere) == pytest.approx(135e-12, rel=1e-14, abs=0)   # scaled to 135 µm²
     assert net.C_bend == pytest.approx(6e-18 * 144 / (2 * net.l_S.sum()))
     th = net.angles(net.X_sphere)
     assert np.all(th > 0)                                              # convex: θ > 0

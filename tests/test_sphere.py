@@ -205,7 +205,7 @@ def test_bad_arguments(kwargs, match, tmp_path):
 
 
 def test_radius_default_is_the_dissertation_sphere():
-    assert 4 * math.pi * R_SPHERE ** 2 == pytest.approx(135e-12, rel=1e-14)
+    assert 4 * math.pi * R_SPHERE ** 2 == pytest.approx(135e-12, rel=1e-14, abs=0)
     assert sphere_mesh(np.int64(0)).counts == (14, 36, 24)       # numpy integers are accepted
     X, T = level0()
     s = edge_length_stats(X, edges_of(T))
