@@ -379,12 +379,7 @@ class TabulatedMobility:
             self.terms += m * int(np.prod([c.shape[1] for c in corr])) * 7 ** d
             return self._near_compiled(corr, cls, shift)
         if keys_only:
-            need = set()
-            for combo in np.ndindex(*[c.shape[1] for c in corr]):
-                live = np.logical_and.reduce([nonzero[ax][:, combo[ax]] for ax in range(d)])
-                keys = np.stack([cls[ax][live, combo[ax]] for ax in range(d)], 1)
-                need.update(tuple(int(v) for v in key) for key in np.unique(keys, axis=0))
-            return need
+            return self._needed(corr, cls, nonzero)
         self.terms += m * int(np.prod([c.shape[1] for c in corr])) * 7 ** d
         k = np.stack(np.meshgrid(*([np.arange(-3, 4)] * d), indexing="ij"), -1).reshape(-1, d)
         flat = np.ravel_multi_index(np.moveaxis(shift[:, None, :] + k[None, :, :] + W, -1, 0), [2 * W + 1] * d)
@@ -422,23 +417,28 @@ class TabulatedMobility:
             self._packed = (keys, T, lut, dims)
         return self._packed
 
-    def _missing(self, corr: list, cls: list, nonzero: list) -> list:
-        """The source classes that a near sum needs and that are not held yet (sorted)."""
-        if not self.tables:
-            need = set()
-        else:
-            _, _, lut, dims = self._pack()
-            need = set()
-            for combo in np.ndindex(*[c.shape[1] for c in corr]):
-                live = np.logical_and.reduce([nonzero[ax][:, combo[ax]] for ax in range(len(corr))])
-                flat = np.ravel_multi_index(tuple(cls[ax][live, combo[ax]] for ax in range(len(corr))), dims)
-                gone = flat[lut[flat] < 0]
-                need.update(tuple(int(v) for v in np.unravel_index(f, dims)) for f in np.unique(gone))
-            return sorted(need)
+    @staticmethod
+    def _needed(corr: list, cls: list, nonzero: list) -> set:
+        """The source classes whose correlations are not all zero for some pair."""
+        need = set()
         for combo in np.ndindex(*[c.shape[1] for c in corr]):
             live = np.logical_and.reduce([nonzero[ax][:, combo[ax]] for ax in range(len(corr))])
             keys = np.stack([cls[ax][live, combo[ax]] for ax in range(len(corr))], 1)
             need.update(tuple(int(v) for v in key) for key in np.unique(keys, axis=0))
+        return need
+
+    def _missing(self, corr: list, cls: list, nonzero: list) -> list:
+        """The source classes that a near sum needs and that are not held yet (sorted): through the
+        packed look-up once tables are held (no row-wise unique), else :meth:`_needed`."""
+        if not self.tables:
+            return sorted(self._needed(corr, cls, nonzero))
+        _, _, lut, dims = self._pack()
+        need = set()
+        for combo in np.ndindex(*[c.shape[1] for c in corr]):
+            live = np.logical_and.reduce([nonzero[ax][:, combo[ax]] for ax in range(len(corr))])
+            flat = np.ravel_multi_index(tuple(cls[ax][live, combo[ax]] for ax in range(len(corr))), dims)
+            gone = flat[lut[flat] < 0]
+            need.update(tuple(int(v) for v in np.unravel_index(f, dims)) for f in np.unique(gone))
         return sorted(need)
 
     def _near_compiled(self, corr: list, cls: list, shift: np.ndarray) -> np.ndarray:
