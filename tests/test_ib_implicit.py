@@ -267,7 +267,43 @@ def test_a_fluid_step_without_batched_responses_gets_its_columns_one_by_one():
         ib = SemiImplicitIB(fluid, m, X0, precondition_every=2)
         for _ in range(3):
             ib.step()
-        runs[wrap] = (ib.X.copy(), ib.mobility_products, ib.mobility._rebuild_cost)
+        runs[wrap] = (ib.X.copy(), ib.mobility_products, ib.mobility.schedule.cost)
     assert np.abs(runs[False][0] - X0).max() > 1e-9  # the ellipse relaxes
     assert np.array_equal(runs[True][0], runs[False][0]) and runs[True][1] == runs[False][1]
     assert runs[True][2] == 2 * 76 == runs[False][2]  # d·n columns at one solve each (Lie: batched_cost 1)
+
+
+def test_the_rebuild_schedule_keeps_the_mean_cost_per_step_least():
+    """The preconditioner is rebuilt after the step whose iterations reach the cycle's mean cost
+    per step, (cost + iterations) / steps: a steady 2 iterations after the rebuild's 1 (Δt =
+    1e-5 s on the 64³ box) never triggers it, the first 3 does; iterations rising 2, 3, 4, 6, 8
+    at a cost of 13.3 solves (the §4.3 quick case's table) trigger it after the 8 (mean 7.26);
+    ``every`` bounds the lag; the counters round-trip (checkpoints)."""
+    from rbc_fem.ib.mobility import RebuildSchedule
+
+    s = RebuildSchedule()
+    assert s.due  # nothing built yet
+    s.rebuilt(3.2)
+    for its in (1,) + (2,) * 10:
+        s.record(its)
+        assert not s.due
+    s.record(3)  # 3 * 12 >= 3.2 + 24
+    assert s.due and (s.since, s.total, s.last) == (12, 24, 3)
+    s.rebuilt(13.3)
+    due = []
+    for its in (2, 3, 4, 6, 8):
+        s.record(its)
+        due.append(s.due)
+    assert due == [False, False, False, False, True]  # 6 * 4 < 13.3 + 15; 8 * 5 >= 13.3 + 23
+    counters, cost = s.counters()
+    assert list(counters) == [5, 23, 8] and float(cost) == 13.3
+    r = RebuildSchedule(every=3)
+    r.set_counters(counters, float(cost))
+    assert (r.since, r.total, r.last, r.cost) == (5, 23, 8, 13.3) and r.due
+    r.rebuilt(100.0)
+    for k in range(3):
+        assert not r.due
+        r.record(1)
+    assert r.due  # every = 3 steps
+    r.reset()
+    assert list(r.counters()[0]) == [-1, 0, -1] and float(r.counters()[1]) == -1.0

@@ -326,24 +326,39 @@ def test_semi_implicit_on_the_monolithic_step_converges_at_first_order_in_dt():
 def test_correction_from_gmres_products_equals_a_fresh_solve():
     """The monolithic step's correction A⁻¹ Jᵀ K U is combined from the fluid responses of
     GMRES's own products (U lies in the span of their inputs): the same step as one more solve,
-    to round-off, in every step."""
+    to round-off, in every step. Each step is compared from the same state (the fresh-solve run
+    takes the reusing run's state first): over a whole run the two drift apart by more than
+    round-off where GMRES runs 13-17 iterations (5e-9 R0 in 30 steps), since a GMRES iterate's
+    sensitivity to its start grows with the Krylov basis' condition (~2e3 there)."""
     s, m, X0 = _shear_cell()
-    runs = {}
+    ibs, fls = [], []
     for reuse in (True, False):
         fl = MonolithicStokes(s, 2e-5)
         fl.set_velocity(lambda x: np.vstack([500.0 * x[1], 0 * x[0]]))
         ib = SemiImplicitIB(fl, m, X0)
         if not reuse:
             ib.mobility._record = None
-        for _ in range(30):
-            ib.step()
-        runs[reuse] = (ib.X.copy(), fl.u.getArray().copy(), ib.corrections_reused, ib.mobility_products)
-    (Xa, ua, na, pa), (Xb, ub, nb, pb) = runs[True], runs[False]
-    print("dX/R0", np.abs(Xa - Xb).max() / R0, "du/|u|", np.abs(ua - ub).max() / np.abs(ub).max())
-    assert na == 30 and nb == 0 and pb - pa == 30  # one solve fewer per step
-    assert ib.inverse_blocks > 0  # serial: the preconditioner from selected inverse entries
-    assert np.abs(Xa - Xb).max() < 1e-11 * R0
-    assert np.abs(ua - ub).max() < 1e-9 * np.abs(ub).max()
+        ibs.append(ib)
+        fls.append(fl)
+    (ia, ib), (fa, fb) = ibs, fls
+    worst = [0.0, 0.0]
+    iterations = []
+    for _ in range(30):
+        fb.set_state(fa.state())
+        ib.set_state(ia.state())
+        pa, pb = ia.mobility_products, ib.mobility_products
+        ia.step()
+        ib.step()
+        assert ib.mobility_products - pb == ia.mobility_products - pa + 1  # one solve fewer per step
+        iterations.append(ia.iterations)
+        worst[0] = max(worst[0], np.abs(ia.X - ib.X).max() / R0)
+        worst[1] = max(worst[1], np.abs(fa.u.getArray() - fb.u.getArray()).max() / np.abs(fb.u.getArray()).max())
+    print("worst dX/R0", worst[0], "du/|u|", worst[1], "GMRES iterations", iterations)
+    assert ia.corrections_reused == 30 and ib.corrections_reused == 0
+    assert ia.inverse_blocks > 0  # serial: the preconditioner from selected inverse entries
+    assert max(iterations) >= 12  # the lag reaches long GMRES runs
+    assert worst[0] == 0.0  # X moves with GMRES's U, before the correction
+    assert worst[1] < 1e-9  # the correction: the fluid velocity (2.2e-12 measured)
 
 
 def test_monolithic_refuses_advection():

@@ -128,6 +128,12 @@ class LatticeCoupling:
         out[(node * self.d + c[:, None])[mask], col[mask]] = w[mask]
         return out
 
+    def footprint_size(self, st: Stencil) -> int:
+        """The number of local reduced velocity dofs under the kernels (:meth:`footprint`'s
+        ``dofs.size``, without forming L: in 3D L is ~10⁴ × d·n)."""
+        node = np.unique(st.node[st.node >= 0])
+        return int(node.size) * self.d
+
     def footprint(self, st: Stencil, sparse: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The local reduced velocity dofs under the kernels, sorted, and the spreading matrix
         restricted to them, L (len(dofs), n·d): the columns of :meth:`spread_columns` on their

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 
     from .coupling import LatticeCoupling, Stencil
 
-__all__ = ["DirectMobility", "KrylovMobility", "Mobility", "PRECONDITIONERS"]
+__all__ = ["DirectMobility", "KrylovMobility", "Mobility", "PRECONDITIONERS", "RebuildSchedule"]
 
 #: where the Krylov route's lagged mobility comes from (:class:`KrylovMobility`)
 PRECONDITIONERS = ("auto", "columns", "table")
@@ -230,6 +230,59 @@ class _DensePC:
         y.array[:] = self.inverse @ x.getArray(readonly=True)
 
 
+class RebuildSchedule:
+    """When to rebuild the lagged preconditioner: before the step after one whose GMRES iterations
+    reached the rebuild cycle's mean cost per step, (``cost`` + the iterations since the rebuild)
+    / steps since the rebuild (``cost`` in single solves), or after ``every`` steps. While the
+    iterations do not fall within a cycle, this keeps the mean cost per step least (a step's
+    solves besides GMRES's cancel out). The rule it replaces (2026-12-21) rebuilt once the
+    iterations beyond those of the rebuild's first step added up to ``cost``; but that step has
+    M_lag = M (1 iteration at Δt = 1e-5 s on the 64³ box, 2 on every later step), so the table
+    was rebuilt every 5 steps for nothing."""
+
+    every: int | None  # rebuild at least this often (steps)
+    since: int | None  # steps since the rebuild (None: not built yet)
+    total: int  # GMRES iterations since the rebuild, its own step included
+    last: int  # of the last step
+    cost: float | None  # of the last rebuild, in single solves
+    __slots__ = tuple(__annotations__)
+
+    def __init__(self, every: int | None = None):
+        self.every = every
+        self.reset()
+
+    def reset(self) -> None:
+        self.since, self.total, self.last, self.cost = None, 0, 0, None
+
+    @property
+    def due(self) -> bool:
+        if self.since is None or self.cost is None:
+            return True
+        if self.every is not None and self.since >= self.every:
+            return True
+        return self.since > 0 and self.last * self.since >= self.cost + self.total
+
+    def rebuilt(self, cost: float) -> None:
+        self.since, self.total, self.last, self.cost = 0, 0, 0, float(cost)
+
+    def record(self, iterations: int) -> None:
+        """One solve's GMRES ``iterations``."""
+        self.since += 1
+        self.total += int(iterations)
+        self.last = int(iterations)
+
+    def counters(self) -> tuple[np.ndarray, np.ndarray]:
+        """(steps since the rebuild, iterations since, the last step's), -1 for none, and the cost
+        (-1: none)."""
+        return (np.array([-1, 0, -1] if self.since is None else [self.since, self.total, self.last]),
+                np.array(-1.0 if self.cost is None else self.cost))
+
+    def set_counters(self, counters, cost: float) -> None:
+        a, b, c = (int(v) for v in counters)
+        self.since, self.total, self.last = (None if a < 0 else a), b, max(c, 0)
+        self.cost = None if cost < 0 else float(cost)
+
+
 class KrylovMobility:
     """GMRES on (I + Δt M K) U = U₀, one mobility product per iteration.
 
@@ -239,16 +292,15 @@ class KrylovMobility:
     tabulated lattice Green's function (:class:`.mobility_table.TabulatedMobility`: d solves per
     table, none per rebuild); "auto": the fluid step's exact block on the kernels' footprint
     where it has one and the footprint has at most ``max_block`` dofs, else "columns" in 2D and
-    "table" in 3D. Rebuilt when it has paid for itself (the GMRES
-    iterations spent beyond those of the first step after the rebuild add up to its cost in
-    single solves) or after ``precondition_every`` steps. GMRES starts from Uⁿ
+    "table" in 3D. Rebuilt when it has paid for itself or after
+    ``precondition_every`` steps (:class:`RebuildSchedule`). GMRES starts from Uⁿ
     (``initial_guess="previous"``) and stops by :meth:`_converged`. Options prefix ``prefix``.
     """
 
     op: Mobility  # the products and their counts
     rtol: float  # stop below rtol times the start's residual ...
     rtol_velocity: float  # ... and below rtol_velocity times ‖U₀ - Ū₀‖
-    precondition_every: int | None  # rebuild the preconditioner at least this often (steps)
+    schedule: RebuildSchedule  # when the preconditioner is rebuilt
     initial_guess: str  # "previous" (Uⁿ), "zero", "preconditioned" (P U₀) or "lagged" (see INITIAL_GUESSES)
     max_block: int  # the largest footprint (dofs) the preconditioner is taken from as a block
     preconditioner: str  # "auto", "columns" or "table": where M_lag comes from
@@ -263,10 +315,6 @@ class KrylovMobility:
     _record: _ResponseRecord | None  # the products' responses, for the correction (monolithic)
     _ttol: float  # the stopping tolerance of the current solve
     _scale: np.ndarray | None  # the node velocities that scale the stopping test (None: the right-hand side)
-    _since_rebuild: int | None  # steps since the preconditioner was built (None: not yet)
-    _excess: int  # GMRES iterations beyond the fresh preconditioner's, since the rebuild
-    _fresh_iterations: int | None  # GMRES iterations of the first step after the rebuild
-    _rebuild_cost: float | None  # of the last rebuild, in single solves
     __slots__ = (*__annotations__, "__weakref__")
 
     def __init__(self, op: Mobility, *, rtol: float = 1e-2, rtol_velocity: float = 1e-3,
@@ -280,7 +328,7 @@ class KrylovMobility:
         self.preconditioner, self.last_source = preconditioner, ""
         self.table = TabulatedMobility(op, stride=table_stride,
                                        invariant_axes=None if op.fluid.obstacle_forces is None else np.zeros(op.d, bool))
-        self.op, self.rtol_velocity, self.precondition_every = op, rtol_velocity, precondition_every
+        self.op, self.rtol_velocity, self.schedule = op, rtol_velocity, RebuildSchedule(precondition_every)
         self.initial_guess, self.max_block, self.iterations, self._ttol = initial_guess, int(max_block), 0, 0.0
         self._scale = None
         size = op.n * op.d
@@ -308,7 +356,7 @@ class KrylovMobility:
     def reset(self) -> None:
         """Forget the preconditioner: the next solve builds it afresh."""
         self._pc.inverse = None
-        self._since_rebuild, self._excess, self._fresh_iterations, self._rebuild_cost = None, 0, None, None
+        self.schedule.reset()
 
     def _converged(self, ksp, its, rnorm):
         """Stop when the residual (the true one: right preconditioning) is below rtol times the
@@ -345,29 +393,28 @@ class KrylovMobility:
         size = op.n * op.d
         self._pc.inverse = None  # its memory is the new one's (level 4: (d·n)² = 9222², 680 MB)
         M = None
-        if self.preconditioner == "auto" and op.blocks:
+        # (the footprint's size first: its dense L is ~10⁴ × d·n in 3D, 13-500 ms to form and drop)
+        if self.preconditioner == "auto" and op.blocks and op.coupling.footprint_size(op.stencil) <= self.max_block:
             dofs, L = op.coupling.footprint(op.stencil)
-            if dofs.size <= self.max_block:
-                block = op.fluid.homogeneous_block(dofs)
-                if block is not None:  # M = Lᵀ A⁻¹[S, S] L from MUMPS's selected inverse entries
-                    M = L.T @ block @ L
-                    M = 0.5 * (M + M.T)
-                    op.inverse_blocks += 1
-                    self._rebuild_cost, self.last_source = op.fluid.block_cost(dofs.size), "block"
+            block = op.fluid.homogeneous_block(dofs)
+            if block is not None:  # M = Lᵀ A⁻¹[S, S] L from MUMPS's selected inverse entries
+                M = L.T @ block @ L
+                M = 0.5 * (M + M.T)
+                op.inverse_blocks += 1
+                cost, self.last_source = op.fluid.block_cost(dofs.size), "block"
         if M is None and (self.preconditioner == "table" or (self.preconditioner == "auto" and op.d == 3)):
             M = self.table.matrix(Xm)
             # (the next rebuild's cost: the tables this one took are held, so not counted; until
             # 2026-12-21 they were, and the first rebuild after the start waited ~10 steps while
             # GMRES went from 2 to 76 iterations per step)
-            self._rebuild_cost = self.table_rebuild_cost(op.n, size, self.table.terms, int(np.prod(op.coupling.grid)),
-                                                         self.table.compiled)
+            cost = self.table_rebuild_cost(op.n, size, self.table.terms, int(np.prod(op.coupling.grid)),
+                                           self.table.compiled)
             self.last_source = "table"
         if M is None:
             M = op.columns(chunk)
-            self._rebuild_cost, self.last_source = op.column_cost() * size, "columns"
+            cost, self.last_source = op.column_cost() * size, "columns"
         self._pc.inverse = _identity_plus_inverse(op.fluid.dt, M, op.K)
-        self._since_rebuild = 0
-        self._excess, self._fresh_iterations = 0, None
+        self.schedule.rebuilt(cost)
         op.timings["preconditioner"] += time.perf_counter() - t0
 
     @staticmethod
@@ -407,8 +454,7 @@ class KrylovMobility:
     def _gmres(self, b: np.ndarray, x0, scale: np.ndarray | None, Xm: np.ndarray) -> np.ndarray:
         """GMRES on (I + Δt M K) x = b from ``x0`` (None: zero; "preconditioned": P b)."""
         op = self.op
-        if (self._since_rebuild is None or self._rebuild_cost is None or self._excess >= self._rebuild_cost
-                or (self.precondition_every is not None and self._since_rebuild >= self.precondition_every)):
+        if self.schedule.due:
             self._rebuild_preconditioner(Xm)
         c1 = time.perf_counter()
         self._rhs.array[:] = b
@@ -427,10 +473,7 @@ class KrylovMobility:
             raise RuntimeError(f"semi-implicit GMRES diverged (reason {self.ksp.getConvergedReason()})")
         self.iterations = its = self.ksp.getIterationNumber()
         op.timings["membrane_solve"] += time.perf_counter() - c1
-        self._since_rebuild += 1  # the rebuild schedule
-        if self._fresh_iterations is None:
-            self._fresh_iterations = its
-        self._excess += max(its - self._fresh_iterations, 0)
+        self.schedule.record(its)
         return self._sol.getArray(readonly=True).reshape(op.n, op.d).copy()
 
     def combine(self, U: np.ndarray, out: PETSc.Vec) -> bool:
@@ -447,14 +490,11 @@ class KrylovMobility:
 
     def state(self) -> dict[str, np.ndarray]:
         """``pc_inverse`` (shared, not copied: it is replaced, never written into), ``pc_counters``
-        (steps since the rebuild, excess iterations, the fresh preconditioner's iterations; -1 for
-        none), ``pc_cost`` and ``table_sources`` (the tabulated mobility's source positions: a
+        (:meth:`RebuildSchedule.counters`), ``pc_cost`` and ``table_sources`` (the tabulated mobility's source positions: a
         restored run takes their tables again, d solves each)."""
+        counters, cost = self.schedule.counters()
         return {"pc_inverse": np.zeros((0, 0)) if self._pc.inverse is None else self._pc.inverse,
-                "pc_counters": np.array([-1 if self._since_rebuild is None else self._since_rebuild, self._excess,
-                                         -1 if self._fresh_iterations is None else self._fresh_iterations]),
-                "pc_cost": np.array(-1.0 if self._rebuild_cost is None else self._rebuild_cost),
-                "table_sources": self.table.sources()}
+                "pc_counters": counters, "pc_cost": cost, "table_sources": self.table.sources()}
 
     def set_state(self, state: Mapping[str, np.ndarray]) -> None:
         """Restore :meth:`state` (copies); a state without ``pc_inverse`` resets the preconditioner."""
@@ -466,13 +506,10 @@ class KrylovMobility:
         if inv.size and inv.shape != (size, size):
             raise ValueError(f"KrylovMobility: state['pc_inverse'] has shape {inv.shape}, expected ({size}, {size})"
                              " or (0, 0)")
-        a, b, c = (int(v) for v in state_array(state, "pc_counters", (3,), "KrylovMobility"))
+        counters = state_array(state, "pc_counters", (3,), "KrylovMobility")
         cost = float(state_array(state, "pc_cost", (), "KrylovMobility")) if "pc_cost" in state else -1.0
         self._pc.inverse = inv.copy(order="K") if inv.size else None  # (its memory order too: the products bit for bit)
-        self._since_rebuild = None if a < 0 else a
-        self._excess = b
-        self._fresh_iterations = None if c < 0 else c
-        self._rebuild_cost = None if cost < 0 else cost
+        self.schedule.set_counters(counters, cost)
         rows = np.asarray(state.get("table_sources", np.zeros((0, 0))), dtype=np.int64)
         if rows.size and (rows.ndim != 2 or rows.shape[1] != self.op.d + 1):
             raise ValueError(f"KrylovMobility: state['table_sources'] has shape {rows.shape}, "
