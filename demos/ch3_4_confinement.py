@@ -25,7 +25,9 @@
 # **Quick profile**: the §3.4 quick profile (h = 0.25 µm, periodic length 24 µm, semi-implicit
 # coupling at γ̇Δt = 0.02; see `demos/ch3_4_intermittency.py`), 104 strain units per case (the
 # first 15 left out), and W = 10, 20, 30, 40 µm (not 60: the 60 µm channel costs 3× the 20 µm
-# one, and with a 24 µm period its images are nearer than its walls). **Dissertation profile**:
+# one, and with a 24 µm period its images are nearer than its walls; W = 40 and 60 µm at the
+# 24 µm and the dissertation's 80 µm period are the controlled experiment
+# `benchmarks/confinement_period.py`, `docs/results/ch3_4_confinement_period.md`). **Dissertation profile**:
 # L = 80 µm, h = 1/8 µm, explicit coupling at Δt = 1e-8 s, W = 10, 20, 30, 40, 60 µm (not run:
 # about 5·10⁶ steps per case, see "Cost" in the results file).
 #

@@ -101,3 +101,43 @@ def test_swing_asymmetry_n_scaling_keeps_the_moduli():
         l0 = lambda N: math.sin(math.pi / N)  # noqa: E731
         assert math.isclose(c["k_b"] * l0(n), 5e-10 * l0(76), rel_tol=1e-12)
         assert math.isclose(c["k_l"] * l0(n), 5e-8 * l0(76), rel_tol=1e-12)
+
+
+def _confinement_period():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("confinement_period", ROOT / "benchmarks" / "confinement_period.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_confinement_period_brackets_and_cases():
+    """The §3.4 period experiment: 12 cases, costliest first, the demo's overrides with the period;
+    the brackets per (W, L) from the motions."""
+    mod = _confinement_period()
+    assert len(mod.CASES) == 12 and mod.CASES[0] == (60.0, 80.0, 4.8) and mod.CASES[-1] == (40.0, 24.0, 5.8)
+    o = mod.case_overrides(60.0, 80.0, 5.2)
+    assert o["domain"]["size_um"] == [80.0, 60.0] and o["cell"]["center_um"] == [40.0, 30.0]
+    assert math.isclose(o["flow"]["shear_rate"], 5.2 / 9.0934e-4) and o["numerics"]["advection"] is False
+    assert math.isclose(o["time"]["t_end"] * o["flow"]["shear_rate"], 104.0)
+    rows = [{"w": 40.0, "l": 24.0, "ca": 4.8, "kind": "tumbling"}, {"w": 40.0, "l": 24.0, "ca": 5.2, "kind": "intermittent"},
+            {"w": 40.0, "l": 24.0, "ca": 5.8, "kind": "swinging"}, {"w": 60.0, "l": 80.0, "ca": 4.8, "kind": "tumbling"},
+            {"w": 60.0, "l": 80.0, "ca": 5.2, "kind": "tumbling"}, {"w": 60.0, "l": 80.0, "ca": 5.8, "kind": "intermittent"}]
+    b = mod.brackets(rows)
+    assert (b[(40.0, 24.0)]["tb_to"], b[(40.0, 24.0)]["not_tb_from"], b[(40.0, 24.0)]["tt_from"]) == (4.8, 5.2, 5.8)
+    assert b[(40.0, 24.0)]["not_tt_to"] == 5.2 and b[(40.0, 24.0)]["intermittent"] == [5.2]
+    assert (b[(60.0, 80.0)]["tb_to"], b[(60.0, 80.0)]["not_tb_from"], b[(60.0, 80.0)]["tt_from"]) == (5.2, 5.8, None)
+
+
+def test_confinement_period_smoke(tmp_path):
+    """Two cases of the period experiment for 4 steps (the narrowest-shortest and the
+    widest-longest lattice): golden area and perimeter errors (recorded 2026-12-21)."""
+    script = ROOT / "benchmarks" / "confinement_period.py"
+    run_script(script.read_text(), tmp_path, args=("--smoke", "--only", "40/24/4.8", "60/80/5.8", "--out", "out"))
+    got = {(m["w"], m["l"], m["ca"]): m for m in _numbers(tmp_path / "out" / "numbers.json")}
+    assert set(got) == {(40.0, 24.0, 4.8), (60.0, 80.0, 5.8)} and all(m["steps"] == 4 for m in got.values())
+    assert got[(40.0, 24.0, 4.8)]["area"] == pytest.approx(7.274706398163744e-06, rel=REL)
+    assert got[(40.0, 24.0, 4.8)]["perimeter"] == pytest.approx(6.996989845964308e-05, rel=REL)
+    assert got[(60.0, 80.0, 5.8)]["area"] == pytest.approx(6.496838430569696e-06, rel=REL)
+    assert got[(60.0, 80.0, 5.8)]["perimeter"] == pytest.approx(7.28839415107263e-05, rel=REL)
