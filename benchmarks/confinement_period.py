@@ -4,7 +4,8 @@
 brackets at W = 30 and 40 µm (TB to Ca = 4.8, intermittent at 5.2, TT from 5.8), as Figure 3.17
 says the map converges in W. With a 24 µm period the cell's periodic images are nearer than
 the walls there, so the convergence could be the images'. This experiment changes one knob, the
-channel's period L: the demo's cases at W = 40 and 60 µm (Ca = 4.8, 5.2, 5.8; α = 1,
+channel's period L: the demo's cases at W = 40 and 60 µm (Ca = 4.8, 5.2, 5.8, and a second round
+at W = 30 and 40 µm, see EXTRA; α = 1,
 s* = 0.481, N = 76, the §3.4 quick lattice and coupling, advection off as in the demo, 104 strain
 units, the first 15 left out) at L = 24 µm and at the dissertation's 80 µm.
 
@@ -33,25 +34,35 @@ SCENE = "ch3_4_intermittency"
 CA_PER_SHEAR = 9.0934e-4  # s: the dissertation's Ca / γ̇ (as the demo)
 STRAIN, TRANSIENT = 104.0, 15.0  # strain units per case, and left out of the classification (the demo's quick values)
 WIDTHS, LENGTHS, CAS = (40.0, 60.0), (24.0, 80.0), (4.8, 5.2, 5.8)
+#: the second round (after the first found W = 40 µm, L = 80 µm intermittent at Ca = 4.8 and TT at
+#: 5.2): that width's TB side, and W = 30 µm, the demo's first width whose brackets matched 40's
+EXTRA = ((40.0, 80.0, 4.4), (30.0, 80.0, 4.4), (30.0, 80.0, 4.8), (30.0, 80.0, 5.2))
 #: (W, L, Ca), the costliest (largest lattice) first
-CASES = sorted(((w, l, ca) for w in WIDTHS for l in LENGTHS for ca in CAS), key=lambda c: (-c[0] * c[1], c[2]))
+CASES = sorted([(w, l, ca) for w in WIDTHS for l in LENGTHS for ca in CAS] + list(EXTRA),
+               key=lambda c: (-c[0] * c[1], c[2]))
 RANK = {"tumbling": 0, "intermittent": 1, "swinging": 2, "tank-treading": 2}
 
 
-def case_overrides(w: float, length: float, ca: float) -> dict:
+def case_overrides(w: float, length: float, ca: float, strain: float = STRAIN) -> dict:
     """The scene overrides of one case: the demo's (``demos/ch3_4_confinement.py``) with the period."""
     gamma = ca / CA_PER_SHEAR
     return {"flow": {"shear_rate": gamma}, "cell": {"alpha": 1.0, "center_um": [length / 2, w / 2]},
-            "domain": {"size_um": [length, w]}, "time": {"t_end": STRAIN / gamma},
+            "domain": {"size_um": [length, w]}, "time": {"t_end": strain / gamma},
             "numerics": {"advection": False}, "output": {"xdmf": False, "plots": False}}
 
 
 def brackets(results: list[dict]) -> dict:
     """Per (W, L): the highest Ca that tumbles and the lowest that does not; the lowest Ca of
-    pure TT (swinging) and the highest below it that is not; the Ca found intermittent."""
+    pure TT (swinging) and the highest below it that is not; the Ca found intermittent. A case run
+    twice counts by its longer run."""
+    longest = {}
+    for m in results:
+        k = (m["w"], m["l"], m["ca"])
+        if k not in longest or m.get("strain", STRAIN) > longest[k].get("strain", STRAIN):
+            longest[k] = m
     out = {}
     for key in sorted({(m["w"], m["l"]) for m in results}):
-        rs = sorted((m for m in results if (m["w"], m["l"]) == key), key=lambda m: m["ca"])
+        rs = sorted((m for m in longest.values() if (m["w"], m["l"]) == key), key=lambda m: m["ca"])
         tb = [m["ca"] for m in rs if m["kind"] == "tumbling"]
         not_tb = [m["ca"] for m in rs if m["kind"] != "tumbling"]
         tt = [m["ca"] for m in rs if RANK.get(m["kind"]) == 2]
@@ -67,6 +78,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--smoke", action="store_true", help="4 steps per case (the code path only)")
     ap.add_argument("--only", nargs="*", help="run only these cases, named W/L/Ca (e.g. 60/80/5.2)")
+    ap.add_argument("--strain", type=float, default=STRAIN, help=f"strain units per case (default {STRAIN:g})")
     ap.add_argument("--out", default="output/confinement_period")
     ap.add_argument("--record", action="store_true", help="write docs/results/ch3_4_confinement_period.md")
     ap.add_argument("--from", dest="sources", nargs="+", type=Path,
@@ -89,12 +101,13 @@ def main() -> None:
         w, length, ca = case
         cpu0, wall0 = time.process_time(), time.perf_counter()
         r = run_case(SCENE, out / f"W{w:g}_L{length:g}_ca{ca:g}", profile="quick",
-                     overrides=case_overrides(w, length, ca), steps=4 if args.smoke else None, comm=sub)
+                     overrides=case_overrides(w, length, ca, args.strain), steps=4 if args.smoke else None,
+                     comm=sub)
         gamma = r.summary["flow"]["shear_rate_1_per_s"]
         span = r.rows[-1]["t_s"] * gamma
         m = classify_records(r.rows, transient=TRANSIENT / gamma) if span > TRANSIENT else None
         c = r.summary["cell"]
-        res = {"w": w, "l": length, "ca": ca, "kind": m.kind if m else "-", "events": m.events if m else "",
+        res = {"w": w, "l": length, "ca": ca, "strain": round(span, 1), "kind": m.kind if m else "-", "events": m.events if m else "",
                "tb_period": float(np.mean(m.tumbling_periods)) * gamma if m and len(m.tumbling_periods) else None,
                "tt_period": (float(np.mean(m.tank_treading_periods)) * gamma
                              if m and len(m.tank_treading_periods) else None),
@@ -119,7 +132,8 @@ def render(results: list[dict], wall: float | None, ranks: int, record: bool, ou
            note: str = "") -> None:
     """The Markdown tables of ``results``, written to ``out`` and, with ``record``, to
     docs/results/ch3_4_confinement_period.md (its hand-written "## Findings" kept)."""
-    rows = [[f"{m['w']:g}", f"{m['l']:g}", f"{m['ca']:g}", f"{m['ca'] / 4:.3f}", m["kind"], m["events"] or "—",
+    rows = [[f"{m['w']:g}", f"{m['l']:g}", f"{m['ca']:g}", f"{m['ca'] / 4:.3f}", f"{m.get('strain', STRAIN):g}",
+             m["kind"], m["events"] or "—",
              m["tb_period"], m["tt_period"], f"{m['area']:.1e}", f"{m['perimeter']:.1e}", m["steps"],
              f"{m['cpu_s']:.0f}"] for m in sorted(results, key=lambda m: (m["w"], m["l"], m["ca"]))]
     fmt = lambda a, b: "not bracketed" if a is None or b is None else f"{a:g} / {b:g} ({a / 4:.3f} / {b / 4:.3f})"  # noqa: E731
@@ -130,9 +144,10 @@ def render(results: list[dict], wall: float | None, ranks: int, record: bool, ou
         + (" — SMOKE: 4 steps, no physics" if smoke else ""),
         "Written by `benchmarks/confinement_period.py` (scene `ch3_4_intermittency`, profile `quick`: h = 1/4 µm, "
         "semi-implicit coupling, γ̇Δt = 0.02, advection off; α = 1, s* = 0.481, N = 76, "
-        f"{STRAIN:g} strain units per case, the first {TRANSIENT:g} left out). One knob: the periodic length L "
+        f"{STRAIN:g} strain units per case unless the strain column says otherwise, the first {TRANSIENT:g} left "
+        "out). One knob: the periodic length L "
         "(24 µm, the demo's quick profile; 80 µm, the dissertation's). Ca_B = Ca / 4.",
-        markdown_table(["W (µm)", "L (µm)", "Ca", "Ca_B", "motion", "events", "TB period γ̇T", "TT period γ̇T",
+        markdown_table(["W (µm)", "L (µm)", "Ca", "Ca_B", "strain", "motion", "events", "TB period γ̇T", "TT period γ̇T",
                         "max area err", "max perim err", "steps", "CPU (s)"], rows),
         "Per (W, L): TB up to / not TB from; intermittent at; not TT up to / TT from (Ca, Ca_B in brackets):",
         markdown_table(["W (µm)", "L (µm)", "TB → not TB", "intermittent at", "→ TT"], summary),
