@@ -116,7 +116,7 @@ def test_confinement_period_brackets_and_cases():
     """The §3.4 period experiment: 12 cases, costliest first, the demo's overrides with the period;
     the brackets per (W, L) from the motions."""
     mod = _confinement_period()
-    assert len(mod.CASES) == 16 and mod.CASES[0] == (60.0, 80.0, 4.8) and mod.CASES[-1] == (40.0, 24.0, 5.8)
+    assert len(mod.CASES) == 23 and mod.CASES[0] == (60.0, 80.0, 4.8) and mod.CASES[-1] == (10.0, 80.0, 3.7)
     assert mod.CASES[3] == (40.0, 80.0, 4.4) and set(mod.EXTRA) < set(mod.CASES)
     o = mod.case_overrides(60.0, 80.0, 5.2)
     assert o["domain"]["size_um"] == [80.0, 60.0] and o["cell"]["center_um"] == [40.0, 30.0]
