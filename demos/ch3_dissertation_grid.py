@@ -81,11 +81,14 @@ CASES = {
         "cell": {"alpha": 1.0, **SEMI}, "time": {"dt": 2e-6, "t_end": 1.3 * 0.04 * 500 / 1e4},
         "numerics": {"advection": "auto"}, "output": OUT}, 0.2 * 0.0026),
     # §3.4: α = 1, wide channel, Ca = 4.41 (the dissertation's intermittent 1 TB : 1 TT), 130 γ̇t
-    "s3.4_wide_Ca4.41": ("ch3_4_intermittency", {
-        "domain": {"size_um": [80.0, 20.0], **GRID}, "flow": {"shear_rate": 4.41 / CA_PER_SHEAR},
+    # (and Ca = 4.2, 4.7 on either side of the text's window 4.274-4.456: at the 80 µm period on the
+    # quick lattice 4.2 is intermittent and 4.41 tank-treads, benchmarks/confinement_period.py)
+    **{f"s3.4_wide_Ca{ca:g}": ("ch3_4_intermittency", {
+        "domain": {"size_um": [80.0, 20.0], **GRID}, "flow": {"shear_rate": ca / CA_PER_SHEAR},
         "cell": {"alpha": 1.0, "center_um": [40.0, 10.0], **SEMI},
-        "time": {"dt": "auto", "t_end": 130.0 * CA_PER_SHEAR / 4.41},
-        "numerics": {"shear_strain_per_step": 0.02, "advection": "auto"}, "output": OUT}, 15.0 * CA_PER_SHEAR / 4.41),
+        "time": {"dt": "auto", "t_end": 130.0 * CA_PER_SHEAR / ca},
+        "numerics": {"shear_strain_per_step": 0.02, "advection": "auto"}, "output": OUT}, 15.0 * CA_PER_SHEAR / ca)
+       for ca in (4.41, 4.2, 4.7)},
     # §3.1.1: α = 0, s* = 0.9, χ = 0.4 (W = 14 µm), 100 µm channel, γ̇Δt = 0.0025, 20 ms (quick span)
     "s3.1.1_W14_s0.9": ("ch3_1_tank_treading", {
         "domain": {"size_um": [100.0, 14.0], **GRID}, "cell": {"swelling_ratio": 0.9},
