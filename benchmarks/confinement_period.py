@@ -111,7 +111,8 @@ def main() -> None:
         span = r.rows[-1]["t_s"] * gamma
         m = classify_records(r.rows, transient=TRANSIENT / gamma) if span > TRANSIENT else None
         c = r.summary["cell"]
-        res = {"w": w, "l": length, "ca": ca, "strain": round(span, 1), "kind": m.kind if m else "-", "events": m.events if m else "",
+        res = {"w": w, "l": length, "ca": ca, "strain": round(span, 1), "kind": m.kind if m else "-",
+               "events": m.events if m else "",
                "tb_period": float(np.mean(m.tumbling_periods)) * gamma if m and len(m.tumbling_periods) else None,
                "tt_period": (float(np.mean(m.tank_treading_periods)) * gamma
                              if m and len(m.tank_treading_periods) else None),
@@ -140,19 +141,22 @@ def render(results: list[dict], wall: float | None, ranks: int, record: bool, ou
              m["kind"], m["events"] or "—",
              m["tb_period"], m["tt_period"], f"{m['area']:.1e}", f"{m['perimeter']:.1e}", m["steps"],
              f"{m['cpu_s']:.0f}"] for m in sorted(results, key=lambda m: (m["w"], m["l"], m["ca"]))]
-    fmt = lambda a, b: "not bracketed" if a is None or b is None else f"{a:g} / {b:g} ({a / 4:.3f} / {b / 4:.3f})"  # noqa: E731
-    summary = [[f"{w:g}", f"{l:g}", fmt(b["tb_to"], b["not_tb_from"]), ", ".join(f"{c:g}" for c in b["intermittent"]) or "none",
-                fmt(b["not_tt_to"], b["tt_from"])] for (w, l), b in brackets(results).items()]
+    def fmt(a, b):
+        return "not bracketed" if a is None or b is None else f"{a:g} / {b:g} ({a / 4:.3f} / {b / 4:.3f})"
+
+    summary = [[f"{w:g}", f"{l:g}", fmt(b["tb_to"], b["not_tb_from"]),
+                ", ".join(f"{c:g}" for c in b["intermittent"]) or "none", fmt(b["not_tt_to"], b["tt_from"])]
+               for (w, l), b in brackets(results).items()]
     text = "\n\n".join([
-        "# §3.4, Fig. 3.17 controlled: the channel's period at W = 40 and 60 µm"
+        "# §3.4, Fig. 3.17 controlled: the channel's period (24 and 80 µm) at W = 10-60 µm"
         + (" — SMOKE: 4 steps, no physics" if smoke else ""),
         "Written by `benchmarks/confinement_period.py` (scene `ch3_4_intermittency`, profile `quick`: h = 1/4 µm, "
         "semi-implicit coupling, γ̇Δt = 0.02, advection off; α = 1, s* = 0.481, N = 76, "
         f"{STRAIN:g} strain units per case unless the strain column says otherwise, the first {TRANSIENT:g} left "
         "out). One knob: the periodic length L "
         "(24 µm, the demo's quick profile; 80 µm, the dissertation's). Ca_B = Ca / 4.",
-        markdown_table(["W (µm)", "L (µm)", "Ca", "Ca_B", "strain", "motion", "events", "TB period γ̇T", "TT period γ̇T",
-                        "max area err", "max perim err", "steps", "CPU (s)"], rows),
+        markdown_table(["W (µm)", "L (µm)", "Ca", "Ca_B", "strain", "motion", "events", "TB period γ̇T",
+                        "TT period γ̇T", "max area err", "max perim err", "steps", "CPU (s)"], rows),
         "Per (W, L): TB up to / not TB from; intermittent at; not TT up to / TT from (Ca, Ca_B in brackets):",
         markdown_table(["W (µm)", "L (µm)", "TB → not TB", "intermittent at", "→ TT"], summary),
         "Events: B = θ jump (TB), T = φ jump (TT). "

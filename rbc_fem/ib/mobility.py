@@ -393,7 +393,7 @@ class KrylovMobility:
         size = op.n * op.d
         self._pc.inverse = None  # its memory is the new one's (level 4: (d·n)² = 9222², 680 MB)
         M = None
-        # (the footprint's size first: its dense L is ~10⁴ × d·n in 3D, 13-500 ms to form and drop)
+        # (the footprint's size first: its dense L is ~10⁴ × d·n in 3D, 13-540 ms to form and drop)
         if self.preconditioner == "auto" and op.blocks and op.coupling.footprint_size(op.stencil) <= self.max_block:
             dofs, L = op.coupling.footprint(op.stencil)
             block = op.fluid.homogeneous_block(dofs)
@@ -490,8 +490,10 @@ class KrylovMobility:
 
     def state(self) -> dict[str, np.ndarray]:
         """``pc_inverse`` (shared, not copied: it is replaced, never written into), ``pc_counters``
-        (:meth:`RebuildSchedule.counters`), ``pc_cost`` and ``table_sources`` (the tabulated mobility's source positions: a
-        restored run takes their tables again, d solves each)."""
+        and ``pc_cost`` (:meth:`RebuildSchedule.counters`; before 2026-12-21 the counters meant
+        (steps, excess, baseline), so an older checkpoint resumes with another rebuild timing) and
+        ``table_sources`` (the tabulated mobility's source positions: a restored run takes their
+        tables again, d solves each)."""
         counters, cost = self.schedule.counters()
         return {"pc_inverse": np.zeros((0, 0)) if self._pc.inverse is None else self._pc.inverse,
                 "pc_counters": counters, "pc_cost": cost, "table_sources": self.table.sources()}
