@@ -89,6 +89,15 @@ CASES = {
         "time": {"dt": "auto", "t_end": 130.0 * CA_PER_SHEAR / ca},
         "numerics": {"shear_strain_per_step": 0.02, "advection": "auto"}, "output": OUT}, 15.0 * CA_PER_SHEAR / ca)
        for ca in (4.41, 4.2, 4.7)},
+    # W = 30 and 40 µm at Ca = 4.8: tumbling at the 24 µm period, intermittent at 80 µm on the quick
+    # lattice (benchmarks/confinement_period.py); advection off as there (with it, "auto" takes the
+    # Lie step above W ≈ 25 µm, which the guard stopped at γ̇Δt = 0.02: demos/ch3_4_confinement.py)
+    **{f"s3.4_W{w:g}_Ca4.8": ("ch3_4_intermittency", {
+        "domain": {"size_um": [80.0, w], **GRID}, "flow": {"shear_rate": 4.8 / CA_PER_SHEAR},
+        "cell": {"alpha": 1.0, "center_um": [40.0, w / 2], **SEMI},
+        "time": {"dt": "auto", "t_end": 130.0 * CA_PER_SHEAR / 4.8},
+        "numerics": {"shear_strain_per_step": 0.02, "advection": False}, "output": OUT}, 15.0 * CA_PER_SHEAR / 4.8)
+       for w in (30.0, 40.0)},
     # §3.1.1: α = 0, s* = 0.9, χ = 0.4 (W = 14 µm), 100 µm channel, γ̇Δt = 0.0025, 20 ms (quick span)
     "s3.1.1_W14_s0.9": ("ch3_1_tank_treading", {
         "domain": {"size_um": [100.0, 14.0], **GRID}, "cell": {"swelling_ratio": 0.9},
