@@ -86,8 +86,8 @@ def test_fluid_step_on_two_ranks_equals_one(case, scheme, serial, distributed, t
     """Three fluid steps (moving walls, a load): on 2 ranks by the slab transforms, serially by the
     serial lattice solvers; the same velocity to round-off (the monolithic step: one saddle solve;
     the Lie step: its diffusion and its projection's pressure solve, and its advection by the
-    lattice stencil, on 2 ranks in blocks of planes; serially the saddle solve's B and Bᵀ by their
-    lattice stencil), as the step's ``linear_solvers``
+    lattice stencil, on 2 ranks in blocks of planes; the saddle solve's B and Bᵀ by their lattice
+    stencil, on 2 ranks on the slabs), as the step's ``linear_solvers``
     (the run summary's ``fluid_solvers``) says."""
     import json
 
@@ -96,7 +96,57 @@ def test_fluid_step_on_two_ranks_equals_one(case, scheme, serial, distributed, t
     assert one["solver"] == serial and two["solver"] == distributed
     if scheme == "lie":
         assert one["advection"] == "lattice kernel" and two["advection"].startswith("lattice kernel, in planes of axis")
-    else:  # B and Bᵀ: the lattice stencil serially, PETSc's matrix on 2 ranks
-        assert one["divergence"].startswith("lattice stencil (") and two["divergence"] == "PETSc's distributed matrix"
+    else:  # B and Bᵀ: the lattice stencil serially and in slabs on 2 ranks, read off the same rows
+        assert one["divergence"].startswith("lattice stencil (") and two["divergence"].startswith("lattice stencil in slabs (")
+        assert one["divergence"].split("(")[1].rstrip(")") in two["divergence"]  # the classes, taps and reach
     u1, u2 = np.array(one["u"]), np.array(two["u"])
     assert np.abs(u2 - u1).max() < 1e-13 * np.abs(u1).max()
+
+
+SADDLE = r'''
+import json, sys
+import numpy as np
+from rbc_fem._dolfinx import MPI
+from rbc_fem.domain import box, rectangle
+from rbc_fem.fluid import FlowConditions, FluidSystem, Wall
+from rbc_fem.fluid.monolithic import MonolithicStokes
+from rbc_fem.params import FluidParameters
+case = sys.argv[1]
+comm = MPI.COMM_WORLD
+dom, periodic = (box((4, 4, 3), 1 / 4), (0, 2)) if case == "3d" else (rectangle(1.5, 2, 1 / 4), (0,))
+d = dom.gdim
+flow = FlowConditions(periodic=periodic, walls=[Wall(("ymax",), [1e-3] + [0.0] * (d - 1)),
+                                               Wall(("ymin",), [-1e-3] + [0.0] * (d - 1))])
+fast = MonolithicStokes(FluidSystem(dom, FluidParameters(), flow), 1e-5).stokes.fast
+n = fast._u.getLocalSize() + fast._p.getLocalSize()
+b = np.random.default_rng(comm.rank).standard_normal((n, 2))  # two columns: each solved on its own
+x1 = fast.solve_array(b)
+on = fast.slab_stencil is not None
+fast.slab_stencil = None
+x2 = fast.solve_array(b)
+err = comm.allreduce(float(np.abs(x1 - x2).max()), op=MPI.MAX) / comm.allreduce(float(np.abs(x2).max()), op=MPI.MAX)
+if comm.rank == 0:
+    json.dump({"route": fast.stencil_route, "on": on, "err": err}, open("X_2.json", "w"))
+'''
+
+
+@pytest.mark.parametrize("case", ["3d", "thin"])
+def test_saddle_solve_by_the_slab_stencil_equals_the_one_by_petsc_products(case, tmp_path):
+    """On 2 ranks the saddle solve's B u and Bᵀ p by the stencil on the slabs (one all-reduce) give
+    PETSc's products' solution to round-off, over several right-hand sides; a slab thinner than the
+    stencil's reach allows (3 planes, reach 2, a 6-plane axis) declines it, saying why, and keeps
+    PETSc's products."""
+    import json
+
+    from conftest import run_script
+
+    run_script(SADDLE, tmp_path, ranks=2, args=(case,))
+    got = json.loads((tmp_path / "X_2.json").read_text())
+    if case == "3d":
+        assert got["on"] and got["route"].startswith("lattice stencil in slabs (")
+        assert got["err"] < 1e-12
+    else:
+        assert not got["on"]
+        assert got["route"] == ("PETSc's distributed matrix (a slab of 3 planes with the stencil's reach 2 "
+                                "(the slab axis has 6 planes))")
+        assert got["err"] == 0.0

@@ -9,9 +9,10 @@ transpose back — the standard pencil-free ("slab") parallel FFT. A PETSc VecSc
 velocity between the fluid system's distributed reduced vector and the slab layout.
 
 :class:`DistributedStokesSchur` is :class:`.fastsolve.LatticeStokesSchur` on these transforms: the
-two velocity solves in slabs, the products with B through PETSc's distributed matrix, and the
-pressure Schur complement (shift invariant, one dense block per wavenumber; its unknowns are
-~1/24 of the velocity's in 3D) solved redundantly on every rank after an all-gather.
+two velocity solves in slabs, the products with B by its lattice stencil on the slabs
+(:mod:`.slab_divergence`: the ranks' parts of B u summed by one all-reduce; else PETSc's
+distributed matrix), and the pressure Schur complement (shift invariant, one dense block per
+wavenumber; its unknowns are ~1/24 of the velocity's in 3D) solved redundantly on every rank.
 """
 
 from __future__ import annotations
@@ -209,10 +210,14 @@ class SlabHelmholtz:
 
 class DistributedStokesSchur(LatticeStokesSchur):
     """:class:`.fastsolve.LatticeStokesSchur` on several ranks: velocity solves by
-    :class:`SlabHelmholtz` (the d components together), B and Bᵀ by PETSc's distributed matrix, the
-    pressure Schur complement redundantly on every rank (:meth:`_schur_solve`)."""
+    :class:`SlabHelmholtz` (the d components together), B and Bᵀ in :meth:`solve_array` by the slab
+    stencil (:meth:`use_stencil`) or PETSc's distributed matrix (``Bs``; :meth:`divergence` and
+    :meth:`gradient` always), the pressure Schur complement redundantly on every rank."""
 
     stencil_route = "PETSc's distributed matrix"
+    #: B's lattice stencil on this rank's slab (:mod:`.slab_divergence`), else None (PETSc's matrix);
+    #: the serial ``stencil`` stays None (its padded layout is the whole lattice's)
+    slab_stencil = None
 
     def __init__(self, iu, ip, d, helmholtz: SlabHelmholtz, B: PETSc.Mat, wall, pin_local: int | None,
                  pressure_range: tuple[int, int], n_pressure: int):
@@ -265,15 +270,97 @@ class DistributedStokesSchur(LatticeStokesSchur):
             out[:, j] = self._p_all.getArray(readonly=True)
         return out
 
+    def use_stencil(self, system, lin: np.ndarray, slab_order, xp: np.ndarray, dirichlet_local: np.ndarray) -> str:
+        """B u and Bᵀ p in :meth:`solve_array` by B's stencil on the slabs (:func:`.slab_divergence.slab_divergence`)
+        where it applies and agrees with ``Bs``'s products to 1e-12 on random vectors; returns the route.
+        ``lin``: the local velocity nodes' slab positions; ``slab_order``: lattice -> slab indices;
+        ``xp``: every pressure dof's coordinates (global order)."""
+        import scipy.sparse as sp
+
+        from .slab_divergence import slab_divergence
+
+        comm, T, d = self.helmholtz.t.comm, self.helmholtz.t, self.d
+        v_lo = self._u.getOwnershipRange()[0]
+        vel_index = np.concatenate(comm.allgather(np.stack(np.unravel_index(lin, T.shape), axis=1)))
+        p_index = slab_order(system.domain.lattice.index_of(xp))
+        indptr, indices, data = self.Bm.getValuesCSR()
+        B_rows = sp.csr_matrix((data, indices, indptr), shape=(indptr.size - 1, self.Bm.getSize()[1]))
+        try:
+            div, why = slab_divergence(comm, B_rows, self.p_range[0], v_lo + np.asarray(dirichlet_local), vel_index,
+                                       p_index, T.shape, [not w for w in T.dirichlet], T.lo, T.hi)
+        except Exception as exc:  # no compiler, unwritable cache, ...: PETSc's products still work
+            div, why = None, f"the stencil kernel is not available ({type(exc).__name__}: {exc})"
+        if not comm.allreduce(div is not None, op=MPI.LAND):
+            div = None
+        if div is not None:
+            err = self._stencil_error(div)
+            if not err <= 1e-12:
+                div, why = None, f"the slab stencil differs from PETSc's products by {err:.1e}"
+        self.slab_stencil = div
+        self._r_all, self._send = np.empty(self.n_p), np.empty(self.n_p)
+        self.stencil_route = why if div is not None else f"PETSc's distributed matrix ({why})"
+        return self.stencil_route
+
+    def _stencil_error(self, div) -> float:
+        """max relative difference of the slab stencil's B u and Bᵀ p from ``Bs``'s (random u off the walls, random p)."""
+        comm, H = self.helmholtz.t.comm, self.helmholtz
+        rng = np.random.default_rng(11 + comm.rank)
+        us = H.slab.getArray().reshape(H.t.local_shape + (self.d,))
+        us[:] = rng.standard_normal(us.shape)
+        for w in self._slab_walls:
+            us[w] = 0.0
+        self.Bs.multTranspose(H.slab, self._p)
+        ref = self._p.getArray(readonly=True)
+        bu = np.empty(self.n_p)
+        comm.Allreduce(div.partial_divergence(us), bu, op=MPI.SUM)
+        lo, hi = self.p_range
+        err = np.abs(bu[lo:hi] - ref).max(initial=0.0) / max(comm.allreduce(np.abs(ref).max(initial=0.0), op=MPI.MAX), 1e-300)
+        p_all = np.random.default_rng(12).standard_normal(self.n_p)
+        self._p.array[:] = p_all[lo:hi]
+        self.Bs.mult(self._p, H.slab)
+        ref = H.slab.getArray(readonly=True).reshape(us.shape).copy()
+        got = div.gradient(p_all, np.empty_like(ref))
+        for w in self._slab_walls:
+            ref[w] = got[w] = 0.0
+        err_t = np.abs(got - ref).max(initial=0.0) / max(comm.allreduce(np.abs(ref).max(initial=0.0), op=MPI.MAX), 1e-300)
+        return comm.allreduce(max(err, err_t), op=MPI.MAX)
+
+    def _solve_stencil(self, x: np.ndarray, out: np.ndarray) -> None:
+        """One column of :meth:`solve_array` with B by the slab stencil: B u as the ranks' parts summed by one
+        all-reduce (with -g), the pressure solve redundant, Bᵀ p from the whole p without communication."""
+        H, T, D = self.helmholtz, self.helmholtz.t, self.slab_stencil
+        lo, hi = self.p_range
+        fs = H.to_slab(x[self.iu])
+        F = fs.copy()
+        T.solve(fs)
+        for w in self._slab_walls:
+            fs[w] = 0.0
+        send, r_all = self._send, self._r_all
+        np.negative(D.partial_divergence(fs), out=send)
+        send[lo:hi] -= x[self.ip]
+        T.comm.Allreduce(send, r_all, op=MPI.SUM)
+        r_all[self.pin_p] = 0.0  # (as LatticeStokesSchur: the pinned row carries no equation)
+        p_all = self.schur.solve_array(r_all)
+        gs = D.gradient(p_all, fs)  # (fs is the slab vector's array: Bᵀ p written over it)
+        for w in self._slab_walls:
+            gs[w] = 0.0
+        gs += F
+        T.solve(gs)
+        out[self.iu] = H.from_slab()
+        out[self.ip] = p_all[lo:hi]
+
     def solve_array(self, b: np.ndarray) -> np.ndarray:
         """As :meth:`.fastsolve.LatticeStokesSchur.solve_array`, the velocity kept in the slab layout
-        between its two solves (B by ``Bs``); column by column."""
+        between its two solves (B by the slab stencil, else by ``Bs``); column by column."""
         b = np.asarray(b, dtype=float)
         x = b.reshape(b.shape[0], -1)
         out = np.empty_like(x)
         H, T = self.helmholtz, self.helmholtz.t
         lo, hi = self.p_range
         for j in range(x.shape[1]):
+            if self.slab_stencil is not None:
+                self._solve_stencil(x[:, j], out[:, j])
+                continue
             fs = H.to_slab(x[self.iu, j])
             F = fs.copy()
             T.solve(fs)
@@ -299,8 +386,8 @@ class DistributedStokesSchur(LatticeStokesSchur):
 
 
 def _velocity_slabs(s, scalar: np.ndarray, alpha: float):
-    """The :class:`SlabTransforms` of α m + μ K on the velocity nodes and each local node's index in
-    the slab layout, or None (on every rank) unless the walls ``scalar`` (local scalar node indices)
+    """The :class:`SlabTransforms` of α m + μ K on the velocity nodes, each local node's index in
+    the slab layout and the map of lattice indices into the slab layout's, or None (on every rank) unless the walls ``scalar`` (local scalar node indices)
     are exactly the faces of the non-periodic axes and the nodes fill the lattice once."""
     comm, d, lat = s.comm, s.d, s.domain.lattice
     periodic = tuple(s.flow.periodic)
@@ -337,7 +424,17 @@ def _velocity_slabs(s, scalar: np.ndarray, alpha: float):
     order = [a0] + [a for a in range(d) if a != a0]
     shape_s = [shape[a] for a in order]
     lin = np.ravel_multi_index(idx[:, order].T, shape_s)
-    return SlabTransforms(comm, shape_s, [a not in periodic for a in order], lat.spacing, alpha, s.fluid.mu), lin
+
+    def slab_order(ix: np.ndarray) -> np.ndarray:  # lattice indices -> the slab layout's (periodic wrap, reflection, order)
+        ix = np.array(ix, dtype=np.int64)
+        for a in periodic:
+            ix[:, a] %= shape[a]
+        if flip:
+            ix[:, a0] = (-ix[:, a0]) % shape[a0]
+        return ix[:, order]
+
+    transforms = SlabTransforms(comm, shape_s, [a not in periodic for a in order], lat.spacing, alpha, s.fluid.mu)
+    return transforms, lin, slab_order
 
 
 def distributed_stokes_schur(stokes):
@@ -360,7 +457,7 @@ def distributed_stokes_schur(stokes):
     slabs = _velocity_slabs(s, scalar, stokes.alpha)
     if slabs is None:
         return None
-    transforms, lin = slabs
+    transforms, lin, slab_order = slabs
     helmholtz = SlabHelmholtz(s.new_velocity(), lin, d, transforms)
     wall = np.zeros(s.new_velocity().getLocalSize(), dtype=bool)
     wall[dl] = True
@@ -387,6 +484,7 @@ def distributed_stokes_schur(stokes):
     if not comm.allreduce(schur is not None, op=MPI.LAND):
         return None
     solver.schur = schur
+    solver.use_stencil(s, lin, slab_order, xp, dl)
     return solver if _reproduces(solver, stokes.K, parts=(iu, ip), rtol=(1e-10, 1e-6)) else None
 
 
@@ -419,7 +517,7 @@ def distributed_helmholtz(system, As: PETSc.Mat, alpha: float, dirichlet_scalar:
     slabs = _velocity_slabs(s, dirichlet_scalar, alpha)
     if slabs is None:
         return None
-    transforms, lin = slabs
+    transforms, lin, _ = slabs
     solver = DistributedHelmholtz(SlabHelmholtz(s.new_velocity(), lin, s.d, transforms),
                                   SlabHelmholtz(As.createVecRight(), lin, 1, transforms), s.d)
     return solver if _reproduces(solver, As) else None
