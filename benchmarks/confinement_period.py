@@ -37,10 +37,13 @@ WIDTHS, LENGTHS, CAS = (40.0, 60.0), (24.0, 80.0), (4.8, 5.2, 5.8)
 #: the second round (after the first found W = 40 µm, L = 80 µm intermittent at Ca = 4.8 and TT at
 #: 5.2): that width's TB side, and W = 30 µm, the demo's first width whose brackets matched 40's
 #: and the third: W = 10 and 20 µm, where the text gives windows (3.237-3.242, 4.274-4.456), at
-#: the demo's Ca for them
+#: the demo's Ca for them; the fourth: a 40 µm period at the five cases the dissertation's grid
+#: decided (demos/ch3_dissertation_grid.py: W = 20 µm at 4.2 TB, 4.41 intermittent, 4.7 TT;
+#: W = 30 µm at 4.8 intermittent; W = 40 µm at 4.8 TB), where neither 24 nor 80 µm agrees with all five
 EXTRA = ((40.0, 80.0, 4.4), (30.0, 80.0, 4.4), (30.0, 80.0, 4.8), (30.0, 80.0, 5.2),
          (20.0, 80.0, 4.0), (20.0, 80.0, 4.2), (20.0, 80.0, 4.41), (20.0, 80.0, 4.7),
-         (10.0, 80.0, 2.9), (10.0, 80.0, 3.3), (10.0, 80.0, 3.7))
+         (10.0, 80.0, 2.9), (10.0, 80.0, 3.3), (10.0, 80.0, 3.7),
+         (20.0, 40.0, 4.2), (20.0, 40.0, 4.41), (20.0, 40.0, 4.7), (30.0, 40.0, 4.8), (40.0, 40.0, 4.8))
 #: (W, L, Ca), the costliest (largest lattice) first
 CASES = sorted([(w, l, ca) for w in WIDTHS for l in LENGTHS for ca in CAS] + list(EXTRA),
                key=lambda c: (-c[0] * c[1], c[2]))

@@ -25,7 +25,7 @@ REL = 1e-6
 GOLDEN: dict[str, dict[str, float | int | str]] = {
     "ch3_2_angles": {
         "W10_Ca0.4547/final_theta_deg": 0.196375076,
-        "W10_Ca90.93/perimeter": 0.00034509060233900435,
+        "W10_Ca90.93/perimeter": 0.00034508499185048613,
         "W20_Ca0.4547/area": 3.049549803568752e-06,
         "W20_Ca9.093/final_theta_deg": 0.4250376683,
         "W20_Ca27.28/area": 1.531834237677998e-06,
@@ -33,19 +33,19 @@ GOLDEN: dict[str, dict[str, float | int | str]] = {
         "W20_Ca0.4547/kind": "undetermined",
     },
     "ch3_4_swelling": {
-        "W10_ca0.5/final_theta_deg": 0.9116746865070011,
-        "W10_ca2.5/perimeter": 0.00016223119976666034,
-        "W20_ca0.8/area": 2.144496560552156e-06,
-        "W20_ca2.5/final_theta_deg": 2.848817603671192,
+        "W10_ca0.5/final_theta_deg": 0.9116729730433425,
+        "W10_ca2.5/perimeter": 0.0001622291449236979,
+        "W20_ca0.8/area": 2.1441949261680193e-06,
+        "W20_ca2.5/final_theta_deg": 2.848810777892026,
         "W20_ca2.5/steps": 4,
     },
     "ch3_4_confinement": {
         "W10_ca3.7/final_theta_deg": 0.4340890346694803,
-        "W20_ca4.41/final_theta_deg": 0.40810524546133087,
+        "W20_ca4.41/final_theta_deg": 0.40810642820865345,
         "W30_ca4.8/area": 7.183310505087803e-06,
         "W40_ca5.2/final_theta_deg": 0.40363195917555594,
-        "W40_ca5.8/perimeter": 7.27899554533451e-05,
-        "W40_ca5.8/final_theta_deg": 0.4077439122735698,
+        "W40_ca5.8/perimeter": 7.278654224607273e-05,
+        "W40_ca5.8/final_theta_deg": 0.40774507590787057,
         "W40_ca5.8/steps": 4,
     },
 }

@@ -18,14 +18,14 @@ REL = 1e-6
 GOLDEN_341 = {
     "barrier/E_J_per_m": 1.002379546062082e-10,
     "alpha0.05_r3/ca_b": 0.75,
-    "alpha0.05_r3/max_area_error": 2.452613858672237e-07,
+    "alpha0.05_r3/max_area_error": 2.4505535045626914e-07,
     "alpha1_r3.1/max_area_error": 4.359439161882861e-06,
     "alpha1_r3.1/steps": 4,
 }
 GOLDEN_35_FIG3_25 = {
-    "fig3_25_alpha0.1/dpsi_run_deg": 3.1569873047000026,
+    "fig3_25_alpha0.1/dpsi_run_deg": 3.1569739757000037,
     "fig3_25_alpha0.1/asymmetry": 0.009403383793410507,
-    "fig3_25_alpha0.1/max_area_error": 1.9399591439928088e-06,
+    "fig3_25_alpha0.1/max_area_error": 1.94014276178045e-06,
     "fig3_25_alpha0.1/dt_s": 1e-05,
 }
 GOLDEN_35_PARTS = {
@@ -39,9 +39,9 @@ GOLDEN_35_PARTS = {
 }
 GOLDEN_SWING = {
     "base/ca": 1.8212715523267742,
-    "base/max_area_error": 8.604678736423566e-06,
+    "base/max_area_error": 8.604757930186224e-06,
     "N50/ca": 1.8212715523267742,
-    "N50/max_area_error": 8.20578811033812e-06,
+    "N50/max_area_error": 8.205892326307307e-06,
     "N50/steps": 4,
 }
 
@@ -113,10 +113,10 @@ def _confinement_period():
 
 
 def test_confinement_period_brackets_and_cases():
-    """The §3.4 period experiment: 12 cases, costliest first, the demo's overrides with the period;
+    """The §3.4 period experiment: 28 cases in four rounds, costliest first, the demo's overrides with the period;
     the brackets per (W, L) from the motions."""
     mod = _confinement_period()
-    assert len(mod.CASES) == 23 and mod.CASES[0] == (60.0, 80.0, 4.8) and mod.CASES[-1] == (10.0, 80.0, 3.7)
+    assert len(mod.CASES) == 28 and mod.CASES[0] == (60.0, 80.0, 4.8) and mod.CASES[-1] == (20.0, 40.0, 4.7)
     assert mod.CASES[3] == (40.0, 80.0, 4.4) and set(mod.EXTRA) < set(mod.CASES)
     o = mod.case_overrides(60.0, 80.0, 5.2)
     assert o["domain"]["size_um"] == [80.0, 60.0] and o["cell"]["center_um"] == [40.0, 30.0]
@@ -138,7 +138,7 @@ def test_confinement_period_smoke(tmp_path):
     run_script(script.read_text(), tmp_path, args=("--smoke", "--only", "40/24/4.8", "60/80/5.8", "--out", "out"))
     got = {(m["w"], m["l"], m["ca"]): m for m in _numbers(tmp_path / "out" / "numbers.json")}
     assert set(got) == {(40.0, 24.0, 4.8), (60.0, 80.0, 5.8)} and all(m["steps"] == 4 for m in got.values())
-    assert got[(40.0, 24.0, 4.8)]["area"] == pytest.approx(7.274706398163744e-06, rel=REL)
-    assert got[(40.0, 24.0, 4.8)]["perimeter"] == pytest.approx(6.996989845964308e-05, rel=REL)
-    assert got[(60.0, 80.0, 5.8)]["area"] == pytest.approx(6.496838430569696e-06, rel=REL)
-    assert got[(60.0, 80.0, 5.8)]["perimeter"] == pytest.approx(7.28839415107263e-05, rel=REL)
+    assert got[(40.0, 24.0, 4.8)]["area"] == pytest.approx(7.274653805344755e-06, rel=REL)
+    assert got[(40.0, 24.0, 4.8)]["perimeter"] == pytest.approx(6.996651287072275e-05, rel=REL)
+    assert got[(60.0, 80.0, 5.8)]["area"] == pytest.approx(6.496815651457766e-06, rel=REL)
+    assert got[(60.0, 80.0, 5.8)]["perimeter"] == pytest.approx(7.288052608633855e-05, rel=REL)

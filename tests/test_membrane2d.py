@@ -387,3 +387,17 @@ def test_time_step_is_halved_after_a_blow_up(monkeypatch):
     r = get_rest_shape(P.replace(N=40), 0.5, use_cache=False)
     assert calls == [0.7, 0.35] and r.diagnostics["courant"] == 0.35
     assert len(r.diagnostics["failed_attempts"]) == 1
+
+
+def test_rest_shape_is_the_equilibrium_whatever_the_path(biconcave):
+    """The Newton polish (rest_shape._polish) takes the rested shape to the D2-symmetric equilibrium
+    at round-off, so another path there (another Courant number and damping: another time step, γ
+    and number of steps, as other BLAS kernels give through λ_soft) ends at the same shape to
+    1e-12 R0. Without the polish the two stopped 3.1e-6 R0 apart (the dynamics' force tolerance)."""
+    from rbc_fem.membrane.rest_shape import RestShapeSolver
+
+    other = get_rest_shape(P, swelling_ratio=0.481, solver=RestShapeSolver(courant=0.5, damping=1.2), use_cache=False)
+    d = biconcave.diagnostics
+    assert other.diagnostics["steps"] != d["steps"]
+    assert 1 <= d["newton_steps"] <= 6 and d["max_force"] < 1e-4 * d["max_force_before_newton"]
+    assert np.abs(other.X - biconcave.X).max() < 1e-12 * R0

@@ -65,7 +65,7 @@ __all__ = ["RestShape", "RestShapeSolver", "get_rest_shape", "rest_shape_cache_d
            "CACHE_VERSION"]
 
 #: Bumped whenever the algorithm changes the result, so that old cache files are not reused.
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: the Newton polish (_polish)
 
 
 @dataclass(frozen=True)
@@ -216,6 +216,29 @@ def _symmetrise(X):
     return 0.25 * (X + A + _mirror_y(X) + _mirror_y(A))
 
 
+def _polish(model, X, steps: int = 6):
+    """Newton steps H δ = F on the exact Hessian (all terms), each result symmetrised, from the
+    rested shape: the dynamics stops at its force tolerance (~1e-9 k_l/l0), where the shape still
+    depends on the path there (measured: OpenBLAS's kernels on another CPU change λ_soft in its
+    ninth digit, so γ, and the shape by 1.5e-7 R0). The D2-symmetric equilibrium is unique, so
+    polished to round-off it is the same on every machine. The rigid and the nearly neutral
+    (tank-treading, ~1e-5 N/m) modes are not symmetric: they are cut from the least-squares solve
+    (rcond 1e-9) and by the symmetrisation. Returns X and (steps taken, max|F| before)."""
+    F = model.forces(X)
+    f0 = float(np.max(np.abs(F)))
+    k = 0
+    for k in range(1, steps + 1):
+        H = model.hessian(X, terms="all").toarray()
+        delta = np.linalg.lstsq(H, F.reshape(-1), rcond=1e-9)[0].reshape(X.shape)
+        X = _symmetrise(X + delta)
+        F_new = model.forces(X)
+        done = np.max(np.abs(F_new)) >= 0.5 * np.max(np.abs(F))  # no more gain: round-off reached
+        F = F_new
+        if done:
+            break
+    return X, (k, f0)
+
+
 def _relax(params: Ring2DParameters, swelling_ratio: float, solver: RestShapeSolver,
            courant: float):
     N, R0 = params.N, params.R0
@@ -339,6 +362,8 @@ def get_rest_shape(params: Ring2DParameters | None = None, swelling_ratio: float
     X = Xs
 
     model = SpringRing2D(params.replace(alpha=1.0), l0=l0, area_target=s_e)
+    X, newton = _polish(model, X)
+    diag["newton_steps"], diag["max_force_before_newton"] = newton
     F = model.forces(X)
     theta0 = turning_angles(X)
     area, perim = model.area(X), model.perimeter(X)
