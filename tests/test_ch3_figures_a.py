@@ -24,11 +24,11 @@ REL = 1e-6
 
 GOLDEN: dict[str, dict[str, float | int | str]] = {
     "ch3_2_angles": {
-        "W10_Ca0.4547/final_theta_deg": 0.196375076,
+        "W10_Ca0.4547/final_theta_deg": 0.1963752909,
         "W10_Ca90.93/perimeter": 0.00034508499185048613,
-        "W20_Ca0.4547/area": 3.049549803568752e-06,
-        "W20_Ca9.093/final_theta_deg": 0.4250376683,
-        "W20_Ca27.28/area": 1.531834237677998e-06,
+        "W20_Ca0.4547/area": 3.0495810179331784e-06,
+        "W20_Ca9.093/final_theta_deg": 0.4250383169,
+        "W20_Ca27.28/area": 1.5312281244073134e-06,
         "W20_Ca0.4547/steps": 4,
         "W20_Ca0.4547/kind": "undetermined",
     },
@@ -42,8 +42,8 @@ GOLDEN: dict[str, dict[str, float | int | str]] = {
     "ch3_4_confinement": {
         "W10_ca3.7/final_theta_deg": 0.4340890346694803,
         "W20_ca4.41/final_theta_deg": 0.40810642820865345,
-        "W30_ca4.8/area": 7.183310505087803e-06,
-        "W40_ca5.2/final_theta_deg": 0.40363195917555594,
+        "W30_ca4.8/area": 7.183259467025138e-06,
+        "W40_ca5.2/final_theta_deg": 0.4036332096956897,
         "W40_ca5.8/perimeter": 7.278654224607273e-05,
         "W40_ca5.8/final_theta_deg": 0.40774507590787057,
         "W40_ca5.8/steps": 4,

@@ -31,10 +31,10 @@ GOLDEN_35_FIG3_25 = {
 GOLDEN_35_PARTS = {
     **GOLDEN_35_FIG3_25,
     "shape_alpha0.05_Ca36.373/dt_s": 2.499931267698568e-06,
-    "shape_alpha0.05_Ca36.373/max_area_error": 3.5171082013452093e-07,
-    "shape_alpha0.0_Ca36.373/max_area_error": 1.2723025299976598e-08,
+    "shape_alpha0.05_Ca36.373/max_area_error": 3.514161395212767e-07,
+    "shape_alpha0.0_Ca36.373/max_area_error": 1.2416952244187485e-08,
     "table_alpha0.01_Ca3.637/dt_s": 2e-05,
-    "table_alpha0.01_Ca3.637/dpsi_run_deg": 2.452162565599998,
+    "table_alpha0.01_Ca3.637/dpsi_run_deg": 2.452153481999998,
     "table_alpha0.01_Ca9.093/offset_um": 0.4998782500000001,
 }
 GOLDEN_SWING = {

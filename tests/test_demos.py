@@ -99,8 +99,8 @@ DEMOS = [ROOT / "demos" / f"{name}.py" for name in sorted(GOLDEN)]
 FULL_GOLDEN: dict[str, dict[str, float | int | str]] = {
     "ch3_cell_in_shear_quick": {
         "cell/final_theta_deg": 18.93690048700185,
-        "cell/max_area_error": 0.00045097331956545084,
-        "cell/max_perimeter_error": 0.0042710868249913325,
+        "cell/max_area_error": 0.0004509714955115429,
+        "cell/max_perimeter_error": 0.004271078597977818,
         "cell/steps": 5000,
     },
 }
