@@ -18,7 +18,7 @@ import numpy as np
 
 from .ckernels import compiled
 
-__all__ = ["LatticeDivergence", "lattice_divergence"]
+__all__ = ["TapKernel", "LatticeDivergence", "lattice_divergence"]
 
 _CDEF = """
 void rbc_gather_pad(const double* x, const long* idx, long n, double* out);
@@ -77,7 +77,51 @@ def kernel_module():
     return compiled("_rbc_fem_divergence", _SOURCE, _CDEF)
 
 
-class LatticeDivergence:
+class TapKernel:
+    """The line-wise tap sums of the compiled kernel on stored lines and taps (the part that
+    :class:`LatticeDivergence` and :class:`.slab_divergence.SlabDivergence` share): lines of
+    ``line_rows`` (L rows each, ``stride`` apart from ``line_base``), the class ``line_cls`` of each
+    line, and per class the taps ``tap_start[c]:tap_start[c+1]`` of flat offsets ``tap_off`` and
+    weights ``tap_w``."""
+
+    def __init__(self, line_base, line_cls, line_rows, stride: int, tap_start, tap_off, tap_w):
+        self.line_base = np.ascontiguousarray(line_base, dtype=np.int64)
+        self.line_cls = np.ascontiguousarray(line_cls, dtype=np.int32)
+        self.line_rows = np.ascontiguousarray(line_rows, dtype=np.int64)  # (lines, L): pressure dofs
+        self.stride = int(stride)
+        self.tap_start = np.ascontiguousarray(tap_start, dtype=np.int64)
+        self.tap_off = np.ascontiguousarray(tap_off, dtype=np.int64)
+        self.tap_w = np.ascontiguousarray(tap_w, dtype=np.float64)
+        mod = kernel_module()
+        self._ffi, self._lib = mod.ffi, mod.lib
+
+    @property
+    def taps(self) -> int:
+        """The number of stored taps (all classes)."""
+        return int(self.tap_w.size)
+
+    def _p(self, a, kind="double*"):
+        return self._ffi.cast(kind, a.ctypes.data)
+
+    def _sum_taps(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """out[rows] = Σ_taps w x[base + offset] for every line's rows (rows of no line untouched)."""
+        P = self._p
+        self._lib.rbc_div(P(x), self.line_rows.shape[0], self.line_rows.shape[1], self.stride, P(self.line_base, "long*"),
+                          P(self.line_cls, "int*"), P(self.line_rows, "long*"), P(self.tap_start, "long*"),
+                          P(self.tap_off, "long*"), P(self.tap_w), P(out))
+        return out
+
+    def _spread_taps(self, p: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """y[base + offset] += w p[row] over every line's rows and taps (the transpose of :meth:`_sum_taps`)."""
+        P = self._p
+        p = np.ascontiguousarray(p, dtype=np.float64)
+        self._lib.rbc_div_t(P(p), self.line_rows.shape[0], self.line_rows.shape[1], self.stride,
+                            P(self.line_base, "long*"), P(self.line_cls, "int*"), P(self.line_rows, "long*"),
+                            P(self.tap_start, "long*"), P(self.tap_off, "long*"), P(self.tap_w), P(y))
+        return y
+
+
+class LatticeDivergence(TapKernel):
     """B u and Bᵀ p by the stencils of a shift-invariant B (rows: pressure dofs, columns: the
     reduced velocity, components interleaved); built by :func:`lattice_divergence`.
 
@@ -92,25 +136,11 @@ class LatticeDivergence:
         self.padded, self.reach = tuple(int(p) for p in padded), int(reach)
         self.nodes, self.periodic = tuple(int(n) for n in nodes), tuple(bool(p) for p in periodic)
         self.d = len(self.padded)
-        self.stride = 2 * int(np.prod(self.padded[line_axis + 1:]))  # the next row of a line: 2 nodes on
-        self.line_base = np.ascontiguousarray(line_base, dtype=np.int64)
-        self.line_cls = np.ascontiguousarray(line_cls, dtype=np.int32)
-        self.line_rows = np.ascontiguousarray(line_rows, dtype=np.int64)  # (lines, L): pressure dofs
-        self.tap_start = np.ascontiguousarray(tap_start, dtype=np.int64)
-        self.tap_off = np.ascontiguousarray(tap_off, dtype=np.int64)
-        self.tap_w = np.ascontiguousarray(tap_w, dtype=np.float64)
+        # the next row of a line: 2 nodes on
+        super().__init__(line_base, line_cls, line_rows, 2 * int(np.prod(self.padded[line_axis + 1:])),
+                         tap_start, tap_off, tap_w)
         self.shape = (int(n_rows), int(n_cols))
         self._pad = np.empty((self.d,) + self.padded)
-        mod = kernel_module()
-        self._ffi, self._lib = mod.ffi, mod.lib
-
-    @property
-    def taps(self) -> int:
-        """The number of stored taps (all classes)."""
-        return int(self.tap_w.size)
-
-    def _p(self, a, kind="double*"):
-        return self._ffi.cast(kind, a.ctypes.data)
 
     def _check(self, x: np.ndarray, n: int, name: str) -> np.ndarray:
         x = np.ascontiguousarray(x, dtype=np.float64)
@@ -155,21 +185,11 @@ class LatticeDivergence:
 
     def mult_padded(self, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """B u for u in the padded layout (pads filled)."""
-        out = np.empty(self.shape[0]) if out is None else out
-        P = self._p
-        self._lib.rbc_div(P(X), self.line_rows.shape[0], self.line_rows.shape[1], self.stride, P(self.line_base, "long*"),
-                          P(self.line_cls, "int*"), P(self.line_rows, "long*"), P(self.tap_start, "long*"),
-                          P(self.tap_off, "long*"), P(self.tap_w), P(out))
-        return out
+        return self._sum_taps(X, np.empty(self.shape[0]) if out is None else out)
 
     def mult_transpose_padded(self, p: np.ndarray, Y: np.ndarray) -> np.ndarray:
         """Y += Bᵀ p in the padded layout (the pads to be folded: :meth:`fold_images`)."""
-        P = self._p
-        p = np.ascontiguousarray(p, dtype=np.float64)
-        self._lib.rbc_div_t(P(p), self.line_rows.shape[0], self.line_rows.shape[1], self.stride,
-                            P(self.line_base, "long*"), P(self.line_cls, "int*"), P(self.line_rows, "long*"),
-                            P(self.tap_start, "long*"), P(self.tap_off, "long*"), P(self.tap_w), P(Y))
-        return Y
+        return self._spread_taps(p, Y)
 
     def mult(self, u: np.ndarray) -> np.ndarray:
         """B u."""

@@ -23,12 +23,12 @@ from __future__ import annotations
 import numpy as np
 
 from .._dolfinx import MPI
-from .lattice_divergence import kernel_module
+from .lattice_divergence import TapKernel
 
 __all__ = ["SlabDivergence", "slab_divergence"]
 
 
-class SlabDivergence:
+class SlabDivergence(TapKernel):
     """This rank's part of B u and B_rᵀ p on its padded slab; built by :func:`slab_divergence`.
 
     ``padded``: the padded slab's shape (planes + 4R, the other axes + 2R, components);
@@ -39,30 +39,15 @@ class SlabDivergence:
     def __init__(self, padded, reach, nodes, images, line_base, line_cls, line_rows, stride, tap_start, tap_off,
                  tap_w, n_pressure: int):
         # (the slab axis is padded by 2R: the rows within R of the slab reach R further)
+        super().__init__(line_base, line_cls, line_rows, stride, tap_start, tap_off, tap_w)
         self.padded, self.reach = tuple(int(n) for n in padded), int(reach)
         self.nodes = tuple(int(n) for n in nodes)  # the slab's nodes per axis (planes, then whole axes)
         self.images = tuple(int(a) for a in images)
-        self.line_base = np.ascontiguousarray(line_base, dtype=np.int64)
-        self.line_cls = np.ascontiguousarray(line_cls, dtype=np.int32)
-        self.line_rows = np.ascontiguousarray(line_rows, dtype=np.int64)
-        self.stride = int(stride)
-        self.tap_start = np.ascontiguousarray(tap_start, dtype=np.int64)
-        self.tap_off = np.ascontiguousarray(tap_off, dtype=np.int64)
-        self.tap_w = np.ascontiguousarray(tap_w, dtype=np.float64)
         self.n_pressure = int(n_pressure)
         R = self.reach
         self.own = (slice(2 * R, 2 * R + self.nodes[0]),) + tuple(slice(R, R + n) for n in self.nodes[1:]) + (slice(None),)
         self.X, self.Y = np.zeros(self.padded), np.zeros(self.padded)
         self._bu = np.zeros(self.n_pressure)  # rows this rank does not reach stay 0
-        mod = kernel_module()
-        self._ffi, self._lib = mod.ffi, mod.lib
-
-    @property
-    def taps(self) -> int:
-        return int(self.tap_w.size)
-
-    def _p(self, a, kind="double*"):
-        return self._ffi.cast(kind, a.ctypes.data)
 
     def _pairs(self):
         """(pad, node) slices of the images, axis by axis (as :meth:`.lattice_divergence.LatticeDivergence._images`)."""
@@ -83,21 +68,13 @@ class SlabDivergence:
         X[self.own] = u_slab
         for pad, node in self._pairs():
             X[pad] = X[node]
-        P = self._p
-        self._lib.rbc_div(P(X), self.line_rows.shape[0], self.line_rows.shape[1], self.stride,
-                          P(self.line_base, "long*"), P(self.line_cls, "int*"), P(self.line_rows, "long*"),
-                          P(self.tap_start, "long*"), P(self.tap_off, "long*"), P(self.tap_w), P(self._bu))
-        return self._bu
+        return self._sum_taps(X, self._bu)
 
     def gradient(self, p_all: np.ndarray, out: np.ndarray) -> np.ndarray:
         """out[:] = B_rᵀ p on this rank's slab, for the whole pressure vector ``p_all``."""
         Y = self.Y
         Y.fill(0.0)
-        P = self._p
-        p_all = np.ascontiguousarray(p_all, dtype=np.float64)
-        self._lib.rbc_div_t(P(p_all), self.line_rows.shape[0], self.line_rows.shape[1], self.stride,
-                            P(self.line_base, "long*"), P(self.line_cls, "int*"), P(self.line_rows, "long*"),
-                            P(self.tap_start, "long*"), P(self.tap_off, "long*"), P(self.tap_w), P(Y))
+        self._spread_taps(p_all, Y)
         for pad, node in reversed(list(self._pairs())):
             Y[node] += Y[pad]
         out[...] = Y[self.own]
