@@ -113,6 +113,30 @@ def test_ch4_3_dissertation_profile_K30_from_its_stored_history():
     assert rows[-1]["t_s"] * 30 == pytest.approx(34.0, abs=0.01)
 
 
+def test_ch4_3_dissertation_profile_k30_tumbles_at_half_the_time_step_too():
+    """The dissertation profile's level-2 case at K = 30 1/s again at half its auto Δt (1.375e-4 s,
+    KΔt = 0.0041; 2026-12-21, 8242 steps, 2560 s wall on 2 ranks), its stored history classified:
+    the same tumbling half cycle as at 2.75e-4 s (628.4–984.2 ms, 10.67 strain units) to 3 ms, so
+    the time step is not what keeps K = 30 tumbling where the dissertation tank-treads."""
+    import csv
+    import math
+
+    from conftest import ROOT
+    from rbc_fem.analysis.motion3d import classify_records_3d
+
+    rows = [{k: float(v) for k, v in r.items()}
+            for r in csv.DictReader(open(ROOT / "tests" / "data" / "ch4_3_dissertation_L2_K30_halfdt.csv"))]
+    m = classify_records_3d(rows)
+    assert m.kind == "tumbling" and len(m.half_cycles) == 1
+    h = m.half_cycles[0]
+    assert (h.t0, h.t1) == pytest.approx((0.6254, 0.9828), abs=2e-4)
+    assert (h.t0, h.t1) == pytest.approx((0.6284, 0.9842), abs=3.5e-3)  # the auto Δt's half cycle
+    assert math.degrees(h.orientation_shift) == pytest.approx(-180.0, abs=1.0)
+    assert abs(math.degrees(h.phase_shift)) < 10.0
+    assert max(abs(r["volume_error"]) for r in rows) < 4.6e-5
+    assert rows[-1]["t_s"] * 30 == pytest.approx(34.0, abs=0.01)
+
+
 @pytest.mark.parametrize("K, window, strain", [(35, (0.2395, 0.6581), 14.65), (40, (0.2098, 0.5608), 14.04)])
 def test_ch4_3_dissertation_profile_tank_treads_above_30_from_its_stored_histories(K, window, strain):
     """The dissertation profile's level-2 cases at K = 35 and 40 1/s (h = 5/16 µm, the auto Δt
