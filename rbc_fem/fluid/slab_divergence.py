@@ -155,7 +155,7 @@ def slab_divergence(comm, B_rows, p_lo: int, wall_cols: np.ndarray, vel_index: n
     others = [a for a in range(d) if a != line_axis]
     key = np.ravel_multi_index(pos[:, others].T, [padded[a] for a in others]) if others else np.zeros(rows.size, np.int64)
     order = np.lexsort((pos[:, line_axis], key))
-    ukey, counts = np.unique(key, return_counts=True)
+    counts = np.unique(key, return_counts=True)[1]
     L = int(counts[0]) if counts.size else 0
     rows, pos, key = rows[order], pos[order], key[order]
     ok = counts.size and (counts == L).all()
@@ -166,7 +166,7 @@ def slab_divergence(comm, B_rows, p_lo: int, wall_cols: np.ndarray, vel_index: n
         return None, "the pressure rows do not fill whole lines"
     line_rows = rows.reshape(-1, L)
     first = pos.reshape(-1, L, d)[:, 0]
-    line_base = (first * strides).sum(axis=1) * 1  # (flat offset of component 0)
+    line_base = (first * strides).sum(axis=1)  # (the flat offset of component 0)
     line_cls = cls_all[line_rows[:, 0]]
     # the taps by class: flat offsets, the component added
     offs, ws, start = [], [], [0]
