@@ -87,6 +87,17 @@ def test_ch4_3_tumbling_smoke(tmp_path):
         assert 0 < a["volume"] < 1e-3, (case, a["volume"])
 
 
+def _stored_history(name: str):
+    """A stored run's diagnostics rows (tests/data/NAME, numbers) and their §4.3 motion."""
+    import csv
+
+    from conftest import ROOT
+    from rbc_fem.analysis.motion3d import classify_records_3d
+
+    rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(open(ROOT / "tests" / "data" / name))]
+    return rows, classify_records_3d(rows)
+
+
 def test_ch4_3_dissertation_profile_K30_from_its_stored_history():
     """The dissertation profile's level-2 case at K = 30 1/s (h = 5/16 µm, Δt = 2.75e-4 s, k_V = 5000
     in the coupling's K; 2026-12-21, 2057 s CPU): its θ, φ history (every 10 steps,
@@ -94,15 +105,9 @@ def test_ch4_3_dissertation_profile_K30_from_its_stored_history():
     628-984 ms (10.67 strain units, a rigid disc's Jeffery half cycle is ~10.8), Δθ = -180°, Δφ ≈ 0°:
     the dissertation has tank-treading here (its bracket 25-30 1/s), a difference the results file
     reports. The volume stays within 4.1e-5 (the dissertation's bound 0.4 %)."""
-    import csv
     import math
 
-    from conftest import ROOT
-    from rbc_fem.analysis.motion3d import classify_records_3d
-
-    rows = [{k: float(v) for k, v in r.items()}
-            for r in csv.DictReader(open(ROOT / "tests" / "data" / "ch4_3_dissertation_L2_K30.csv"))]
-    m = classify_records_3d(rows)
+    rows, m = _stored_history("ch4_3_dissertation_L2_K30.csv")
     assert m.kind == "tumbling" and len(m.half_cycles) == 1
     h = m.half_cycles[0]
     assert (h.t0, h.t1) == pytest.approx((0.6284, 0.9842), abs=2e-4)
@@ -118,15 +123,9 @@ def test_ch4_3_dissertation_profile_k30_tumbles_at_half_the_time_step_too():
     KΔt = 0.0041; 2026-12-21, 8242 steps, 2560 s wall on 2 ranks), its stored history classified:
     the same tumbling half cycle as at 2.75e-4 s (628.4–984.2 ms, 10.67 strain units) to 3 ms, so
     the time step is not what keeps K = 30 tumbling where the dissertation tank-treads."""
-    import csv
     import math
 
-    from conftest import ROOT
-    from rbc_fem.analysis.motion3d import classify_records_3d
-
-    rows = [{k: float(v) for k, v in r.items()}
-            for r in csv.DictReader(open(ROOT / "tests" / "data" / "ch4_3_dissertation_L2_K30_halfdt.csv"))]
-    m = classify_records_3d(rows)
+    rows, m = _stored_history("ch4_3_dissertation_L2_K30_halfdt.csv")
     assert m.kind == "tumbling" and len(m.half_cycles) == 1
     h = m.half_cycles[0]
     assert (h.t0, h.t1) == pytest.approx((0.6254, 0.9828), abs=2e-4)
@@ -144,15 +143,9 @@ def test_ch4_3_dissertation_profile_tank_treads_above_30_from_its_stored_histori
     classified again: one whole tank-treading half cycle each (Δθ ≈ 0, Δφ = 180°), so with K = 30
     tumbling the level-2 transition lies between 30 and 35 1/s (the dissertation: between 25 and
     30). The volume within 4e-5."""
-    import csv
     import math
 
-    from conftest import ROOT
-    from rbc_fem.analysis.motion3d import classify_records_3d
-
-    rows = [{k: float(v) for k, v in r.items()}
-            for r in csv.DictReader(open(ROOT / "tests" / "data" / f"ch4_3_dissertation_L2_K{K}.csv"))]
-    m = classify_records_3d(rows)
+    rows, m = _stored_history(f"ch4_3_dissertation_L2_K{K}.csv")
     assert m.kind == "tank-treading" and len(m.half_cycles) == 1
     h = m.half_cycles[0]
     assert (h.t0, h.t1) == pytest.approx(window, abs=2e-4)
